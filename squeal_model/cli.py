@@ -1,0 +1,334 @@
+"""The ``squeal`` command line: the only module of the core that prints.
+
+Errors go to stderr as one line ``squeal: error: ...`` with a non-zero exit status:
+2 for bad arguments or inputs, 1 when the model has no answer (no equilibrium).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from .analysis import analyse, mu_grid, sweep
+from .errors import EquilibriumError, SquealError
+from .fields import sample_cell_modulus
+from .io import read_field
+from .modes import DEFAULT_INSTABILITY_TOLERANCE
+from .montecarlo import StudyPoint, run_study
+from .params import ModelParams, make_params, preset_names
+
+__all__ = ["main"]
+
+
+class _UsageError(Exception):
+    """A command-line input is unusable (exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative whole number, got {value}")
+    return value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="paper", help=f"parameter preset: {', '.join(preset_names())} (default paper)")
+    p.add_argument("--params", type=Path, metavar="FILE.json", help="JSON object of parameter overrides (SI units)")
+    p.add_argument(
+        "--tolerance",
+        type=_finite,
+        default=DEFAULT_INSTABILITY_TOLERANCE,
+        help="a mode is unstable when its growth rate exceeds TOLERANCE * |s| (default 1e-6)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _add_field_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--field", type=Path, metavar="FILE", help="cell Young moduli (Pa), .npy or CSV of shape (nz, nx)")
+    p.add_argument("--sigma-mpa", type=_finite, help="standard deviation of a random patch field (MPa)")
+    p.add_argument("--patch-mm", type=_finite, help="patch edge of a random field (mm)")
+    p.add_argument("--seed", type=_non_negative_int, help="seed of a random field (default 0)")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="squeal", description="Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("analyse", help="static equilibrium and complex modes at one friction coefficient")
+    _add_model_args(p)
+    p.add_argument("--mu", type=_finite, default=0.3, help="friction coefficient (default 0.3)")
+    _add_field_args(p)
+
+    p = sub.add_parser("sweep", help="modes over a range of friction coefficients, with the lock-in windows")
+    _add_model_args(p)
+    p.add_argument("--mu-start", type=_finite, required=True)
+    p.add_argument("--mu-stop", type=_finite, required=True)
+    p.add_argument("--mu-step", type=_finite, required=True)
+    p.add_argument("--precision", type=_finite, default=1e-4, help="bisection precision of critical mu (1e-4)")
+    _add_field_args(p)
+
+    p = sub.add_parser("study", help="Monte-Carlo study over random stiffness fields")
+    _add_model_args(p)
+    p.add_argument("--mu", type=_finite, required=True, help="friction coefficient")
+    p.add_argument("--sigma-mpa", type=_finite, required=True, help="standard deviation of the modulus (MPa)")
+    p.add_argument("--patch-mm", type=_finite, required=True, help="patch edge (mm)")
+    p.add_argument("--samples", type=_positive_int, required=True, help="number of random fields")
+    p.add_argument("--seed", type=_non_negative_int, required=True, help="seed of the study")
+    p.add_argument("--workers", type=_positive_int, default=1, help="processes (default 1)")
+    p.add_argument("--batch-size", type=_positive_int, default=1024, help="samples per vectorised batch")
+    p.add_argument("--histogram-bins", type=_positive_int, help="add frequency histograms to the JSON")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    p = sub.add_parser("reproduce", help="make every figure of the paper, its data and a report of the targets")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--samples", type=_positive_int, default=1000, help="samples per study point (default 1000)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="processes (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    p = sub.add_parser("calibrate", help="fit parameters to the paper's homogeneous results")
+    p.add_argument("--preset", default="paper", help="starting preset (default paper)")
+    p.add_argument("--params", type=Path, metavar="FILE.json", help="JSON object of parameter overrides")
+    p.add_argument(
+        "--fit",
+        nargs="+",
+        metavar="NAME",
+        help="parameters to fit (default disc_stiffness_n_per_m pad_inertia_kg_m2 friction_arm_m pad_offset_m)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("fmu", help="FMI co-simulation units")
+    fsub = p.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
+    b = fsub.add_parser("build", help="build the FMI 2.0 and FMI 3.0 FMUs")
+    b.add_argument("--out", type=Path, required=True, metavar="DIR")
+    return parser
+
+
+def _load_params(args: argparse.Namespace) -> ModelParams:
+    overrides: dict[str, Any] = {}
+    if args.params is not None:
+        try:
+            text = args.params.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise _UsageError(f"--params {str(args.params)!r}: cannot read the file ({exc.strerror})") from None
+        try:
+            overrides = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise _UsageError(f"--params {str(args.params)!r}: not valid JSON ({exc})") from None
+        if not isinstance(overrides, dict):
+            raise _UsageError(f"--params {str(args.params)!r}: expected a JSON object of parameter names")
+    return make_params(args.preset, overrides)
+
+
+def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
+    random = [args.sigma_mpa, args.patch_mm, args.seed]
+    if args.field is not None:
+        if any(v is not None for v in random):
+            raise _UsageError("--field cannot be combined with --sigma-mpa/--patch-mm/--seed")
+        return read_field(args.field, params)
+    if args.sigma_mpa is None and args.patch_mm is None:
+        if args.seed is not None:
+            raise _UsageError("--seed needs --sigma-mpa and --patch-mm")
+        return None
+    if args.sigma_mpa is None or args.patch_mm is None:
+        raise _UsageError("a random field needs both --sigma-mpa and --patch-mm")
+    rng = np.random.default_rng(np.random.SeedSequence(args.seed or 0))
+    return sample_cell_modulus(params, args.sigma_mpa * 1e6, args.patch_mm * 1e-3, rng)
+
+
+def _print_analysis(d: dict[str, Any]) -> None:
+    state = "UNSTABLE (mode lock-in)" if d["unstable"] else "stable"
+    print(f"mu = {d['mu']:g}: {state}")
+    print(f"  normal force   {d['normal_force_n']:10.2f} N")
+    print(f"  contact length {d['contact_length_m'] * 1e3:10.2f} mm")
+    print(f"  max pressure   {d['max_pressure_pa'] / 1e6:10.3f} MPa")
+    print("  mode  frequency_Hz  growth_1/s  damping    disc  pad_tr  pad_tilt")
+    for i, m in enumerate(d["modes"], start=1):
+        p = m["participation"]
+        flag = "  unstable" if m["unstable"] else ""
+        print(
+            f"  {i:4d}  {m['frequency_hz']:12.2f}  {m['growth_rate_per_s']:10.3f}  {m['damping_ratio']:+.2e}"
+            f"  {p['disc']:6.3f}  {p['pad_translation']:6.3f}  {p['pad_tilt']:8.3f}{flag}"
+        )
+
+
+def _cmd_analyse(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    result = analyse(params, mu=args.mu, modulus_pa=_field(args, params), tolerance=args.tolerance).to_dict()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        _print_analysis(result)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    mus = mu_grid(args.mu_start, args.mu_stop, args.mu_step)
+    result = sweep(
+        params, mus, modulus_pa=_field(args, params), tolerance=args.tolerance, precision=args.precision
+    ).to_dict()
+    if args.json:
+        print(json.dumps(result))
+        return
+    print("      mu  state     f1_Hz     f2_Hz     f3_Hz  max_growth_1/s")
+    for pt in result["points"]:
+        f = [m["frequency_hz"] for m in pt["modes"]]
+        g = max(m["growth_rate_per_s"] for m in pt["modes"])
+        state = "UNSTABLE" if pt["unstable"] else "stable"
+        print(f"  {pt['mu']:6.3f}  {state:8s} {f[0]:9.1f} {f[1]:9.1f} {f[2]:9.1f}  {g:14.3f}")
+    if not result["lock_in"]:
+        print("no mode lock-in in this range")
+    for w in result["lock_in"]:
+        print(f"lock-in for {w['mu_start']:.4f} <= mu <= {w['mu_end']:.4f}: {' + '.join(w['modes'])}")
+
+
+def _cmd_study(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    point = StudyPoint(
+        mu=args.mu,
+        sigma_pa=args.sigma_mpa * 1e6,
+        patch_m=args.patch_mm * 1e-3,
+        n_samples=args.samples,
+        seed=args.seed,
+    )
+    bar = None
+    progress = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.samples, unit="sample", file=sys.stderr, leave=False, disable=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+    try:
+        result = run_study(
+            params,
+            point,
+            tolerance=args.tolerance,
+            batch_size=args.batch_size,
+            workers=args.workers,
+            progress=progress,
+            histogram_bins=args.histogram_bins,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return
+    lo, hi = d["ci95"]
+    print(
+        f"{d['unstable']} of {d['samples']} samples unstable ({100 * d['unstable_fraction']:.1f} %, "
+        f"95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+    )
+    print("  mode      min_Hz     p05_Hz     p50_Hz    mean_Hz     p95_Hz     max_Hz")
+    for i, m in enumerate(d["modes"], start=1):
+        s = m["frequency_hz"]
+        print(
+            f"  {i:4d} {s['min']:10.1f} {s['p05']:10.1f} {s['p50']:10.1f} {s['mean']:10.1f} "
+            f"{s['p95']:10.1f} {s['max']:10.1f}"
+        )
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> None:
+    from .reproduce import reproduce
+
+    report = reproduce(args.out, samples=args.samples, workers=args.workers, progress=not args.no_progress)
+    print(f"figures, data and report written to {report.parent} (see {report})")
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> None:
+    from .calibration import DEFAULT_FIT, calibrate
+
+    params = _load_params(args)
+    result = calibrate(params, fit=tuple(args.fit) if args.fit else DEFAULT_FIT)
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return
+    print("fitted parameters:")
+    for name, value in d["fitted"].items():
+        print(f"  {name:28s} {value:.6g}")
+    print("targets (spec section 8):")
+    for t in d["targets"]:
+        status = "ok  " if t["passed"] else "FAIL"
+        print(f"  {status} {t['name']:48s} target {t['target']:<14} ours {t['value']:.6g}")
+    print(f"cost {d['cost']:.3g} after {d['evaluations']} evaluations")
+
+
+def _cmd_fmu(args: argparse.Namespace) -> None:
+    from fmu.build import build_fmus
+
+    for path in build_fmus(args.out):
+        print(path)
+
+
+_COMMANDS = {
+    "analyse": _cmd_analyse,
+    "sweep": _cmd_sweep,
+    "study": _cmd_study,
+    "reproduce": _cmd_reproduce,
+    "calibrate": _cmd_calibrate,
+    "fmu": _cmd_fmu,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``squeal`` command line; return the exit status."""
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+        _COMMANDS[args.command](args)
+    except _UsageError as exc:
+        print(f"squeal: error: {exc}", file=sys.stderr)
+        return 2
+    except EquilibriumError as exc:
+        print(f"squeal: error: {exc}", file=sys.stderr)
+        return 1
+    except SquealError as exc:
+        print(f"squeal: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("squeal: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

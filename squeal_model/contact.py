@@ -1,0 +1,274 @@
+"""Static equilibrium with unilateral contact and sliding friction (spec section 3).
+
+The contact springs are reduced to column stiffnesses ``k_j`` (the pad is rigid
+and does not roll about ``x``). Because the compression ``delta_j = y_d - y_p -
+x_j phi`` is linear in ``x_j``, the consistent active set is a run of columns
+from the leading edge, from the trailing edge, or all of them. It is found
+exactly by an active-set iteration (solve with a set, take the set where the
+solution compresses the springs, repeat), vectorised over a batch of samples;
+samples for which the iteration does not settle are solved by enumerating every
+run, so the result never depends on a penalty or a tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import NoContactError, SingularSystemError
+from .params import ModelParams
+
+__all__ = [
+    "EquilibriumBatch",
+    "assemble_stiffness",
+    "load_vector",
+    "solve_equilibrium_batch",
+]
+
+_MAX_ITERATIONS = 60
+_SINGULAR_RCOND = 1e-13
+
+
+@dataclass(frozen=True, slots=True)
+class EquilibriumBatch:
+    """Static equilibria of a batch of samples.
+
+    Attributes
+    ----------
+    q
+        ``(n, 3)`` displacements ``(y_d, y_p, phi)`` in m, m, rad.
+    start, stop
+        ``(n,)`` active columns are ``start <= j < stop``.
+    stiffness
+        ``(n, 3, 3)`` stiffness matrices ``K(A, mu)`` (N/m, N, N m).
+    normal_force_n
+        ``(n,)`` total contact force ``N = sum_A k_j delta_j`` (N).
+    mu
+        ``(n,)`` friction coefficients.
+    """
+
+    q: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+    stiffness: np.ndarray
+    normal_force_n: np.ndarray
+    mu: np.ndarray
+
+    @property
+    def active_columns(self) -> np.ndarray:
+        """``(n,)`` number of columns in contact."""
+        return self.stop - self.start
+
+
+def _support_terms(params: ModelParams) -> tuple[float, float, float]:
+    k1, k2 = params.support_stiffness_1_n_per_m, params.support_stiffness_2_n_per_m
+    x1, x2 = params.support_arms_m
+    return k1 + k2, k2 * x2 - k1 * x1, k1 * x1**2 + k2 * x2**2
+
+
+def load_vector(params: ModelParams) -> np.ndarray:
+    """Load vector ``f = (0, -Ks u, -Ksx u)`` of spec section 3, shape ``(3,)`` (N, N, N m)."""
+    ks, ksx, _ = _support_terms(params)
+    u = params.support_displacement_m
+    return np.array([0.0, -ks * u, -ksx * u])
+
+
+def assemble_stiffness(
+    params: ModelParams,
+    s0: np.ndarray,
+    s1: np.ndarray,
+    s2: np.ndarray,
+    mu: np.ndarray,
+) -> np.ndarray:
+    """Stiffness matrices ``K(A, mu)`` of spec section 3.
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    s0, s1, s2
+        ``(n,)`` active-set sums ``sum k_j``, ``sum k_j x_j``, ``sum k_j x_j^2``.
+    mu
+        ``(n,)`` friction coefficients.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3, 3)``; rows: disc force, pad force, pad moment about ``G``.
+    """
+    ks, ksx, ksxx = _support_terms(params)
+    muh = np.asarray(mu, dtype=float) * params.friction_arm_m
+    n = np.shape(s0)[0]
+    K = np.empty((n, 3, 3))
+    K[:, 0, 0] = params.disc_stiffness_n_per_m + s0
+    K[:, 0, 1] = -s0
+    K[:, 0, 2] = -s1
+    K[:, 1, 0] = -s0
+    K[:, 1, 1] = ks + s0
+    K[:, 1, 2] = ksx + s1
+    K[:, 2, 0] = -(s1 + muh * s0)
+    K[:, 2, 1] = ksx + s1 + muh * s0
+    K[:, 2, 2] = ksxx + s2 + muh * s1
+    return K
+
+
+def _solve(K: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve ``K q = f`` for each sample; return ``q`` and a mask of singular systems."""
+    scale = np.abs(K).max(axis=(1, 2))
+    det = np.linalg.det(K / scale[:, None, None])
+    singular = ~(np.abs(det) > _SINGULAR_RCOND)
+    Ks = K.copy()
+    Ks[singular] = np.eye(3)
+    q = np.linalg.solve(Ks, np.broadcast_to(f, (K.shape[0], 3))[..., None])[..., 0]
+    q[singular] = np.nan
+    return q, singular
+
+
+def _active_runs(q: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns where ``delta = y_d - y_p - x phi > 0``, as runs ``[start, stop)``."""
+    nx = x.size
+    a = q[:, 0] - q[:, 1]
+    phi = q[:, 2]
+    start = np.zeros(q.shape[0], dtype=np.int64)
+    stop = np.full(q.shape[0], nx, dtype=np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        threshold = a / phi
+    pos, neg, flat = phi > 0, phi < 0, phi == 0
+    # phi > 0: delta > 0 where x < a/phi (a run from the leading edge)
+    stop[pos] = np.searchsorted(x, threshold[pos], side="left")
+    # phi < 0: delta > 0 where x > a/phi (a run from the trailing edge)
+    start[neg] = np.searchsorted(x, threshold[neg], side="right")
+    stop[flat & ~(a > 0)] = 0
+    bad = ~np.isfinite(q).all(axis=1)
+    start[bad] = 0
+    stop[bad] = 0
+    return start, stop
+
+
+def _run_sums(prefix: tuple[np.ndarray, ...], rows: np.ndarray, start: np.ndarray, stop: np.ndarray):
+    return tuple(p[rows, stop] - p[rows, start] for p in prefix)
+
+
+def _enumerate_runs(
+    params: ModelParams, k: np.ndarray, x: np.ndarray, mu: float, f: np.ndarray
+) -> tuple[int, int] | None:
+    """Find the consistent run of one sample by trying every run; ``None`` if there is none."""
+    nx = x.size
+    m = np.arange(1, nx + 1)
+    starts = np.concatenate([np.zeros(nx, dtype=np.int64), nx - m[:-1]])
+    stops = np.concatenate([m, np.full(nx - 1, nx, dtype=np.int64)])
+    p0 = np.concatenate([[0.0], np.cumsum(k)])
+    p1 = np.concatenate([[0.0], np.cumsum(k * x)])
+    p2 = np.concatenate([[0.0], np.cumsum(k * x * x)])
+    s0, s1, s2 = (p[stops] - p[starts] for p in (p0, p1, p2))
+    K = assemble_stiffness(params, s0, s1, s2, np.full(s0.shape, mu))
+    q, singular = _solve(K, f)
+    delta = q[:, :1] - q[:, 1:2] - x[None, :] * q[:, 2:3]
+    cols = np.arange(nx)
+    active = (cols[None, :] >= starts[:, None]) & (cols[None, :] < stops[:, None])
+    consistent = ((delta > 0) == active).all(axis=1) & ~singular
+    hits = np.flatnonzero(consistent)
+    if hits.size == 0:
+        return None
+    return int(starts[hits[0]]), int(stops[hits[0]])
+
+
+def solve_equilibrium_batch(
+    params: ModelParams,
+    column_stiffness: np.ndarray,
+    mu: float | np.ndarray,
+) -> EquilibriumBatch:
+    """Static equilibria of a batch of samples with unilateral contact (spec section 3).
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    column_stiffness
+        ``(n, nx)`` column stiffnesses ``k_j = sum_i k_ij`` (N/m), ``j = 0`` at the leading edge.
+    mu
+        Friction coefficient, scalar or ``(n,)``.
+
+    Returns
+    -------
+    EquilibriumBatch
+
+    Raises
+    ------
+    NoContactError
+        For a sample without any consistent contact (the pad lifts off completely).
+    SingularSystemError
+        For a sample whose stiffness matrix is singular.
+
+    Notes
+    -----
+    ``K(A, mu) q = f`` with ``K``, ``f`` of spec section 3; the active set ``A`` is
+    consistent: ``delta_j > 0`` exactly on ``A``.
+    """
+    k = np.atleast_2d(np.asarray(column_stiffness, dtype=float))
+    n, nx = k.shape
+    if nx != params.nx:
+        raise ValueError(f"column_stiffness has {nx} columns, params.nx is {params.nx}")
+    mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), (n,)).copy()
+    x = params.column_x_m
+    f = load_vector(params)
+    zeros = np.zeros((n, 1))
+    prefix = (
+        np.concatenate([zeros, np.cumsum(k, axis=1)], axis=1),
+        np.concatenate([zeros, np.cumsum(k * x, axis=1)], axis=1),
+        np.concatenate([zeros, np.cumsum(k * (x * x), axis=1)], axis=1),
+    )
+    rows = np.arange(n)
+    start = np.zeros(n, dtype=np.int64)
+    stop = np.full(n, nx, dtype=np.int64)
+    pending = rows
+    q = np.empty((n, 3))
+    for _ in range(_MAX_ITERATIONS):
+        s0, s1, s2 = _run_sums(prefix, pending, start[pending], stop[pending])
+        K = assemble_stiffness(params, s0, s1, s2, mu_arr[pending])
+        qp, _ = _solve(K, f)
+        q[pending] = qp
+        new_start, new_stop = _active_runs(qp, x)
+        moved = (new_start != start[pending]) | (new_stop != stop[pending])
+        start[pending] = new_start
+        stop[pending] = new_stop
+        pending = pending[moved]
+        if pending.size == 0:
+            break
+
+    # Exact check of every sample; enumerate runs for any that is not consistent.
+    delta = q[:, :1] - q[:, 1:2] - x[None, :] * q[:, 2:3]
+    cols = np.arange(nx)
+    active = (cols[None, :] >= start[:, None]) & (cols[None, :] < stop[:, None])
+    ok = ((delta > 0) == active).all(axis=1) & (stop > start)
+    for i in np.flatnonzero(~ok):
+        run = _enumerate_runs(params, k[i], x, float(mu_arr[i]), f)
+        if run is None:
+            s0, s1, s2 = (p[i, nx] for p in prefix)
+            K_all = assemble_stiffness(params, np.array([s0]), np.array([s1]), np.array([s2]), mu_arr[i : i + 1])
+            _, singular = _solve(K_all, f)
+            if singular[0]:
+                raise SingularSystemError(
+                    f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
+                    "check the support stiffnesses and the disc stiffness"
+                )
+            raise NoContactError(
+                f"sample {i}: no consistent contact at mu = {mu_arr[i]:g} "
+                f"(support displacement {params.support_displacement_m:g} m): the pad lifts off the disc "
+                "completely; push the supports towards the disc (support_displacement_m > 0) "
+                "or lower the friction coefficient"
+            )
+        start[i], stop[i] = run
+
+    s0, s1, s2 = _run_sums(prefix, rows, start, stop)
+    K = assemble_stiffness(params, s0, s1, s2, mu_arr)
+    q, singular = _solve(K, f)
+    if singular.any():
+        i = int(np.flatnonzero(singular)[0])
+        raise SingularSystemError(
+            f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
+            "check the support stiffnesses and the disc stiffness"
+        )
+    normal = s0 * (q[:, 0] - q[:, 1]) - s1 * q[:, 2]
+    return EquilibriumBatch(q=q, start=start, stop=stop, stiffness=K, normal_force_n=normal, mu=mu_arr)

@@ -1,0 +1,369 @@
+"""Random and user-supplied stiffness fields (spec section 5).
+
+Square patches of edge ``s`` tile the friction surface from the leading-edge
+corner; each patch draws ``E ~ N(E0, sigma^2)`` truncated to ``E0 +- 3 sigma``;
+a cell's modulus is the area-weighted mean of the patches over it.
+
+Drawing is organised by *groups* of patches. Along each axis the patches that
+lie inside one cell form one group, and a patch that straddles cells forms a
+group of its own, so that a cell value is a weighted sum of independent group
+sums ``G = sum_(p,q in group) lx_p lz_q E_pq`` (Pa m^2). A group whose effective
+count ``(sum w)^2 / sum w^2`` is at least 16 is drawn as one normal with the
+exact mean and variance (``v = Var(Z | |Z| <= 3)``); a smaller group is drawn
+patch by patch. For column stiffnesses (all that the statics and the modes
+need) the ``z`` axis is one group, which keeps a 1000-sample draw to a few
+hundred numbers per sample for any patch size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.special import ndtr, ndtri
+
+from .errors import FieldShapeError, FieldValueError, InvalidParameterError
+from .params import ModelParams
+
+__all__ = [
+    "AGGREGATE_MIN_COUNT",
+    "TRUNCATED_VARIANCE",
+    "TRUNCATION",
+    "PatchSampler",
+    "column_stiffness",
+    "homogeneous_field",
+    "sample_cell_modulus",
+    "sample_column_stiffness",
+    "truncated_normal_pdf",
+    "validate_field",
+    "validate_random_field",
+]
+
+TRUNCATION = 3.0
+_PHI_LO = float(ndtr(-TRUNCATION))
+_PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
+#: ``Var(Z | |Z| <= 3)`` for a standard normal ``Z`` (= 0.97333).
+TRUNCATED_VARIANCE = float(1.0 - 2 * TRUNCATION * math.exp(-(TRUNCATION**2) / 2) / math.sqrt(2 * math.pi) / _PHI_SPAN)
+#: Smallest effective count of a group drawn as one normal (spec section 5).
+AGGREGATE_MIN_COUNT = 16.0
+_MAX_PATCHES_PER_AXIS = 2_000_000
+_SNAP = 1e-9
+
+
+def truncated_normal_pdf(e_pa: np.ndarray, mean_pa: float, sigma_pa: float) -> np.ndarray:
+    """Density of ``N(mean, sigma^2)`` truncated to ``mean +- 3 sigma`` (1/Pa)."""
+    z = (np.asarray(e_pa, dtype=float) - mean_pa) / sigma_pa
+    pdf = np.exp(-0.5 * z**2) / (math.sqrt(2 * math.pi) * sigma_pa * _PHI_SPAN)
+    return np.where(np.abs(z) <= TRUNCATION, pdf, 0.0)
+
+
+def homogeneous_field(params: ModelParams) -> np.ndarray:
+    """``(nz, nx)`` cell moduli all equal to ``E0`` (Pa)."""
+    return np.full((params.nz, params.nx), params.young_modulus_pa)
+
+
+def validate_field(modulus_pa: np.ndarray, params: ModelParams) -> np.ndarray:
+    """Check a user-supplied cell field and return it as a float array.
+
+    Raises
+    ------
+    FieldShapeError
+        The shape is not ``(nz, nx)``.
+    FieldValueError
+        A value is non-finite or negative.
+    """
+    E = np.asarray(modulus_pa)
+    if E.dtype.kind not in "iuf":
+        raise FieldValueError(f"field values must be numbers (Pa), got dtype {E.dtype}")
+    E = E.astype(float, copy=False)
+    expected = (params.nz, params.nx)
+    if E.shape != expected:
+        raise FieldShapeError(
+            f"field has shape {E.shape}, expected (nz, nx) = {expected}: nz rows along z, "
+            "nx columns along x with column 0 at the leading edge"
+        )
+    bad = ~np.isfinite(E)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise FieldValueError(f"field value at row {i}, column {j} is {E[i, j]}; moduli must be finite (Pa)")
+    if (E < 0).any():
+        i, j = np.argwhere(E < 0)[0]
+        raise FieldValueError(f"field value at row {i}, column {j} is {E[i, j]:g} Pa; moduli must not be negative")
+    if not (E > 0).any():
+        raise FieldValueError("field is zero everywhere; at least one cell needs a positive modulus (Pa)")
+    return E
+
+
+def column_stiffness(params: ModelParams, modulus_pa: np.ndarray) -> np.ndarray:
+    """Column stiffness ``k_j = sum_i E_ij dx dz / t`` (N/m) of a ``(..., nz, nx)`` field."""
+    E = np.asarray(modulus_pa, dtype=float)
+    return E.sum(axis=-2) * (params.dx_m * params.dz_m / params.pad_thickness_m)
+
+
+def validate_random_field(params: ModelParams, sigma_pa: float, patch_m: float) -> tuple[float, float]:
+    """Check ``sigma`` and patch size of a random field; return them as floats."""
+    for name, value in (("sigma_pa", sigma_pa), ("patch_m", patch_m)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InvalidParameterError(name, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InvalidParameterError(name, f"must be finite, got {value}")
+    sigma, s = float(sigma_pa), float(patch_m)
+    if sigma < 0:
+        raise InvalidParameterError("sigma_pa", f"standard deviation must be >= 0, got {sigma:g} Pa")
+    if params.young_modulus_pa - TRUNCATION * sigma < 0:
+        raise InvalidParameterError(
+            "sigma_pa",
+            f"E0 - 3 sigma = {(params.young_modulus_pa - 3 * sigma) / 1e6:g} MPa is negative "
+            f"(E0 = {params.young_modulus_pa / 1e6:g} MPa, sigma = {sigma / 1e6:g} MPa); "
+            f"use sigma <= E0 / 3 = {params.young_modulus_pa / 3e6:g} MPa",
+        )
+    if s <= 0:
+        raise InvalidParameterError("patch_m", f"patch size must be positive, got {s:g} m")
+    longest = max(params.pad_length_m, params.pad_width_m)
+    if longest / s > _MAX_PATCHES_PER_AXIS:
+        raise InvalidParameterError(
+            "patch_m",
+            f"patch size {s:g} m gives more than {_MAX_PATCHES_PER_AXIS} patches along the pad; "
+            f"use at least {longest / _MAX_PATCHES_PER_AXIS:g} m",
+        )
+    return sigma, s
+
+
+@dataclass(frozen=True, slots=True)
+class _AxisLayout:
+    """Patches along one axis grouped by the cells they fall in.
+
+    ``members[indptr[g]:indptr[g+1]]`` are the patch indices of group ``g``;
+    ``spread`` is the ``(n_cells, n_groups)`` sparse fraction of each group sum
+    that belongs to each cell.
+    """
+
+    lengths: np.ndarray
+    indptr: np.ndarray
+    members: np.ndarray
+    sum_w: np.ndarray
+    sum_w2: np.ndarray
+    spread: sp.csr_matrix
+
+    @property
+    def count(self) -> np.ndarray:
+        """Effective count ``(sum w)^2 / sum w^2`` of each group."""
+        return self.sum_w**2 / self.sum_w2
+
+
+def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
+    n_patches = max(1, math.ceil(length / patch * (1 - 1e-12)))
+    edges = np.minimum(np.arange(n_patches + 1) * patch, length)
+    edges[-1] = length
+    lengths = np.diff(edges)
+    cell = length / n_cells
+    lo = edges[:-1] / cell
+    hi = edges[1:] / cell
+    j_lo = np.clip(np.floor(lo + _SNAP), 0, n_cells - 1).astype(np.int64)
+    j_hi = np.clip(np.ceil(hi - _SNAP) - 1, 0, n_cells - 1).astype(np.int64)
+    j_hi = np.maximum(j_hi, j_lo)
+    inside = j_lo == j_hi
+
+    group_rows: list[np.ndarray] = []
+    group_cols: list[np.ndarray] = []
+    group_vals: list[np.ndarray] = []
+    members: list[np.ndarray] = []
+    # groups of patches lying inside one cell: one group per such cell
+    inside_idx = np.flatnonzero(inside)
+    cells_with_inside, first = np.unique(j_lo[inside_idx], return_index=True)
+    splits = np.split(inside_idx, first[1:]) if inside_idx.size else []
+    n_groups = 0
+    for cell_j, idx in zip(cells_with_inside, splits, strict=True):
+        members.append(idx)
+        group_rows.append(np.array([cell_j]))
+        group_cols.append(np.array([n_groups]))
+        group_vals.append(np.array([1.0]))
+        n_groups += 1
+    # straddling patches: one group each, spread over the cells they cover
+    for p in np.flatnonzero(~inside):
+        cells = np.arange(j_lo[p], j_hi[p] + 1)
+        overlap = np.minimum(edges[p + 1], (cells + 1) * cell) - np.maximum(edges[p], cells * cell)
+        overlap = np.clip(overlap, 0.0, None)
+        members.append(np.array([p]))
+        group_rows.append(cells)
+        group_cols.append(np.full(cells.size, n_groups))
+        group_vals.append(overlap / overlap.sum())
+        n_groups += 1
+    sizes = np.array([m.size for m in members], dtype=np.int64)
+    indptr = np.concatenate([[0], np.cumsum(sizes)])
+    flat = np.concatenate(members) if members else np.zeros(0, dtype=np.int64)
+    w = lengths[flat]
+    sum_w = np.add.reduceat(w, indptr[:-1])
+    sum_w2 = np.add.reduceat(w * w, indptr[:-1])
+    spread = sp.csr_matrix(
+        (np.concatenate(group_vals), (np.concatenate(group_rows), np.concatenate(group_cols))),
+        shape=(n_cells, n_groups),
+    )
+    return _AxisLayout(lengths=lengths, indptr=indptr, members=flat, sum_w=sum_w, sum_w2=sum_w2, spread=spread)
+
+
+class PatchSampler:
+    """Draws group sums of a patch field for a fixed geometry and patch size.
+
+    Parameters
+    ----------
+    params
+        Model parameters (pad size, grid, ``E0``).
+    sigma_pa
+        Standard deviation of the patch modulus (Pa).
+    patch_m
+        Patch edge ``s`` (m).
+    cells
+        ``"columns"`` for column stiffnesses (``z`` summed), ``"cells"`` for the full
+        ``(nz, nx)`` modulus field.
+    min_aggregate_count
+        Groups with at least this effective count are drawn as one normal;
+        ``math.inf`` draws every patch.
+
+    Notes
+    -----
+    Each sample consumes ``n_normal`` standard normals (aggregated groups) and
+    then ``n_uniform`` uniforms (patches drawn one by one, by inverse CDF of the
+    truncated normal), always in this order, so a sample's field depends only on
+    its generator's state.
+    """
+
+    def __init__(
+        self,
+        params: ModelParams,
+        sigma_pa: float,
+        patch_m: float,
+        *,
+        cells: str = "columns",
+        min_aggregate_count: float = AGGREGATE_MIN_COUNT,
+    ) -> None:
+        sigma, s = validate_random_field(params, sigma_pa, patch_m)
+        if cells not in ("columns", "cells"):
+            raise ValueError(f"cells must be 'columns' or 'cells', got {cells!r}")
+        self.params = params
+        self.sigma_pa = sigma
+        self.patch_m = s
+        self.cells = cells
+        lx = _axis_layout(params.pad_length_m, params.nx, s)
+        lz = _axis_layout(params.pad_width_m, params.nz if cells == "cells" else 1, s)
+        self._lx, self._lz = lx, lz
+        count = lx.count[:, None] * lz.count[None, :]
+        agg = count >= min_aggregate_count
+        self._shape = count.shape
+        e0 = params.young_modulus_pa
+        self._mean = e0 * lx.sum_w[:, None] * lz.sum_w[None, :]
+        gx_a, gz_a = np.nonzero(agg)
+        self._agg_index = np.ravel_multi_index((gx_a, gz_a), self._shape)
+        self._agg_std = np.sqrt(TRUNCATED_VARIANCE * lx.sum_w2[gx_a] * lz.sum_w2[gz_a]) * sigma
+        # patch-by-patch groups: flat list of (weight, group) over their patches
+        weights: list[np.ndarray] = []
+        owners: list[np.ndarray] = []
+        for gx in np.unique(np.nonzero(~agg)[0]):
+            px = lx.members[lx.indptr[gx] : lx.indptr[gx + 1]]
+            wx = lx.lengths[px]
+            for gz in np.flatnonzero(~agg[gx]):
+                pz = lz.members[lz.indptr[gz] : lz.indptr[gz + 1]]
+                wz = lz.lengths[pz]
+                weights.append(np.outer(wx, wz).ravel())
+                owners.append(np.full(wx.size * wz.size, gx * self._shape[1] + gz))
+        self._ind_w = np.concatenate(weights) if weights else np.zeros(0)
+        owner = np.concatenate(owners) if owners else np.zeros(0, dtype=np.int64)
+        self._ind_groups, self._ind_starts = np.unique(owner, return_index=True)
+        # owners are contiguous per group by construction
+        self._ind_w_sigma = self._ind_w * sigma
+
+    @property
+    def n_normal(self) -> int:
+        """Standard normals drawn per sample (aggregated groups)."""
+        return int(self._agg_index.size)
+
+    @property
+    def n_uniform(self) -> int:
+        """Uniforms drawn per sample (patches drawn one by one)."""
+        return int(self._ind_w.size)
+
+    def group_sums(self, normals: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
+        """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from standard normals and uniforms."""
+        n = normals.shape[0]
+        G = np.broadcast_to(self._mean.ravel(), (n, self._mean.size)).copy()
+        if self._agg_index.size:
+            G[:, self._agg_index] += normals * self._agg_std
+        if self._ind_w.size:
+            z = ndtri(_PHI_LO + _PHI_SPAN * uniforms)
+            contrib = np.add.reduceat(z * self._ind_w_sigma, self._ind_starts, axis=1)
+            G[:, self._ind_groups] += contrib
+        return G.reshape(n, *self._shape)
+
+    def draw_normals(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Draw the random numbers of ``n`` samples from ``rng`` (normals, then uniforms)."""
+        normals = rng.standard_normal((n, self.n_normal))
+        uniforms = rng.random((n, self.n_uniform))
+        return normals, uniforms
+
+    def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
+        """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``)."""
+        g = G.sum(axis=2)  # z is one group
+        return np.asarray(self._lx.spread @ g.T).T / self.params.pad_thickness_m
+
+    def cells_from_sums(self, G: np.ndarray) -> np.ndarray:
+        """Cell moduli ``(n, nz, nx)`` (Pa) from group sums (``cells="cells"``)."""
+        p = self.params
+        out = np.empty((G.shape[0], p.nz, p.nx))
+        for i, g in enumerate(G):
+            out[i] = np.asarray(self._lz.spread @ (self._lx.spread @ g).T)
+        return out / (p.dx_m * p.dz_m)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Draw ``n`` samples: ``(n, nx)`` column stiffness or ``(n, nz, nx)`` moduli."""
+        G = self.group_sums(*self.draw_normals(rng, n))
+        return self.columns_from_sums(G) if self.cells == "columns" else self.cells_from_sums(G)
+
+
+def sample_column_stiffness(
+    params: ModelParams,
+    sigma_pa: float,
+    patch_m: float,
+    size: int,
+    rng: np.random.Generator,
+    *,
+    min_aggregate_count: float = AGGREGATE_MIN_COUNT,
+) -> np.ndarray:
+    """Draw column stiffnesses of random patch fields.
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    sigma_pa
+        Standard deviation of the patch modulus (Pa), ``E0 - 3 sigma >= 0``.
+    patch_m
+        Patch edge (m), any size from far below a cell to beyond the pad.
+    size
+        Number of samples.
+    rng
+        Source of randomness.
+    min_aggregate_count
+        See :class:`PatchSampler`; ``math.inf`` draws every patch.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(size, nx)`` column stiffness ``k_j`` (N/m).
+    """
+    sampler = PatchSampler(params, sigma_pa, patch_m, cells="columns", min_aggregate_count=min_aggregate_count)
+    return sampler.sample(rng, size)
+
+
+def sample_cell_modulus(
+    params: ModelParams,
+    sigma_pa: float,
+    patch_m: float,
+    rng: np.random.Generator,
+    *,
+    min_aggregate_count: float = AGGREGATE_MIN_COUNT,
+) -> np.ndarray:
+    """Draw one full ``(nz, nx)`` cell modulus field (Pa) of a random patch field."""
+    sampler = PatchSampler(params, sigma_pa, patch_m, cells="cells", min_aggregate_count=min_aggregate_count)
+    return sampler.sample(rng, 1)[0]

@@ -1,0 +1,257 @@
+"""Monte-Carlo studies over random stiffness fields (spec section 6).
+
+Sample ``i`` of a study with seed ``K`` draws its field from block
+``i // RNG_BLOCK`` whose generator is ``SeedSequence(K, spawn_key=(block,))``
+(the ``block``-th child of ``SeedSequence(K).spawn``); within a block the samples
+take consecutive rows of one draw. Any chunking into batches or processes that
+computes sample ``i`` therefore computes the same sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+
+import numpy as np
+
+from .contact import solve_equilibrium_batch
+from .errors import CancelledError, InvalidParameterError
+from .fields import PatchSampler, validate_random_field
+from .modes import DEFAULT_INSTABILITY_TOLERANCE, complex_modes_batch, validate_tolerance
+from .params import ModelParams
+from .results import FrequencyStats, StudyResult
+
+__all__ = [
+    "RNG_BLOCK",
+    "SampleBatch",
+    "StudyPoint",
+    "run_study",
+    "sample_range",
+    "summarise",
+    "wilson_interval",
+]
+
+#: Samples per random stream (a constant of the algorithm, not a tuning knob).
+RNG_BLOCK = 64
+_MAX_SAMPLES = 100_000_000
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class StudyPoint:
+    """One Monte-Carlo study point.
+
+    Attributes
+    ----------
+    mu
+        Friction coefficient.
+    sigma_pa
+        Standard deviation of the patch modulus (Pa).
+    patch_m
+        Patch edge (m).
+    n_samples
+        Number of random fields.
+    seed
+        Seed of the study's ``SeedSequence``.
+    """
+
+    mu: float
+    sigma_pa: float
+    patch_m: float
+    n_samples: int
+    seed: int
+
+    def validate(self, params: ModelParams) -> None:
+        """Check the point against the model parameters (raises InvalidParameterError)."""
+        if isinstance(self.mu, bool) or not math.isfinite(self.mu) or self.mu < 0:
+            raise InvalidParameterError("mu", f"friction coefficient must be finite and >= 0, got {self.mu}")
+        validate_random_field(params, self.sigma_pa, self.patch_m)
+        if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, (int, np.integer)):
+            raise InvalidParameterError("n_samples", f"must be an integer, got {self.n_samples!r}")
+        if not 1 <= self.n_samples <= _MAX_SAMPLES:
+            raise InvalidParameterError("n_samples", f"must be between 1 and {_MAX_SAMPLES}, got {self.n_samples}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise InvalidParameterError("seed", f"must be a non-negative integer, got {self.seed!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class SampleBatch:
+    """Per-sample results of samples ``start <= i < stop``."""
+
+    start: int
+    stop: int
+    unstable: np.ndarray
+    frequency_hz: np.ndarray
+    growth_rate_per_s: np.ndarray
+
+
+def _block_generator(seed: int, block: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(block,)))
+
+
+def _column_draws(sampler: PatchSampler, seed: int, start: int, stop: int) -> np.ndarray:
+    """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
+    parts = []
+    for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
+        b0 = block * RNG_BLOCK
+        normals, uniforms = sampler.draw_normals(_block_generator(seed, block), RNG_BLOCK)
+        lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
+        parts.append(sampler.columns_from_sums(sampler.group_sums(normals[lo:hi], uniforms[lo:hi])))
+    return np.concatenate(parts, axis=0)
+
+
+def sample_range(
+    params: ModelParams,
+    point: StudyPoint,
+    start: int,
+    stop: int,
+    *,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+    batch_size: int = 1024,
+    sampler: PatchSampler | None = None,
+) -> SampleBatch:
+    """Compute samples ``start <= i < stop`` of a study point (a picklable worker task).
+
+    Returns
+    -------
+    SampleBatch
+        Unstable flags ``(m,)`` and frequencies and growth rates ``(m, 3)``, sorted by frequency.
+    """
+    sampler = sampler or PatchSampler(params, point.sigma_pa, point.patch_m)
+    unstable, freq, growth = [], [], []
+    for b0 in range(start, stop, batch_size):
+        b1 = min(stop, b0 + batch_size)
+        k = _column_draws(sampler, point.seed, b0, b1)
+        eq = solve_equilibrium_batch(params, k, point.mu)
+        modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
+        unstable.append(modes.system_unstable)
+        freq.append(modes.frequency_hz)
+        growth.append(modes.growth_rate_per_s)
+    return SampleBatch(
+        start=start,
+        stop=stop,
+        unstable=np.concatenate(unstable),
+        frequency_hz=np.concatenate(freq),
+        growth_rate_per_s=np.concatenate(growth),
+    )
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if trials <= 0:
+        raise InvalidParameterError("trials", f"must be positive, got {trials}")
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarise(batches: list[SampleBatch], *, histogram_bins: int | None = None) -> StudyResult:
+    """Combine per-sample batches (in any order) into a study result."""
+    batches = sorted(batches, key=lambda b: b.start)
+    unstable = np.concatenate([b.unstable for b in batches])
+    freq = np.concatenate([b.frequency_hz for b in batches])
+    growth = np.concatenate([b.growth_rate_per_s for b in batches])
+    n = unstable.size
+    count = int(unstable.sum())
+    return StudyResult(
+        samples=n,
+        unstable=count,
+        ci95=wilson_interval(count, n),
+        modes=tuple(FrequencyStats.of(freq[:, m], histogram_bins) for m in range(3)),
+        unstable_mask=unstable,
+        frequency_hz=freq,
+        growth_rate_per_s=growth,
+    )
+
+
+def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
+    for a in range(0, n, size):
+        yield a, min(n, a + size)
+
+
+def run_study(
+    params: ModelParams,
+    point: StudyPoint,
+    *,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+    batch_size: int = 1024,
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    cancelled: Callable[[], bool] | None = None,
+    histogram_bins: int | None = None,
+) -> StudyResult:
+    """Run one Monte-Carlo study point.
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    point
+        ``mu``, ``sigma``, patch size, number of samples, seed.
+    tolerance
+        Instability tolerance of spec section 4.
+    batch_size
+        Samples per vectorised batch; does not change the result.
+    workers
+        Processes; ``1`` computes in this process. Does not change the result.
+    progress
+        Called as ``progress(done, total)`` after each batch.
+    cancelled
+        Polled between batches; when it returns ``True`` the study stops with
+        :class:`~squeal_model.errors.CancelledError`.
+    histogram_bins
+        Add a frequency histogram with this many bins to each mode's statistics.
+
+    Returns
+    -------
+    StudyResult
+    """
+    point.validate(params)
+    validate_tolerance(tolerance)
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise InvalidParameterError("batch_size", f"must be a positive integer, got {batch_size!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidParameterError("workers", f"must be a positive integer, got {workers!r}")
+    n = int(point.n_samples)
+    batches: list[SampleBatch] = []
+    done = 0
+
+    def check() -> None:
+        if cancelled is not None and cancelled():
+            raise CancelledError(f"study cancelled after {done} of {n} samples")
+
+    if workers == 1:
+        sampler = PatchSampler(params, point.sigma_pa, point.patch_m)
+        for a, b in _chunks(n, batch_size):
+            check()
+            batches.append(
+                sample_range(params, point, a, b, tolerance=tolerance, batch_size=batch_size, sampler=sampler)
+            )
+            done += b - a
+            if progress is not None:
+                progress(done, n)
+        return summarise(batches, histogram_bins=histogram_bins)
+
+    chunk = max(1, min(batch_size, math.ceil(n / workers)))
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        pending: set[Future[SampleBatch]] = {
+            pool.submit(sample_range, params, point, a, b, tolerance=tolerance, batch_size=batch_size)
+            for a, b in _chunks(n, chunk)
+        }
+        try:
+            while pending:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    batch = fut.result()
+                    batches.append(batch)
+                    done += batch.stop - batch.start
+                    if progress is not None:
+                        progress(done, n)
+                check()
+        finally:
+            for fut in pending:
+                fut.cancel()
+    return summarise(batches, histogram_bins=histogram_bins)

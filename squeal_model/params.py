@@ -1,0 +1,233 @@
+"""Model parameters (spec section 7) and presets.
+
+:class:`ModelParams` is immutable and validated on construction. Vary it with
+:meth:`ModelParams.replace` (or the ``with_...`` helpers); build it from a
+preset name plus overrides with :func:`make_params`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidParameterError
+
+__all__ = ["PRESETS", "ModelParams", "make_params", "preset_names"]
+
+_POSITIVE = (
+    "disc_mass_kg",
+    "disc_stiffness_n_per_m",
+    "pad_mass_kg",
+    "pad_inertia_kg_m2",
+    "support_spacing_m",
+    "pad_length_m",
+    "pad_width_m",
+    "pad_thickness_m",
+    "young_modulus_pa",
+)
+_NON_NEGATIVE = ("support_stiffness_1_n_per_m", "support_stiffness_2_n_per_m", "friction_arm_m")
+_FINITE = ("support_displacement_m", "pad_offset_m")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ModelParams:
+    """Parameters of the pin-on-disc model, SI units (spec section 7).
+
+    Attributes
+    ----------
+    disc_mass_kg
+        Modal mass of the disc ``M_d`` (kg).
+    disc_stiffness_n_per_m
+        Modal stiffness of the disc ``K_d`` (N/m).
+    pad_mass_kg
+        Mass of pad and housing ``M_p`` (kg).
+    pad_inertia_kg_m2
+        Rotary inertia ``J`` of the pad about ``G`` (kg m^2).
+    support_stiffness_1_n_per_m, support_stiffness_2_n_per_m
+        Thin-plate supports ``K_1`` (at ``x = c - d/2``) and ``K_2`` (at ``x = c + d/2``), N/m.
+    support_spacing_m
+        Spacing ``d`` of the supports (m).
+    support_displacement_m
+        Imposed displacement ``u`` of the supports' far ends towards the disc (m).
+    pad_length_m, pad_width_m
+        Friction surface ``L`` (along the sliding direction ``x``) and ``B`` (along ``z``), m.
+    pad_thickness_m
+        Height ``t`` of the contact springs (m).
+    young_modulus_pa
+        Mean Young modulus ``E0`` of the pad material (Pa).
+    nx, nz
+        Number of springs along ``x`` and ``z``.
+    friction_arm_m
+        Height ``h`` of ``G`` above the friction interface (m).
+    pad_offset_m
+        Position ``c`` of the pad centre relative to ``G`` along ``x`` (m).
+    """
+
+    disc_mass_kg: float
+    disc_stiffness_n_per_m: float
+    pad_mass_kg: float
+    pad_inertia_kg_m2: float
+    support_stiffness_1_n_per_m: float
+    support_stiffness_2_n_per_m: float
+    support_spacing_m: float
+    support_displacement_m: float
+    pad_length_m: float
+    pad_width_m: float
+    pad_thickness_m: float
+    young_modulus_pa: float
+    nx: int
+    nz: int
+    friction_arm_m: float
+    pad_offset_m: float
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("nx", "nz"):
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise InvalidParameterError(f.name, f"must be an integer, got {value!r}")
+                if value < 2:
+                    raise InvalidParameterError(f.name, f"must be at least 2 springs, got {value}")
+                if value > 100_000:
+                    raise InvalidParameterError(f.name, f"must be at most 100000 springs, got {value}")
+                object.__setattr__(self, f.name, int(value))
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise InvalidParameterError(f.name, f"must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value):
+                raise InvalidParameterError(f.name, f"must be finite, got {value}")
+            if f.name in _POSITIVE and value <= 0.0:
+                raise InvalidParameterError(f.name, f"must be positive, got {value:g}")
+            if f.name in _NON_NEGATIVE and value < 0.0:
+                raise InvalidParameterError(f.name, f"must not be negative, got {value:g}")
+            object.__setattr__(self, f.name, value)
+        if self.support_stiffness_1_n_per_m + self.support_stiffness_2_n_per_m <= 0.0:
+            raise InvalidParameterError(
+                "support_stiffness_1_n_per_m",
+                "the two supports cannot both have zero stiffness (the pad would be free)",
+            )
+
+    # -- derived quantities --------------------------------------------------------------
+    @property
+    def dx_m(self) -> float:
+        """Column width ``dx = L / nx`` (m)."""
+        return self.pad_length_m / self.nx
+
+    @property
+    def dz_m(self) -> float:
+        """Row width ``dz = B / nz`` (m)."""
+        return self.pad_width_m / self.nz
+
+    @property
+    def column_x_m(self) -> np.ndarray:
+        """Column centres ``x_j`` relative to ``G``, shape ``(nx,)`` (m); ``j = 0`` is the leading edge."""
+        c, length = self.pad_offset_m, self.pad_length_m
+        return c - length / 2 + (np.arange(self.nx) + 0.5) * self.dx_m
+
+    @property
+    def support_arms_m(self) -> tuple[float, float]:
+        """Distances ``(x_1, x_2) = (d/2 - c, d/2 + c)`` of the supports from ``G`` (m)."""
+        half = self.support_spacing_m / 2
+        return half - self.pad_offset_m, half + self.pad_offset_m
+
+    @property
+    def homogeneous_column_stiffness_n_per_m(self) -> float:
+        """Column stiffness ``k_j = E0 dx B / t`` of a homogeneous pad (N/m)."""
+        return self.young_modulus_pa * self.dx_m * self.pad_width_m / self.pad_thickness_m
+
+    # -- variation -----------------------------------------------------------------------
+    def replace(self, **changes: Any) -> ModelParams:
+        """Return a copy with some parameters changed (validated again)."""
+        unknown = set(changes) - set(self.names())
+        if unknown:
+            name = sorted(unknown)[0]
+            raise InvalidParameterError(name, f"unknown parameter; known: {', '.join(self.names())}")
+        return dataclasses.replace(self, **changes)
+
+    def with_displacement(self, support_displacement_m: float) -> ModelParams:
+        """Return a copy with another support displacement ``u`` (m)."""
+        return self.replace(support_displacement_m=support_displacement_m)
+
+    def with_grid(self, nx: int, nz: int) -> ModelParams:
+        """Return a copy with another spring grid."""
+        return self.replace(nx=nx, nz=nz)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Names of all parameters, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def to_dict(self) -> dict[str, float | int]:
+        """Parameters as a JSON-ready mapping."""
+        return {name: getattr(self, name) for name in self.names()}
+
+
+_PAPER_PRINTED: dict[str, Any] = {
+    "disc_mass_kg": 3.88,
+    "disc_stiffness_n_per_m": 4.85e8,
+    "pad_mass_kg": 0.07,
+    "pad_inertia_kg_m2": 4.43e-6,
+    "support_stiffness_1_n_per_m": 256e3,
+    "support_stiffness_2_n_per_m": 256e3,
+    "support_spacing_m": 0.020,
+    "support_displacement_m": 0.5e-3,
+    "pad_length_m": 0.030,
+    "pad_width_m": 0.020,
+    "pad_thickness_m": 0.010,
+    "young_modulus_pa": 3000e6,
+    "nx": 300,
+    "nz": 200,
+}
+
+# Calibrated by `squeal calibrate` against spec section 8 (see docs/calibration.md).
+_CALIBRATED: dict[str, float] = {
+    "disc_stiffness_n_per_m": 2.9e9,
+    "pad_inertia_kg_m2": 1.5e-5,
+    "friction_arm_m": 0.019,
+    "pad_offset_m": -0.003,
+}
+
+PRESETS: Mapping[str, Mapping[str, Any]] = {
+    "paper": {**_PAPER_PRINTED, **_CALIBRATED},
+    "paper-as-printed": {
+        **_PAPER_PRINTED,
+        "friction_arm_m": _CALIBRATED["friction_arm_m"],
+        "pad_offset_m": _CALIBRATED["pad_offset_m"],
+    },
+}
+
+
+def preset_names() -> tuple[str, ...]:
+    """Names of the built-in presets."""
+    return tuple(PRESETS)
+
+
+def make_params(preset: str = "paper", overrides: Mapping[str, Any] | None = None) -> ModelParams:
+    """Build parameters from a preset and optional overrides.
+
+    Parameters
+    ----------
+    preset
+        A name of :data:`PRESETS` (``"paper"`` or ``"paper-as-printed"``).
+    overrides
+        Parameter names (spec section 7) mapped to values in SI units.
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown preset, unknown parameter name, or an invalid value.
+    """
+    if preset not in PRESETS:
+        raise InvalidParameterError("preset", f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    values = dict(PRESETS[preset])
+    for name, value in (overrides or {}).items():
+        if name not in ModelParams.names():
+            raise InvalidParameterError(name, f"unknown parameter; known: {', '.join(ModelParams.names())}")
+        values[name] = value
+    return ModelParams(**values)
