@@ -1,0 +1,1 @@
+"""Helpers shared by the test suites (temporary servers, free ports)."""
