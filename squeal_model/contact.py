@@ -113,14 +113,25 @@ def assemble_stiffness(
     return K
 
 
+def _det3(K: np.ndarray) -> np.ndarray:
+    """Determinants of ``(n, 3, 3)`` matrices, relative to the product of their row norms."""
+    a, b, c = K[:, 0], K[:, 1], K[:, 2]
+    det = (
+        a[:, 0] * (b[:, 1] * c[:, 2] - b[:, 2] * c[:, 1])
+        - a[:, 1] * (b[:, 0] * c[:, 2] - b[:, 2] * c[:, 0])
+        + a[:, 2] * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
+    )
+    norms = np.sqrt((K * K).sum(axis=2)).prod(axis=1)
+    return det / np.where(norms > 0, norms, 1.0)
+
+
 def _solve(K: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Solve ``K q = f`` for each sample; return ``q`` and a mask of singular systems."""
-    scale = np.abs(K).max(axis=(1, 2))
-    det = np.linalg.det(K / scale[:, None, None])
-    singular = ~(np.abs(det) > _SINGULAR_RCOND)
-    Ks = K.copy()
-    Ks[singular] = np.eye(3)
-    q = np.linalg.solve(Ks, np.broadcast_to(f, (K.shape[0], 3))[..., None])[..., 0]
+    singular = ~(np.abs(_det3(K)) > _SINGULAR_RCOND)
+    if singular.any():
+        K = K.copy()
+        K[singular] = np.eye(3)
+    q = np.linalg.solve(K, np.broadcast_to(f, (K.shape[0], 3))[..., None])[..., 0]
     q[singular] = np.nan
     return q, singular
 
@@ -146,8 +157,36 @@ def _active_runs(q: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return start, stop
 
 
-def _run_sums(prefix: tuple[np.ndarray, ...], rows: np.ndarray, start: np.ndarray, stop: np.ndarray):
-    return tuple(p[rows, stop] - p[rows, start] for p in prefix)
+def _run_sums(
+    k: np.ndarray, X: np.ndarray, start: np.ndarray, stop: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(S0, S1, S2)`` over the runs ``start <= j < stop`` of each row of ``k``."""
+    cols = np.arange(k.shape[1])
+    inside = (cols >= start[:, None]) & (cols < stop[:, None])
+    S = np.where(inside, k, 0.0) @ X
+    return S[:, 0], S[:, 1], S[:, 2]
+
+
+def _consistent(q: np.ndarray, x: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """Whether ``delta > 0`` exactly on ``start <= j < stop`` (a non-empty run).
+
+    ``delta_j = y_d - y_p - x_j phi`` is monotone in ``j`` also in floating point
+    (rounding is monotone), so the signs at the run's ends and just outside decide.
+    """
+    nx = x.size
+    nonempty = stop > start
+    first = np.clip(start, 0, nx - 1)
+    last = np.clip(stop - 1, 0, nx - 1)
+    before = np.clip(start - 1, 0, nx - 1)
+    after = np.clip(stop, 0, nx - 1)
+
+    def delta(j: np.ndarray) -> np.ndarray:
+        return q[:, 0] - q[:, 1] - x[j] * q[:, 2]
+
+    ok = nonempty & (delta(first) > 0) & (delta(last) > 0)
+    ok &= (start == 0) | ~(delta(before) > 0)
+    ok &= (stop == nx) | ~(delta(after) > 0)
+    return ok & np.isfinite(q).all(axis=1)
 
 
 def _enumerate_runs(
@@ -212,23 +251,34 @@ def solve_equilibrium_batch(
         raise ValueError(f"column_stiffness has {nx} columns, params.nx is {params.nx}")
     mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), (n,)).copy()
     x = params.column_x_m
+    X = np.stack([np.ones_like(x), x, x * x], axis=1)
     f = load_vector(params)
-    zeros = np.zeros((n, 1))
-    prefix = (
-        np.concatenate([zeros, np.cumsum(k, axis=1)], axis=1),
-        np.concatenate([zeros, np.cumsum(k * x, axis=1)], axis=1),
-        np.concatenate([zeros, np.cumsum(k * (x * x), axis=1)], axis=1),
-    )
-    rows = np.arange(n)
+    # Start every sample from the run of the mean field: most samples then settle at once.
     start = np.zeros(n, dtype=np.int64)
     stop = np.full(n, nx, dtype=np.int64)
-    pending = rows
-    q = np.empty((n, 3))
+    guess0, guess1 = np.zeros(1, dtype=np.int64), np.full(1, nx, dtype=np.int64)
+    k_mean = k.mean(axis=0, keepdims=True)
     for _ in range(_MAX_ITERATIONS):
-        s0, s1, s2 = _run_sums(prefix, pending, start[pending], stop[pending])
+        K = assemble_stiffness(params, *_run_sums(k_mean, X, guess0, guess1), mu_arr[:1].mean(keepdims=True))
+        q_mean, _ = _solve(K, f)
+        new0, new1 = _active_runs(q_mean, x)
+        if new1[0] <= new0[0] or (new0[0] == guess0[0] and new1[0] == guess1[0]):
+            break
+        guess0, guess1 = new0, new1
+    if guess1[0] > guess0[0]:
+        start[:] = guess0[0]
+        stop[:] = guess1[0]
+
+    q = np.empty((n, 3))
+    K_out = np.empty((n, 3, 3))
+    S_out = np.empty((n, 2))
+    pending = np.arange(n)
+    for _ in range(_MAX_ITERATIONS):
+        s0, s1, s2 = _run_sums(k[pending], X, start[pending], stop[pending])
         K = assemble_stiffness(params, s0, s1, s2, mu_arr[pending])
         qp, _ = _solve(K, f)
-        q[pending] = qp
+        q[pending], K_out[pending] = qp, K
+        S_out[pending, 0], S_out[pending, 1] = s0, s1
         new_start, new_stop = _active_runs(qp, x)
         moved = (new_start != start[pending]) | (new_stop != stop[pending])
         start[pending] = new_start
@@ -237,18 +287,16 @@ def solve_equilibrium_batch(
         if pending.size == 0:
             break
 
-    # Exact check of every sample; enumerate runs for any that is not consistent.
-    delta = q[:, :1] - q[:, 1:2] - x[None, :] * q[:, 2:3]
-    cols = np.arange(nx)
-    active = (cols[None, :] >= start[:, None]) & (cols[None, :] < stop[:, None])
-    ok = ((delta > 0) == active).all(axis=1) & (stop > start)
+    # Exact check of every sample; enumerate the runs of any sample that did not settle.
+    unsettled = np.zeros(n, dtype=bool)
+    unsettled[pending] = True
+    ok = ~unsettled & _consistent(q, x, start, stop)
     for i in np.flatnonzero(~ok):
         run = _enumerate_runs(params, k[i], x, float(mu_arr[i]), f)
         if run is None:
-            s0, s1, s2 = (p[i, nx] for p in prefix)
-            K_all = assemble_stiffness(params, np.array([s0]), np.array([s1]), np.array([s2]), mu_arr[i : i + 1])
-            _, singular = _solve(K_all, f)
-            if singular[0]:
+            everything = (np.zeros(1, dtype=np.int64), np.full(1, nx, dtype=np.int64))
+            K_all = assemble_stiffness(params, *_run_sums(k[i : i + 1], X, *everything), mu_arr[i : i + 1])
+            if _solve(K_all, f)[1][0]:
                 raise SingularSystemError(
                     f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
                     "check the support stiffnesses and the disc stiffness"
@@ -260,15 +308,17 @@ def solve_equilibrium_batch(
                 "or lower the friction coefficient"
             )
         start[i], stop[i] = run
+        s0, s1, s2 = _run_sums(k[i : i + 1], X, start[i : i + 1], stop[i : i + 1])
+        K = assemble_stiffness(params, s0, s1, s2, mu_arr[i : i + 1])
+        q[i : i + 1], _ = _solve(K, f)
+        K_out[i], S_out[i] = K[0], (s0[0], s1[0])
 
-    s0, s1, s2 = _run_sums(prefix, rows, start, stop)
-    K = assemble_stiffness(params, s0, s1, s2, mu_arr)
-    q, singular = _solve(K, f)
+    singular = ~(np.abs(_det3(K_out)) > _SINGULAR_RCOND)
     if singular.any():
         i = int(np.flatnonzero(singular)[0])
         raise SingularSystemError(
             f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
             "check the support stiffnesses and the disc stiffness"
         )
-    normal = s0 * (q[:, 0] - q[:, 1]) - s1 * q[:, 2]
-    return EquilibriumBatch(q=q, start=start, stop=stop, stiffness=K, normal_force_n=normal, mu=mu_arr)
+    normal = S_out[:, 0] * (q[:, 0] - q[:, 1]) - S_out[:, 1] * q[:, 2]
+    return EquilibriumBatch(q=q, start=start, stop=stop, stiffness=K_out, normal_force_n=normal, mu=mu_arr)

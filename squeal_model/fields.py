@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.special import ndtr, ndtri
+from scipy.special import ndtr
 
 from .errors import FieldShapeError, FieldValueError, InvalidParameterError
 from .params import ModelParams
@@ -166,41 +166,31 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     j_hi = np.maximum(j_hi, j_lo)
     inside = j_lo == j_hi
 
-    group_rows: list[np.ndarray] = []
-    group_cols: list[np.ndarray] = []
-    group_vals: list[np.ndarray] = []
-    members: list[np.ndarray] = []
-    # groups of patches lying inside one cell: one group per such cell
+    # groups of patches lying inside one cell: one group per such cell (patches are in x order)
     inside_idx = np.flatnonzero(inside)
-    cells_with_inside, first = np.unique(j_lo[inside_idx], return_index=True)
-    splits = np.split(inside_idx, first[1:]) if inside_idx.size else []
-    n_groups = 0
-    for cell_j, idx in zip(cells_with_inside, splits, strict=True):
-        members.append(idx)
-        group_rows.append(np.array([cell_j]))
-        group_cols.append(np.array([n_groups]))
-        group_vals.append(np.array([1.0]))
-        n_groups += 1
+    cells_in, counts_in = np.unique(j_lo[inside_idx], return_counts=True)
+    n_in = cells_in.size
     # straddling patches: one group each, spread over the cells they cover
-    for p in np.flatnonzero(~inside):
-        cells = np.arange(j_lo[p], j_hi[p] + 1)
-        overlap = np.minimum(edges[p + 1], (cells + 1) * cell) - np.maximum(edges[p], cells * cell)
-        overlap = np.clip(overlap, 0.0, None)
-        members.append(np.array([p]))
-        group_rows.append(cells)
-        group_cols.append(np.full(cells.size, n_groups))
-        group_vals.append(overlap / overlap.sum())
-        n_groups += 1
-    sizes = np.array([m.size for m in members], dtype=np.int64)
+    strad = np.flatnonzero(~inside)
+    span = j_hi[strad] - j_lo[strad] + 1
+    owner = np.repeat(np.arange(strad.size), span)
+    offset = np.arange(owner.size) - np.repeat(np.cumsum(span) - span, span)
+    cells_st = j_lo[strad][owner] + offset
+    p_st = strad[owner]
+    overlap = np.minimum(edges[p_st + 1], (cells_st + 1) * cell) - np.maximum(edges[p_st], cells_st * cell)
+    overlap = np.clip(overlap, 0.0, None)
+    total = np.bincount(owner, weights=overlap, minlength=strad.size)
+    n_groups = n_in + strad.size
+    rows = np.concatenate([cells_in, cells_st])
+    cols = np.concatenate([np.arange(n_in), n_in + owner])
+    vals = np.concatenate([np.ones(n_in), overlap / total[owner]])
+    sizes = np.concatenate([counts_in, np.ones(strad.size, dtype=np.int64)])
     indptr = np.concatenate([[0], np.cumsum(sizes)])
-    flat = np.concatenate(members) if members else np.zeros(0, dtype=np.int64)
+    flat = np.concatenate([inside_idx, strad])
     w = lengths[flat]
     sum_w = np.add.reduceat(w, indptr[:-1])
     sum_w2 = np.add.reduceat(w * w, indptr[:-1])
-    spread = sp.csr_matrix(
-        (np.concatenate(group_vals), (np.concatenate(group_rows), np.concatenate(group_cols))),
-        shape=(n_cells, n_groups),
-    )
+    spread = sp.csr_matrix((vals, (rows, cols)), shape=(n_cells, n_groups))
     return _AxisLayout(lengths=lengths, indptr=indptr, members=flat, sum_w=sum_w, sum_w2=sum_w2, spread=spread)
 
 
@@ -224,10 +214,10 @@ class PatchSampler:
 
     Notes
     -----
-    Each sample consumes ``n_normal`` standard normals (aggregated groups) and
-    then ``n_uniform`` uniforms (patches drawn one by one, by inverse CDF of the
-    truncated normal), always in this order, so a sample's field depends only on
-    its generator's state.
+    A batch of ``n`` samples consumes one ``(n, n_normal + n_truncated)`` draw of
+    standard normals (aggregated groups first, then the patches drawn one by one),
+    then redraws of the truncated part's values beyond ``+-3`` in order, so the
+    fields depend only on the generator's state.
     """
 
     def __init__(
@@ -249,6 +239,7 @@ class PatchSampler:
         lx = _axis_layout(params.pad_length_m, params.nx, s)
         lz = _axis_layout(params.pad_width_m, params.nz if cells == "cells" else 1, s)
         self._lx, self._lz = lx, lz
+        self._spread_t = lx.spread.T.tocsr()
         count = lx.count[:, None] * lz.count[None, :]
         agg = count >= min_aggregate_count
         self._shape = count.shape
@@ -257,6 +248,9 @@ class PatchSampler:
         gx_a, gz_a = np.nonzero(agg)
         self._agg_index = np.ravel_multi_index((gx_a, gz_a), self._shape)
         self._agg_std = np.sqrt(TRUNCATED_VARIANCE * lx.sum_w2[gx_a] * lz.sum_w2[gz_a]) * sigma
+        # when every group is aggregated: normal k feeds group agg_index[k]
+        self._inverse = np.argsort(self._agg_index)
+        self._agg_std_full = self._agg_std[self._inverse]
         # patch-by-patch groups: flat list of (weight, group) over their patches
         weights: list[np.ndarray] = []
         owners: list[np.ndarray] = []
@@ -280,32 +274,45 @@ class PatchSampler:
         return int(self._agg_index.size)
 
     @property
-    def n_uniform(self) -> int:
-        """Uniforms drawn per sample (patches drawn one by one)."""
+    def n_truncated(self) -> int:
+        """Truncated normals drawn per sample (patches drawn one by one)."""
         return int(self._ind_w.size)
 
-    def group_sums(self, normals: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
-        """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from standard normals and uniforms."""
+    def group_sums(self, normals: np.ndarray, truncated: np.ndarray) -> np.ndarray:
+        """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from :meth:`draw_normals`' numbers."""
         n = normals.shape[0]
-        G = np.broadcast_to(self._mean.ravel(), (n, self._mean.size)).copy()
-        if self._agg_index.size:
-            G[:, self._agg_index] += normals * self._agg_std
+        mean = self._mean.ravel()
+        if self._agg_index.size == mean.size:
+            G = normals[:, self._inverse] * self._agg_std_full + mean
+        else:
+            G = np.broadcast_to(mean, (n, mean.size)).copy()
+            if self._agg_index.size:
+                G[:, self._agg_index] += normals * self._agg_std
         if self._ind_w.size:
-            z = ndtri(_PHI_LO + _PHI_SPAN * uniforms)
-            contrib = np.add.reduceat(z * self._ind_w_sigma, self._ind_starts, axis=1)
+            contrib = np.add.reduceat(truncated * self._ind_w_sigma, self._ind_starts, axis=1)
             G[:, self._ind_groups] += contrib
         return G.reshape(n, *self._shape)
 
     def draw_normals(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Draw the random numbers of ``n`` samples from ``rng`` (normals, then uniforms)."""
-        normals = rng.standard_normal((n, self.n_normal))
-        uniforms = rng.random((n, self.n_uniform))
-        return normals, uniforms
+        """Draw the random numbers of ``n`` samples from ``rng``.
+
+        Returns ``(normals, truncated)``: ``(n, n_normal)`` standard normals for the
+        aggregated groups and ``(n, n_truncated)`` standard normals truncated to
+        ``+-3`` (by rejection: out-of-range values are redrawn in place, in order)
+        for the patches drawn one by one.
+        """
+        z = rng.standard_normal((n, self.n_normal + self.n_truncated))
+        t = z[:, self.n_normal :]
+        bad = np.abs(t) > TRUNCATION
+        while bad.any():
+            t[bad] = rng.standard_normal(int(bad.sum()))
+            bad = np.abs(t) > TRUNCATION
+        return z[:, : self.n_normal], t
 
     def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``)."""
-        g = G.sum(axis=2)  # z is one group
-        return np.asarray(self._lx.spread @ g.T).T / self.params.pad_thickness_m
+        g = G.sum(axis=2) if G.shape[2] > 1 else G[:, :, 0]  # z is one group
+        return (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
 
     def cells_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Cell moduli ``(n, nz, nx)`` (Pa) from group sums (``cells="cells"``)."""

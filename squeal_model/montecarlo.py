@@ -34,7 +34,7 @@ __all__ = [
 ]
 
 #: Samples per random stream (a constant of the algorithm, not a tuning knob).
-RNG_BLOCK = 64
+RNG_BLOCK = 256
 _MAX_SAMPLES = 100_000_000
 
 
@@ -92,13 +92,15 @@ def _block_generator(seed: int, block: int) -> np.random.Generator:
 
 def _column_draws(sampler: PatchSampler, seed: int, start: int, stop: int) -> np.ndarray:
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
-    parts = []
+    normals, truncated = [], []
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
         b0 = block * RNG_BLOCK
-        normals, uniforms = sampler.draw_normals(_block_generator(seed, block), RNG_BLOCK)
+        z, t = sampler.draw_normals(_block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-        parts.append(sampler.columns_from_sums(sampler.group_sums(normals[lo:hi], uniforms[lo:hi])))
-    return np.concatenate(parts, axis=0)
+        normals.append(z[lo:hi])
+        truncated.append(t[lo:hi])
+    G = sampler.group_sums(np.concatenate(normals), np.concatenate(truncated))
+    return sampler.columns_from_sums(G)
 
 
 def sample_range(
