@@ -1,0 +1,341 @@
+"""The co-simulation unit shared by the FMI 2.0 and FMI 3.0 slaves.
+
+:class:`SquealUnit` holds the FMU's variable values, builds the core objects when
+initialisation ends and advances one communication step at a time. All physics comes
+from :mod:`squeal_model`: the outputs are those of :func:`squeal_model.analyse` for the
+current inputs, and the time response is the linearised system of spec section 4,
+
+    x' = A x,   x = (q, q'),   A = [[0, I], [-M^-1 K, 0]],
+
+with ``K`` the stiffness matrix of the equilibrium (``Analysis.equilibrium.stiffness``)
+and ``M = diag(mass_diagonal(params))``, propagated exactly over a step by
+``expm(A dt)``. ``K`` is re-linearised whenever an input changes; the exponential is
+cached per ``(mu, u, dt)``.
+
+The unit never logs nor knows FMI statuses: it raises :class:`squeal_model.SquealError`
+subclasses, which the slaves turn into an FMI status and a log message.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+from squeal_model import (
+    PRESETS,
+    Analysis,
+    FieldShapeError,
+    InvalidParameterError,
+    ModelParams,
+    SquealError,
+    analyse,
+    column_stiffness,
+    homogeneous_field,
+    make_params,
+    mass_diagonal,
+    sample_cell_modulus,
+    validate_field,
+)
+from squeal_model.io import read_field
+from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
+
+from .variables import OUTPUTS
+
+__all__ = ["FmuStateError", "SquealUnit"]
+
+_MODEL_NAMES = ModelParams.names()
+_EXPM_CACHE_SIZE = 256
+_DEFAULTS: dict[str, Any] = {
+    "preset": "paper",
+    "field_file": "",
+    "field_sigma_pa": 0.0,
+    "field_patch_m": 1.5e-3,
+    "field_seed": 0,
+    "instability_tolerance": DEFAULT_INSTABILITY_TOLERANCE,
+    "initial_disc_displacement_m": 1e-6,
+    "mu": 0.3,
+}
+_ZERO_OUTPUTS: dict[str, float | bool] = {v.name: (False if v.kind == "Boolean" else 0.0) for v in OUTPUTS}
+
+
+class FmuStateError(SquealError, RuntimeError):
+    """The unit was called in a state where the call is not allowed (e.g. a step before initialisation)."""
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(name, f"must be a number, got {value!r}")
+    return float(value)
+
+
+class SquealUnit:
+    """State and behaviour of one FMU instance.
+
+    Parameters
+    ----------
+    fmi3
+        ``True`` for the FMI 3.0 unit, whose ``young_modulus_pa`` is the ``(nz, nx)``
+        cell field (Pa) instead of the scalar ``E0``.
+
+    Notes
+    -----
+    Values set by the importer are stored as given and checked when
+    :meth:`initialise` runs. A model parameter that was never set reads as the value
+    of the chosen preset.
+    """
+
+    def __init__(self, *, fmi3: bool = False) -> None:
+        self.fmi3 = fmi3
+        self._values: dict[str, Any] = dict(_DEFAULTS)
+        self._explicit: set[str] = set()
+        self._field_array: np.ndarray | None = None  # FMI 3.0 young_modulus_pa, flat, when set
+        self._outputs: dict[str, float | bool] = dict(_ZERO_OUTPUTS)
+        self.time = 0.0
+        self._x = np.zeros(6)
+        self._initialised = False
+        self._params: ModelParams | None = None
+        self._field: np.ndarray | None = None
+        self._tolerance = DEFAULT_INSTABILITY_TOLERANCE
+        self._config: tuple[Any, ...] | None = None
+        self._key: tuple[float, float] | None = None
+        self._step_params: ModelParams | None = None
+        self._A: np.ndarray | None = None
+        self._expm: OrderedDict[tuple[float, float, float], np.ndarray] = OrderedDict()
+
+    # -- variable access ----------------------------------------------------------------
+    @property
+    def initialised(self) -> bool:
+        """Whether :meth:`initialise` has succeeded."""
+        return self._initialised
+
+    def _preset_value(self, name: str) -> Any:
+        preset = self._values["preset"]
+        return PRESETS.get(preset, PRESETS["paper"])[name]
+
+    def get(self, name: str) -> Any:
+        """Value of a scalar variable (parameter, input or output)."""
+        if name in self._outputs:
+            return self._outputs[name]
+        if name in self._explicit or name in self._values:
+            return self._values[name]
+        if name in _MODEL_NAMES:
+            if self.fmi3 and name == "young_modulus_pa":
+                raise KeyError(name)
+            return self._preset_value(name)
+        raise KeyError(name)
+
+    def set(self, name: str, value: Any) -> None:
+        """Store a parameter or input value as given (checked by :meth:`initialise`/:meth:`step`)."""
+        if name in self._outputs:
+            raise FmuStateError(f"{name} is an output and cannot be set")
+        if name not in self._values and name not in _MODEL_NAMES:
+            raise KeyError(name)
+        self._values[name] = value
+        self._explicit.add(name)
+
+    def field_shape(self) -> tuple[int, int]:
+        """``(nz, nx)`` of the current parameter values."""
+        return int(self.get("nz")), int(self.get("nx"))
+
+    def get_field_array(self) -> list[float]:
+        """FMI 3.0 ``young_modulus_pa``: the flat ``nz * nx`` cell field (Pa), row-major."""
+        if self._field is not None and self._initialised:
+            return self._field.ravel().tolist()
+        if self._field_array is not None:
+            return self._field_array.tolist()
+        nz, nx = self.field_shape()
+        return [float(self._preset_value("young_modulus_pa"))] * (nz * nx)
+
+    def set_field_array(self, values: Any) -> None:
+        """FMI 3.0 ``young_modulus_pa``: store a flat field (Pa); checked by :meth:`initialise`."""
+        self._field_array = np.array(values, dtype=float).ravel()
+
+    def get_column_stiffness(self) -> list[float]:
+        """FMI 3.0 ``column_stiffness_n_per_m``: ``(nx,)`` column stiffness of the field in use (N/m)."""
+        if not self._initialised or self._params is None:
+            return [0.0] * self.field_shape()[1]
+        E = homogeneous_field(self._params) if self._field is None else self._field
+        return column_stiffness(self._params, E).tolist()
+
+    # -- life cycle ---------------------------------------------------------------------
+    def _configuration(self) -> tuple[Any, ...]:
+        params = tuple((n, self._values[n]) for n in sorted(self._explicit) if n not in ("mu", "support_displacement_m"))
+        array = None if self._field_array is None else self._field_array.tobytes()
+        return (*params, ("preset", self._values["preset"]), ("array", array))
+
+    def _build(self) -> None:
+        """Make parameters, field and tolerance from the stored values (raises SquealError)."""
+        preset = self._values["preset"]
+        if not isinstance(preset, str) or preset not in PRESETS:
+            raise InvalidParameterError("preset", f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+        overrides = {n: self._values[n] for n in self._explicit if n in _MODEL_NAMES}
+        overrides.pop("support_displacement_m", None)  # an input, applied at each step
+        params = make_params(preset, overrides)
+        tolerance = validate_tolerance(self._values["instability_tolerance"])
+        d0 = _number("initial_disc_displacement_m", self._values["initial_disc_displacement_m"])
+        if not math.isfinite(d0):
+            raise InvalidParameterError("initial_disc_displacement_m", f"must be finite, got {d0}")
+        field, params = self._make_field(params)
+        self._params, self._field, self._tolerance = params, field, tolerance
+        self._config = self._configuration()
+        self._key = None
+        self._step_params = None
+        self._expm.clear()
+
+    def _make_field(self, params: ModelParams) -> tuple[np.ndarray | None, ModelParams]:
+        path = self._values["field_file"]
+        if not isinstance(path, str):
+            raise InvalidParameterError("field_file", f"must be a path (String), got {path!r}")
+        path = path.strip()
+        sigma = _number("field_sigma_pa", self._values["field_sigma_pa"])
+        array = self._field_array if self.fmi3 else None
+        sources = [name for name, used in (("field_file", bool(path)), ("field_sigma_pa", sigma != 0.0)) if used]
+        if array is not None:
+            sources.append("young_modulus_pa")
+        if len(sources) > 1:
+            raise InvalidParameterError(
+                sources[0], f"cannot be combined with {' and '.join(sources[1:])}; give the field one way only"
+            )
+        if path:
+            return read_field(path, params), params
+        if sigma != 0.0:
+            seed = self._values["field_seed"]
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise InvalidParameterError("field_seed", f"must be a whole number >= 0, got {seed!r}")
+            patch = _number("field_patch_m", self._values["field_patch_m"])
+            rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+            return sample_cell_modulus(params, sigma, patch, rng), params
+        if array is not None:
+            expected = params.nz * params.nx
+            if array.size != expected:
+                raise FieldShapeError(
+                    f"young_modulus_pa has {array.size} values, expected nz * nx = {params.nz} * {params.nx} "
+                    f"= {expected} (Pa, row-major: nz rows along z of nx columns along x)"
+                )
+            field = validate_field(array.reshape(params.nz, params.nx), params)
+            return field, params.replace(young_modulus_pa=float(field.mean()))
+        return None, params
+
+    def initialise(self) -> None:
+        """End of initialisation: build the core objects and evaluate the initial inputs.
+
+        Raises
+        ------
+        InvalidParameterError, FieldError, FieldFileError, EquilibriumError
+            With the core's message, naming the quantity.
+        """
+        self._initialised = False
+        self._build()
+        d0 = float(self._values["initial_disc_displacement_m"])
+        self._x = np.array([d0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        self._relinearise()
+        self._initialised = True
+        self._write_response()
+
+    def _inputs(self) -> tuple[float, float]:
+        mu = self._values["mu"]
+        u = self.get("support_displacement_m")
+        return mu, u
+
+    def _relinearise(self) -> None:
+        """Analyse the current inputs when they changed since the last analysis."""
+        assert self._params is not None
+        mu, u = self._inputs()
+        key = (mu, u)
+        if key == self._key:
+            return
+        u_value = _number("support_displacement_m", u)
+        if self._step_params is None or self._step_params.support_displacement_m != u_value:
+            self._step_params = self._params.with_displacement(u_value)
+        params = self._step_params
+        analysis = analyse(params, mu=mu, modulus_pa=self._field, tolerance=self._tolerance)
+        m = mass_diagonal(params)
+        A = np.zeros((6, 6))
+        A[:3, 3:] = np.eye(3)
+        A[3:, :3] = -analysis.equilibrium.stiffness / m[:, None]
+        self._A, self._key = A, key
+        self._write_analysis(analysis)
+
+    def _write_analysis(self, analysis: Analysis) -> None:
+        out = self._outputs
+        for k, mode in enumerate(analysis.modes, start=1):
+            out[f"mode{k}_frequency_hz"] = mode.frequency_hz
+            out[f"mode{k}_growth_rate_per_s"] = mode.growth_rate_per_s
+            out[f"mode{k}_damping_ratio"] = mode.damping_ratio
+        unstable = [m for m in analysis.modes if m.unstable]
+        out["unstable"] = bool(unstable)
+        out["max_growth_rate_per_s"] = max(m.growth_rate_per_s for m in analysis.modes)
+        out["unstable_frequency_hz"] = (
+            max(unstable, key=lambda m: m.growth_rate_per_s).frequency_hz if unstable else 0.0
+        )
+        eq = analysis.equilibrium
+        out["normal_force_n"] = eq.normal_force_n
+        out["contact_length_m"] = eq.contact_length_m
+        out["max_pressure_pa"] = eq.max_pressure_pa
+
+    def _write_response(self) -> None:
+        x = self._x
+        self._outputs["disc_displacement_m"] = float(x[0])
+        self._outputs["pad_displacement_m"] = float(x[1])
+        self._outputs["pad_rotation_rad"] = float(x[2])
+
+    def step(self, current_time: float, step_size: float) -> None:
+        """Advance the time response from ``current_time`` by ``step_size`` (s).
+
+        Raises
+        ------
+        FmuStateError
+            Not initialised, or a negative or non-finite step.
+        InvalidParameterError, EquilibriumError
+            The current inputs have no analysis (e.g. ``mu < 0``, total lift-off).
+        """
+        if not self._initialised:
+            raise FmuStateError("doStep before initialisation ended (call exitInitializationMode first)")
+        if not math.isfinite(step_size) or step_size < 0:
+            raise FmuStateError(f"communication step size must be finite and >= 0, got {step_size} s")
+        self._relinearise()
+        assert self._key is not None and self._A is not None
+        key = (*self._key, float(step_size))
+        phi = self._expm.get(key)
+        if phi is None:
+            phi = expm(self._A * step_size)
+            self._expm[key] = phi
+            if len(self._expm) > _EXPM_CACHE_SIZE:
+                self._expm.popitem(last=False)
+        else:
+            self._expm.move_to_end(key)
+        self._x = phi @ self._x
+        self.time = current_time + step_size
+        self._write_response()
+
+    # -- FMU state ----------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        """Everything needed to resume this instance, as a JSON-ready mapping."""
+        return {
+            "values": dict(self._values),
+            "explicit": sorted(self._explicit),
+            "field_array": None if self._field_array is None else self._field_array.tolist(),
+            "outputs": dict(self._outputs),
+            "time": self.time,
+            "x": self._x.tolist(),
+            "initialised": self._initialised,
+        }
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Resume the state of :meth:`snapshot` (rebuilds the core objects only if parameters differ)."""
+        self._values = dict(state["values"])
+        self._explicit = set(state["explicit"])
+        array = state["field_array"]
+        self._field_array = None if array is None else np.asarray(array, dtype=float)
+        self._outputs = dict(state["outputs"])
+        self.time = float(state["time"])
+        self._x = np.asarray(state["x"], dtype=float)
+        self._initialised = bool(state["initialised"])
+        if self._initialised and self._configuration() != self._config:
+            self._build()
+        self._key = None  # re-linearise at the next step
+
