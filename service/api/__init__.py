@@ -1,0 +1,1 @@
+"""HTTP routes: thin routers over the job layer."""

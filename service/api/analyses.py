@@ -1,0 +1,131 @@
+"""Routes of ``/v1/analyses`` and ``/v1/sweeps``: synchronous single analyses and friction sweeps."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, File, Form, UploadFile
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+
+from squeal_model import SquealError, analyse, mu_grid, sample_cell_modulus, sweep
+from squeal_model.io import parse_field
+
+from ..errors import RequestInvalidError, from_core
+from ..jobs import specs
+from ..jobs.runners import Runner
+from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SweepCreate, SweepPublic
+from ..settings import Settings
+from .deps import CurrentKey, ManagerDep, SettingsDep
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/v1", tags=["analyses"])
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorPublic, "description": "missing or unknown API key"},
+    413: {"model": ErrorPublic, "description": "request body too large"},
+}
+
+
+def _prepare(body: AnalysisCreate | SweepCreate, settings: Settings, uploaded: np.ndarray | None = None) -> Any:
+    """Parameters and field of a request, validated in the service (before any task is submitted)."""
+    params = specs.model_params(body.preset, body.params, settings)
+    if uploaded is not None:
+        return params, uploaded
+    if body.field is None:
+        return params, None
+    f = body.field
+    try:
+        rng = np.random.default_rng(np.random.SeedSequence(f.seed))
+        return params, sample_cell_modulus(params, f.sigma_mpa * 1e6, f.patch_mm * 1e-3, rng)
+    except SquealError as exc:
+        raise from_core(exc, grid_prefix=("body", "field")) from None
+
+
+def _all_finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, dict):
+        return all(_all_finite(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return all(_all_finite(v) for v in value)
+    return True
+
+
+async def _run(runner: Runner, fn: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+    try:
+        result = await asyncio.wrap_future(runner.submit(fn, *args, **kwargs))
+    except SquealError as exc:
+        raise from_core(exc) from None
+    d: dict[str, Any] = result.to_dict()
+    if not _all_finite(d):
+        raise RequestInvalidError(("body", "params"), "the model gives non-finite results for these parameters")
+    return d
+
+
+async def _analyse(body: AnalysisCreate, settings: Settings, runner: Runner, field: np.ndarray | None) -> Any:
+    params, modulus = await run_in_threadpool(_prepare, body, settings, field)
+    return await _run(runner, analyse, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance)
+
+
+@router.post("/analyses", response_model=AnalysisPublic, summary="One analysis", responses=_ERRORS)
+async def create_analysis(
+    body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+) -> dict[str, Any]:
+    """Static equilibrium and complex modes (the ``squeal analyse --json`` object).
+
+    The field is homogeneous (``field`` null) or random (``field``: sigma, patch, seed, exactly as
+    ``squeal analyse --sigma-mpa S --patch-mm P --seed N``).
+    """
+    return await _analyse(body, settings, manager.runner, None)
+
+
+@router.post(
+    "/analyses/upload", response_model=AnalysisPublic, summary="One analysis of an uploaded field", responses=_ERRORS
+)
+async def create_analysis_upload(
+    request: Annotated[str, Form(description='the analysis request as JSON, e.g. {"mu": 0.3}; no `field`')],
+    field: Annotated[UploadFile, File(description="cell Young moduli (Pa): .npy or CSV, shape (nz, nx)")],
+    key: CurrentKey,
+    settings: SettingsDep,
+    manager: ManagerDep,
+) -> dict[str, Any]:
+    """Analyse a user-supplied field (multipart form: ``request`` JSON and ``field`` file)."""
+    try:
+        body = AnalysisCreate.model_validate_json(request)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise RequestInvalidError(("body", "request", *first["loc"]), first["msg"]) from None
+    if body.field is not None:
+        raise RequestInvalidError(("body", "request", "field"), "give either a random `field` or an uploaded file")
+    data = await field.read()
+    params = await run_in_threadpool(specs.model_params, body.preset, body.params, settings)
+    try:
+        modulus = await run_in_threadpool(lambda: parse_field(data, params, name=f"uploaded field {field.filename!r}"))
+    except SquealError as exc:
+        raise from_core(exc) from None
+    return await _analyse(body, settings, manager.runner, modulus)
+
+
+@router.post("/sweeps", response_model=SweepPublic, summary="A friction sweep", responses=_ERRORS)
+async def create_sweep(
+    body: SweepCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+) -> dict[str, Any]:
+    """Modes over ``mu_start..mu_stop`` by ``mu_step`` with the lock-in windows (``squeal sweep --json``)."""
+    try:
+        mus = mu_grid(body.mu_start, body.mu_stop, body.mu_step)
+    except SquealError as exc:
+        raise from_core(exc) from None
+    if mus.size > settings.max_sweep_points:
+        raise RequestInvalidError(
+            ("body", "mu_step"),
+            f"the sweep has {mus.size} friction coefficients; the limit is {settings.max_sweep_points} "
+            "(SQUEAL_MAX_SWEEP_POINTS)",
+        )
+    params, modulus = await run_in_threadpool(_prepare, body, settings)
+    return await _run(
+        manager.runner, sweep, params, mus, modulus_pa=modulus, tolerance=body.tolerance, precision=body.precision
+    )

@@ -1,0 +1,59 @@
+"""Dependencies of the routes, as ``Annotated`` aliases."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.concurrency import run_in_threadpool
+
+from ..errors import ApiError
+from ..jobs import store
+from ..jobs.manager import JobManager
+from ..models import ApiKey
+from ..settings import Settings
+
+__all__ = ["CurrentKey", "ManagerDep", "SessionsDep", "SettingsDep"]
+
+_bearer = HTTPBearer(auto_error=False, description="an API key from `squeal-service keys create --name NAME`")
+
+
+def get_settings(request: Request) -> Settings:
+    """The settings the app was created with."""
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_sessions(request: Request) -> store.Sessions:
+    """The database session factory."""
+    sessions: store.Sessions = request.app.state.sessions
+    return sessions
+
+
+def get_manager(request: Request) -> JobManager:
+    """The job manager."""
+    manager: JobManager = request.app.state.manager
+    return manager
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+SessionsDep = Annotated[store.Sessions, Depends(get_sessions)]
+ManagerDep = Annotated[JobManager, Depends(get_manager)]
+
+_UNAUTHORISED = {"WWW-Authenticate": "Bearer"}
+
+
+async def current_key(
+    sessions: SessionsDep, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> ApiKey:
+    """The API key of the request (``Authorization: Bearer <key>``); ``401`` when missing or unknown."""
+    if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
+        raise ApiError(401, "missing API key: send the header `Authorization: Bearer <key>`", _UNAUTHORISED)
+    key = await run_in_threadpool(store.find_key, sessions, credentials.credentials)
+    if key is None:
+        raise ApiError(401, "unknown API key", _UNAUTHORISED)
+    return key
+
+
+CurrentKey = Annotated[ApiKey, Depends(current_key)]

@@ -1,0 +1,271 @@
+"""Routes of ``/v1/studies``: submit, inspect, follow, fetch and cancel Monte-Carlo studies."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import io
+from collections.abc import AsyncIterator
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Header, Query, Request, Response
+from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from ..db import as_utc
+from ..errors import ApiError, RequestInvalidError
+from ..figures import FIGURES, render_figure
+from ..jobs import specs, store
+from ..models import PointResult, Study
+from ..schemas import ErrorPublic, Progress, StudiesPublic, StudyCreate, StudyPublic, StudyResultPublic
+from .deps import CurrentKey, ManagerDep, SessionsDep, SettingsDep
+
+__all__ = ["router", "study_public"]
+
+router = APIRouter(prefix="/v1/studies", tags=["studies"])
+
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorPublic, "description": "missing or unknown API key"},
+    404: {"model": ErrorPublic, "description": "no such study for this key"},
+}
+StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+def study_public(study: Study) -> StudyPublic:
+    """The public view of a stored study."""
+    created = as_utc(study.created_at)
+    assert created is not None
+    return StudyPublic(
+        id=study.id,
+        status=study.status,  # type: ignore[arg-type]
+        preset=study.preset,
+        params=study.params,
+        grid=study.grid,  # type: ignore[arg-type]
+        samples=study.samples,
+        seed=study.seed,
+        tolerance=study.tolerance,
+        progress=Progress(done=study.done_samples, total=study.total_samples),
+        points=Progress(done=study.points_done, total=study.points_total),
+        created_at=created,
+        started_at=as_utc(study.started_at),
+        finished_at=as_utc(study.finished_at),
+        error=study.error,
+    )
+
+
+async def _owned(sessions: store.Sessions, study_id: str, key_id: int) -> Study:
+    study = await run_in_threadpool(store.get_study, sessions, study_id, key_id)
+    if study is None:
+        raise ApiError(404, f"no study {study_id!r} for this API key")
+    return study
+
+
+@router.post(
+    "",
+    status_code=202,
+    response_model=StudyPublic,
+    summary="Submit a study",
+    responses={
+        **_ERRORS,
+        413: {"model": ErrorPublic, "description": "request body too large"},
+        429: {"model": ErrorPublic, "description": "too many unfinished studies for this key (see Retry-After)"},
+    },
+)
+async def create_study(
+    body: StudyCreate,
+    response: Response,
+    key: CurrentKey,
+    sessions: SessionsDep,
+    settings: SettingsDep,
+    manager: ManagerDep,
+    idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
+) -> StudyPublic:
+    """Queue a Monte-Carlo study; every grid point uses the study's seed.
+
+    Repeating a request with the same ``Idempotency-Key`` and body returns the same study.
+    """
+    spec = await run_in_threadpool(specs.study_spec, body, settings)
+    try:
+        study, created = await run_in_threadpool(
+            store.create_study,
+            sessions,
+            key.id,
+            spec,
+            request_hash=specs.request_hash(body),
+            idempotency_key=idempotency_key,
+            max_active=settings.max_running_per_key,
+        )
+    except store.IdempotencyConflictError as exc:
+        raise RequestInvalidError(("header", "Idempotency-Key"), str(exc)) from None
+    except store.StudyLimitError as exc:
+        raise ApiError(429, str(exc), {"Retry-After": str(settings.retry_after_s)}) from None
+    if created:
+        manager.launch(study.id)
+    response.headers["Location"] = f"/v1/studies/{study.id}"
+    return study_public(study)
+
+
+@router.get("", response_model=StudiesPublic, summary="List your studies", responses={401: _ERRORS[401]})
+async def list_studies(
+    key: CurrentKey,
+    sessions: SessionsDep,
+    limit: Annotated[int, Query(ge=1, le=100, description="studies per page")] = 20,
+    cursor: Annotated[str | None, Query(max_length=32, description="`next_cursor` of the previous page")] = None,
+    status: Annotated[StatusFilter | None, Query(description="only studies with this status")] = None,
+) -> StudiesPublic:
+    """The caller's studies, newest first."""
+    before: int | None = None
+    if cursor is not None:
+        if not cursor.isdigit() or int(cursor) < 1:
+            raise RequestInvalidError(("query", "cursor"), f"invalid cursor {cursor!r}; pass a `next_cursor` value")
+        before = int(cursor)
+    rows, nxt = await run_in_threadpool(
+        lambda: store.list_studies(sessions, key.id, limit=limit, before_seq=before, status=status)
+    )
+    return StudiesPublic(data=[study_public(s) for s in rows], next_cursor=None if nxt is None else str(nxt))
+
+
+@router.get("/{study_id}", response_model=StudyPublic, summary="Status of a study", responses=_ERRORS)
+async def get_study(study_id: str, key: CurrentKey, sessions: SessionsDep) -> StudyPublic:
+    """Status, progress (samples and grid points) and timestamps of a study."""
+    return study_public(await _owned(sessions, study_id, key.id))
+
+
+@router.delete(
+    "/{study_id}",
+    response_model=StudyPublic,
+    summary="Cancel a study",
+    responses={**_ERRORS, 409: {"model": ErrorPublic, "description": "the study has already ended"}},
+)
+async def cancel_study(study_id: str, key: CurrentKey, sessions: SessionsDep, manager: ManagerDep) -> StudyPublic:
+    """Cancel a queued or running study; its finished grid points are kept."""
+    study = await _owned(sessions, study_id, key.id)
+    if study.status in ("succeeded", "failed"):
+        raise ApiError(409, f"study {study_id} has already {study.status}; nothing to cancel")
+    study = await run_in_threadpool(store.cancel_study, sessions, study_id, key.id)
+    assert study is not None
+    await manager.cancel(study_id)
+    return study_public(study)
+
+
+@router.get(
+    "/{study_id}/events",
+    summary="Follow a study (Server-Sent Events)",
+    responses={**_ERRORS, 200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}},
+    response_class=StreamingResponse,
+)
+async def study_events(study_id: str, request: Request, key: CurrentKey, sessions: SessionsDep) -> StreamingResponse:
+    """Progress as Server-Sent Events until the study ends.
+
+    A ``progress`` event (data: the study status JSON) whenever the progress changes, then one
+    ``end`` event with the final status.
+    """
+    await _owned(sessions, study_id, key.id)
+
+    async def events() -> AsyncIterator[str]:
+        last: tuple[str, int] | None = None
+        idle = 0.0
+        while True:
+            study = await run_in_threadpool(store.get_study, sessions, study_id, key.id)
+            if study is None:
+                return
+            public = study_public(study)
+            state = (public.status, public.progress.done)
+            if public.status in store.TERMINAL:
+                yield f"event: end\ndata: {public.model_dump_json()}\n\n"
+                return
+            if state != last:
+                yield f"event: progress\ndata: {public.model_dump_json()}\n\n"
+                last, idle = state, 0.0
+            elif idle >= 15.0:
+                yield ": keep-alive\n\n"
+                idle = 0.0
+            if await request.is_disconnected():
+                return
+            await asyncio.sleep(0.25)
+            idle += 0.25
+
+    return StreamingResponse(
+        events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+    )
+
+
+async def _finished_points(sessions: store.Sessions, study: Study) -> list[PointResult]:
+    if study.status in store.ACTIVE:
+        raise ApiError(
+            409,
+            f"study {study.id} is {study.status} ({study.points_done} of {study.points_total} grid points done); "
+            "results are available when it has ended",
+        )
+    return await run_in_threadpool(store.point_results, sessions, study.id)
+
+
+def _point_dict(p: PointResult) -> dict[str, Any]:
+    return {"mu": p.mu, "sigma_mpa": p.sigma_mpa, "patch_mm": p.patch_mm, **p.result}
+
+
+_RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the study has not ended yet"}}
+
+
+@router.get("/{study_id}/result", response_model=StudyResultPublic, summary="Result", responses=_RESULT_ERRORS)
+async def study_result(study_id: str, key: CurrentKey, sessions: SessionsDep) -> dict[str, Any]:
+    """Every finished grid point with the ``squeal study --json`` fields (all points once succeeded).
+
+    A cancelled or failed study returns the points that finished before it ended.
+    """
+    study = await _owned(sessions, study_id, key.id)
+    points = await _finished_points(sessions, study)
+    return {"points": [_point_dict(p) for p in points]}
+
+
+_STATS = ("min", "max", "mean", "p05", "p50", "p95")
+
+
+def _csv(points: list[PointResult]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    header = ["mu", "sigma_mpa", "patch_mm", "samples", "unstable", "unstable_fraction", "ci95_low", "ci95_high"]
+    header += [f"mode{m}_frequency_hz_{s}" for m in (1, 2, 3) for s in _STATS]
+    writer.writerow(header)
+    for p in points:
+        r = p.result
+        row: list[Any] = [p.mu, p.sigma_mpa, p.patch_mm, r["samples"], r["unstable"], r["unstable_fraction"]]
+        row += list(r["ci95"])
+        row += [mode["frequency_hz"][s] for mode in r["modes"] for s in _STATS]
+        writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
+    return buf.getvalue()
+
+
+@router.get(
+    "/{study_id}/result.csv",
+    summary="Result as CSV",
+    response_class=Response,
+    responses={**_RESULT_ERRORS, 200: {"content": {"text/csv": {"schema": {"type": "string"}}}}},
+)
+async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep) -> Response:
+    """The result as CSV, one row per grid point."""
+    study = await _owned(sessions, study_id, key.id)
+    points = await _finished_points(sessions, study)
+    return Response(
+        _csv(points),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="study-{study.id}.csv"'},
+    )
+
+
+@router.get(
+    "/{study_id}/figures/{name}.png",
+    summary="Figures of the result",
+    response_class=Response,
+    responses={**_RESULT_ERRORS, 200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
+)
+async def study_figure(study_id: str, name: str, key: CurrentKey, sessions: SessionsDep) -> Response:
+    """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``."""
+    if name not in FIGURES:
+        raise ApiError(404, f"no figure {name!r}; available: {', '.join(FIGURES)}")
+    study = await _owned(sessions, study_id, key.id)
+    points = await _finished_points(sessions, study)
+    if not points:
+        raise ApiError(409, f"study {study.id} has no finished grid points to plot")
+    png = await run_in_threadpool(render_figure, name, [_point_dict(p) for p in points])
+    return Response(png, media_type="image/png")

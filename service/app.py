@@ -1,0 +1,181 @@
+"""The ASGI application: :func:`create_app` wires settings, database, runner and routes."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import AsyncIterator
+
+from fastapi import FastAPI
+from fastapi.responses import JSONResponse
+from starlette.requests import Request
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from .api import analyses, health, studies
+from .db import make_engine, make_sessionmaker, migrate
+from .errors import ApiError, RequestInvalidError
+from .jobs import store
+from .jobs.manager import JobManager
+from .jobs.runners import open_runner
+from .metrics import ServiceMetrics
+from .settings import Settings
+
+__all__ = ["create_app"]
+
+log = logging.getLogger("squeal.service")
+
+_DESCRIPTION = """Monte-Carlo studies of the pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014) as
+asynchronous jobs. Every endpoint except `/healthz`, `/readyz` and the docs needs
+`Authorization: Bearer <key>` (keys from `squeal-service keys create --name NAME`)."""
+
+
+class _BodyLimit:
+    """Reject request bodies larger than ``limit`` bytes with ``413`` (declared or streamed)."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def _reject(self, send: Send, status: int, detail: str) -> None:
+        await JSONResponse({"detail": detail}, status_code=status)({"type": "http"}, _no_receive, send)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope["headers"])
+        declared = headers.get(b"content-length")
+        too_big = f"request body exceeds {self.limit} bytes (SQUEAL_MAX_BODY_BYTES)"
+        if declared is not None:
+            if not declared.isdigit():
+                await self._reject(send, 400, "invalid Content-Length header")
+                return
+            if int(declared) > self.limit:
+                await self._reject(send, 413, too_big)
+                return
+        if scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        body = bytearray()
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            body += message.get("body", b"")
+            if len(body) > self.limit:
+                await self._reject(send, 413, too_big)
+                return
+            if not message.get("more_body", False):
+                break
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": bytes(body), "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+
+async def _no_receive() -> Message:
+    return {"type": "http.disconnect"}
+
+
+class _Latency:
+    """Observe each request's latency in the app's histogram, labelled by route template."""
+
+    def __init__(self, app: ASGIApp, metrics: ServiceMetrics) -> None:
+        self.app, self.metrics = app, metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        status = 500
+
+        async def send_wrapper(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_wrapper)
+        finally:
+            route = scope.get("route")
+            path = getattr(route, "path", None) or "unmatched"
+            self.metrics.latency.labels(scope["method"], path, str(status)).observe(time.perf_counter() - start)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the service.
+
+    Parameters
+    ----------
+    settings
+        Configuration; read from the ``SQUEAL_*`` environment when ``None``.
+
+    Returns
+    -------
+    fastapi.FastAPI
+        On start-up the app migrates the database, opens the runner and resumes
+        unfinished studies; on shutdown it stops them (they resume at the next start).
+    """
+    settings = settings or Settings()
+    metrics = ServiceMetrics()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        engine = make_engine(settings.database_url)
+        await asyncio.to_thread(migrate, engine)
+        sessions = make_sessionmaker(engine)
+        with contextlib.ExitStack() as stack:
+            runner = await asyncio.to_thread(stack.enter_context, open_runner(settings))
+            manager = JobManager(sessions, runner, parallelism=runner.parallelism)
+            metrics.watch_jobs(
+                lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
+            )
+            app.state.settings = settings
+            app.state.sessions = sessions
+            app.state.manager = manager
+            app.state.metrics = metrics
+            await manager.start()
+            try:
+                yield
+            finally:
+                await manager.stop()
+                await asyncio.to_thread(stack.close)
+                engine.dispose()
+
+    app = FastAPI(
+        title="squeal service",
+        version="0.1.0",
+        description=_DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.include_router(health.router)
+    app.include_router(studies.router)
+    app.include_router(analyses.router)
+
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(RequestInvalidError)
+    async def _invalid(request: Request, exc: RequestInvalidError) -> JSONResponse:
+        return JSONResponse({"detail": [{"loc": exc.loc, "msg": exc.msg, "type": "value_error"}]}, status_code=422)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unexpected error on %s %s", request.method, request.url.path)
+        return JSONResponse({"detail": f"internal error ({type(exc).__name__}); see the service log"}, 500)
+
+    app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)  # type: ignore[arg-type]
+    app.add_middleware(_Latency, metrics=metrics)  # type: ignore[arg-type]
+    app.state.settings = settings
+    app.state.metrics = metrics
+    return app

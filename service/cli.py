@@ -1,0 +1,157 @@
+"""The ``squeal-service`` command line: serve, manage keys, migrate, quick start.
+
+Errors are one line ``squeal-service: error: ...`` on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from pydantic import ValidationError
+
+from .settings import Settings
+
+__all__ = ["main"]
+
+
+class _UsageError(Exception):
+    """A command-line input or the configuration is unusable."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def _add_db(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--database-url", help="SQLAlchemy URL (env SQUEAL_DATABASE_URL; default sqlite:///squeal-service.db)"
+    )
+
+
+def _add_serve(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--host", help="listen address (env SQUEAL_HOST; default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="listen port (env SQUEAL_PORT; default 8000)")
+    p.add_argument("--workers", type=int, help="processes of the process pool (env SQUEAL_WORKERS; default: CPUs)")
+    p.add_argument("--dask-scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (env SQUEAL_DASK_SCHEDULER)")
+    p.add_argument("--log-level", help="uvicorn log level (env SQUEAL_LOG_LEVEL; default info)")
+    _add_db(p)
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="squeal-service", description="HTTP service running Monte-Carlo studies of squeal.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_serve(sub.add_parser("serve", help="apply migrations, resume unfinished studies and serve HTTP"))
+    p = sub.add_parser("quickstart", help="migrate, create and print a local API key, and serve")
+    _add_serve(p)
+    p.add_argument("--name", default="local", help="name of the new key (default local)")
+    _add_db(sub.add_parser("migrate", help="apply the database migrations and exit"))
+    keys = sub.add_parser("keys", help="API keys")
+    ksub = keys.add_subparsers(dest="keys_command", required=True, parser_class=_Parser)
+    p = ksub.add_parser("create", help="create a key; prints it alone on the last line")
+    p.add_argument("--name", required=True, help="who or what the key is for")
+    _add_db(p)
+    _add_db(ksub.add_parser("list", help="list the keys (names and prefixes, never the keys)"))
+    return parser
+
+
+def _settings(args: argparse.Namespace) -> Settings:
+    overrides: dict[str, Any] = {}
+    for name in ("database_url", "host", "port", "workers", "dask_scheduler", "log_level"):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[name] = value
+    try:
+        return Settings(**overrides)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = str(first["loc"][0]) if first["loc"] else "settings"
+        raise _UsageError(f"{field} (--{field.replace('_', '-')} or SQUEAL_{field.upper()}): {first['msg']}") from None
+
+
+def _engine(settings: Settings) -> Any:
+    from .db import make_engine, migrate
+
+    try:
+        engine = make_engine(settings.database_url)
+    except ValueError as exc:
+        raise _UsageError(str(exc)) from None
+    try:
+        migrate(engine)
+    except Exception as exc:
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise _UsageError(f"cannot prepare the database {engine.url.render_as_string()!r}: {detail}") from None
+    return engine
+
+
+def _create_key(settings: Settings, name: str) -> str:
+    from .db import make_sessionmaker
+    from .jobs.store import create_key
+
+    if not name.strip() or len(name) > 200:
+        raise _UsageError("--name must be 1 to 200 characters")
+    engine = _engine(settings)
+    try:
+        row, key = create_key(make_sessionmaker(engine), name)
+    finally:
+        engine.dispose()
+    print(f"created API key {name!r} (id {row.id}); send it as `Authorization: Bearer <key>`; it is shown only once:")
+    print(key, flush=True)
+    return key
+
+
+def _serve(settings: Settings) -> None:
+    import uvicorn
+
+    from .app import create_app
+
+    _engine(settings).dispose()
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
+
+
+def _cmd_keys(args: argparse.Namespace) -> None:
+    settings = _settings(args)
+    if args.keys_command == "create":
+        _create_key(settings, args.name)
+        return
+    from .db import make_sessionmaker
+    from .jobs.store import list_keys
+
+    engine = _engine(settings)
+    try:
+        for row in list_keys(make_sessionmaker(engine)):
+            print(f"{row.id}\t{row.name}\t{row.prefix}...\t{row.created_at.isoformat()}")
+    finally:
+        engine.dispose()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``squeal-service`` command line; return the exit status."""
+    try:
+        args = _build_parser().parse_args(argv)
+        if args.command == "keys":
+            _cmd_keys(args)
+        elif args.command == "migrate":
+            settings = _settings(args)
+            _engine(settings).dispose()
+            print(f"database {settings.database_url!r} is at the newest schema")
+        elif args.command == "quickstart":
+            settings = _settings(args)
+            _create_key(settings, args.name)
+            print(f"serving on http://{settings.host}:{settings.port} (docs at /docs); Ctrl-C stops", flush=True)
+            _serve(settings)
+        else:
+            _serve(_settings(args))
+    except _UsageError as exc:
+        print(f"squeal-service: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

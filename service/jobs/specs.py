@@ -1,0 +1,80 @@
+"""Validation of requests against the core and the configured limits (raises ``RequestInvalidError``)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+from squeal_model import ModelParams, SquealError, StudyPoint, make_params
+
+from ..errors import RequestInvalidError, from_core
+from ..schemas import StudyCreate
+from ..settings import Settings
+from .store import StudySpec
+
+__all__ = ["model_params", "request_hash", "study_spec"]
+
+
+def model_params(preset: str, overrides: dict[str, float | int], settings: Settings) -> ModelParams:
+    """Build the model parameters of a request; ``422`` naming the field when they are invalid."""
+    try:
+        params = make_params(preset, overrides)
+    except SquealError as exc:
+        raise from_core(exc) from None
+    cells = params.nx * params.nz
+    if cells > settings.max_cells:
+        raise RequestInvalidError(
+            ("body", "params", "nx" if "nx" in overrides else "nz"),
+            f"nx * nz = {params.nx} * {params.nz} = {cells} springs exceeds the limit of {settings.max_cells} "
+            "(SQUEAL_MAX_CELLS)",
+        )
+    return params
+
+
+def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
+    """Check a study request against the core and the limits; return what to store."""
+    params = model_params(body.preset, body.params, settings)
+    grid = body.grid
+    n_points = len(grid.mu) * len(grid.sigma_mpa) * len(grid.patch_mm)
+    if body.samples > settings.max_samples_per_point:
+        raise RequestInvalidError(
+            ("body", "samples"),
+            f"{body.samples} samples per grid point exceeds the limit of {settings.max_samples_per_point} "
+            "(SQUEAL_MAX_SAMPLES_PER_POINT)",
+        )
+    if n_points > settings.max_grid_points:
+        raise RequestInvalidError(
+            ("body", "grid"),
+            f"the grid has {len(grid.mu)} x {len(grid.sigma_mpa)} x {len(grid.patch_mm)} = {n_points} points; "
+            f"the limit is {settings.max_grid_points} (SQUEAL_MAX_GRID_POINTS)",
+        )
+    if n_points * body.samples > settings.max_total_samples:
+        raise RequestInvalidError(
+            ("body", "samples"),
+            f"{n_points} grid points x {body.samples} samples = {n_points * body.samples} samples exceeds the "
+            f"limit of {settings.max_total_samples} per study (SQUEAL_MAX_TOTAL_SAMPLES)",
+        )
+    try:
+        for mu in grid.mu:
+            for sigma in grid.sigma_mpa:
+                for patch in grid.patch_mm:
+                    StudyPoint(
+                        mu=mu, sigma_pa=sigma * 1e6, patch_m=patch * 1e-3, n_samples=body.samples, seed=body.seed
+                    ).validate(params)
+    except SquealError as exc:
+        raise from_core(exc) from None
+    return StudySpec(
+        preset=body.preset,
+        params=dict(body.params),
+        grid={"mu": list(grid.mu), "sigma_mpa": list(grid.sigma_mpa), "patch_mm": list(grid.patch_mm)},
+        samples=body.samples,
+        seed=body.seed,
+        tolerance=body.tolerance,
+        chunk_samples=settings.chunk_samples,
+    )
+
+
+def request_hash(body: StudyCreate) -> str:
+    """SHA-256 of the canonical JSON of a validated request (for ``Idempotency-Key``)."""
+    canonical = json.dumps(body.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()

@@ -1,0 +1,379 @@
+"""The study store: every database read and write of keys, studies, points and chunks.
+
+Functions are synchronous (call them from a worker thread, never on the event
+loop) and each runs in its own transaction.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import secrets
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, func, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from squeal_model.montecarlo import SampleBatch
+
+from ..models import ApiKey, PointResult, SampleChunk, Study, utcnow
+
+__all__ = [
+    "ACTIVE",
+    "TERMINAL",
+    "IdempotencyConflictError",
+    "StudyLimitError",
+    "StudySpec",
+    "cancel_study",
+    "chunk_ranges",
+    "count_by_status",
+    "create_key",
+    "create_study",
+    "decode_batch",
+    "encode_batch",
+    "fail_study",
+    "find_key",
+    "finish_point",
+    "finished_points",
+    "get_study",
+    "grid_points",
+    "list_keys",
+    "list_studies",
+    "load_chunks",
+    "point_results",
+    "save_chunk",
+    "start_study",
+    "unfinished_study_ids",
+]
+
+ACTIVE = ("queued", "running")
+TERMINAL = ("succeeded", "failed", "cancelled")
+Sessions = sessionmaker[Session]
+
+
+class IdempotencyConflictError(Exception):
+    """An ``Idempotency-Key`` was used before with another request body."""
+
+
+class StudyLimitError(Exception):
+    """The key already has as many unfinished studies as allowed."""
+
+
+@dataclass(frozen=True, slots=True)
+class StudySpec:
+    """A validated study request, ready to store."""
+
+    preset: str
+    params: dict[str, Any]
+    grid: dict[str, list[float]]
+    samples: int
+    seed: int
+    tolerance: float
+    chunk_samples: int
+
+
+def grid_points(grid: dict[str, Sequence[float]]) -> list[tuple[float, float, float]]:
+    """Grid points ``(mu, sigma_mpa, patch_mm)`` in storage order (mu slowest, patch fastest)."""
+    return list(itertools.product(grid["mu"], grid["sigma_mpa"], grid["patch_mm"]))
+
+
+def _hash_key(key: str) -> str:
+    return hashlib.sha256(key.encode("utf-8")).hexdigest()
+
+
+# -- keys ------------------------------------------------------------------------------------
+
+
+def create_key(sessions: Sessions, name: str) -> tuple[ApiKey, str]:
+    """Create an API key named ``name``; return the row and the key (shown once, stored hashed)."""
+    key = "sq_" + secrets.token_urlsafe(32)
+    row = ApiKey(name=name, prefix=key[:10], key_hash=_hash_key(key), created_at=utcnow())
+    with sessions.begin() as s:
+        s.add(row)
+    return row, key
+
+
+def find_key(sessions: Sessions, key: str) -> ApiKey | None:
+    """The key row whose hash matches ``key``, or ``None``."""
+    with sessions() as s:
+        return s.scalars(select(ApiKey).where(ApiKey.key_hash == _hash_key(key))).first()
+
+
+def list_keys(sessions: Sessions) -> list[ApiKey]:
+    """All keys, oldest first."""
+    with sessions() as s:
+        return list(s.scalars(select(ApiKey).order_by(ApiKey.id)))
+
+
+# -- studies ---------------------------------------------------------------------------------
+
+
+def create_study(
+    sessions: Sessions,
+    key_id: int,
+    spec: StudySpec,
+    *,
+    request_hash: str,
+    idempotency_key: str | None,
+    max_active: int,
+) -> tuple[Study, bool]:
+    """Store a new queued study; return it and whether it was created.
+
+    With an ``idempotency_key`` already used by this key the earlier study is
+    returned (``created`` false) when ``request_hash`` matches.
+
+    Raises
+    ------
+    IdempotencyConflictError
+        The idempotency key was used with another body.
+    StudyLimitError
+        The key already has ``max_active`` queued or running studies.
+    """
+    with sessions.begin() as s:
+        if idempotency_key is not None:
+            old = _by_idempotency(s, key_id, idempotency_key)
+            if old is not None:
+                return _same_or_conflict(old, request_hash, idempotency_key), False
+        active = s.scalar(
+            select(func.count()).select_from(Study).where(Study.key_id == key_id, Study.status.in_(ACTIVE))
+        )
+        if (active or 0) >= max_active:
+            raise StudyLimitError(
+                f"this key already has {active} unfinished studies (limit {max_active}, SQUEAL_MAX_RUNNING_PER_KEY)"
+                "; wait for one to finish or cancel one"
+            )
+        n_points = len(spec.grid["mu"]) * len(spec.grid["sigma_mpa"]) * len(spec.grid["patch_mm"])
+        study = Study(
+            id=uuid.uuid4().hex,
+            key_id=key_id,
+            status="queued",
+            preset=spec.preset,
+            params=spec.params,
+            grid=spec.grid,
+            samples=spec.samples,
+            seed=spec.seed,
+            tolerance=spec.tolerance,
+            chunk_samples=spec.chunk_samples,
+            points_total=n_points,
+            points_done=0,
+            total_samples=n_points * spec.samples,
+            done_samples=0,
+            idempotency_key=idempotency_key,
+            request_hash=request_hash,
+            created_at=utcnow(),
+        )
+        s.add(study)
+        try:
+            s.flush()
+        except IntegrityError:
+            s.rollback()
+            created = False
+        else:
+            created = True
+    if created:
+        return study, True
+    # A concurrent request with the same idempotency key won the race.
+    assert idempotency_key is not None
+    with sessions() as s:
+        old = _by_idempotency(s, key_id, idempotency_key)
+        if old is None:
+            raise RuntimeError("the study could not be stored")
+        return _same_or_conflict(old, request_hash, idempotency_key), False
+
+
+def _by_idempotency(s: Session, key_id: int, idempotency_key: str) -> Study | None:
+    return s.scalars(select(Study).where(Study.key_id == key_id, Study.idempotency_key == idempotency_key)).first()
+
+
+def _same_or_conflict(old: Study, request_hash: str, idempotency_key: str) -> Study:
+    if old.request_hash != request_hash:
+        raise IdempotencyConflictError(
+            f"Idempotency-Key {idempotency_key!r} was already used with a different request body "
+            f"(study {old.id}); use a new key for a new study"
+        )
+    return old
+
+
+def get_study(sessions: Sessions, study_id: str, key_id: int | None = None) -> Study | None:
+    """The study ``study_id`` (only if owned by ``key_id`` when given)."""
+    with sessions() as s:
+        q = select(Study).where(Study.id == study_id)
+        if key_id is not None:
+            q = q.where(Study.key_id == key_id)
+        return s.scalars(q).first()
+
+
+def list_studies(
+    sessions: Sessions, key_id: int, *, limit: int, before_seq: int | None, status: str | None
+) -> tuple[list[Study], int | None]:
+    """The key's studies, newest first; return a page and the cursor of the next page (or ``None``)."""
+    with sessions() as s:
+        q = select(Study).where(Study.key_id == key_id)
+        if status is not None:
+            q = q.where(Study.status == status)
+        if before_seq is not None:
+            q = q.where(Study.seq < before_seq)
+        rows = list(s.scalars(q.order_by(Study.seq.desc()).limit(limit + 1)))
+    if len(rows) > limit:
+        return rows[:limit], rows[limit - 1].seq
+    return rows, None
+
+
+def cancel_study(sessions: Sessions, study_id: str, key_id: int) -> Study | None:
+    """Cancel a queued or running study (finished points are kept); return it, or ``None`` if not found."""
+    with sessions.begin() as s:
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.key_id == key_id, Study.status.in_(ACTIVE))
+            .values(status="cancelled", finished_at=utcnow())
+        )
+    return get_study(sessions, study_id, key_id)
+
+
+def unfinished_study_ids(sessions: Sessions) -> list[str]:
+    """Ids of queued or running studies, oldest first (resumed at start-up)."""
+    with sessions() as s:
+        return list(s.scalars(select(Study.id).where(Study.status.in_(ACTIVE)).order_by(Study.seq)))
+
+
+def count_by_status(sessions: Sessions) -> dict[str, int]:
+    """Number of studies per status (all keys)."""
+    with sessions() as s:
+        rows = s.execute(select(Study.status, func.count()).group_by(Study.status)).all()
+    return {status: int(n) for status, n in rows}
+
+
+def start_study(sessions: Sessions, study_id: str) -> bool:
+    """Mark a queued study running; ``False`` when it is no longer active."""
+    with sessions.begin() as s:
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status == "queued")
+            .values(status="running", started_at=utcnow())
+        )
+        status = s.scalar(select(Study.status).where(Study.id == study_id))
+    return status == "running"
+
+
+def fail_study(sessions: Sessions, study_id: str, message: str) -> None:
+    """Mark an active study failed with ``message``."""
+    with sessions.begin() as s:
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status.in_(ACTIVE))
+            .values(status="failed", error=message, finished_at=utcnow())
+        )
+
+
+# -- points and chunks -----------------------------------------------------------------------
+
+
+def encode_batch(batch: SampleBatch) -> bytes:
+    """Per-sample arrays of a batch as bytes (three ``.npy`` records, no pickle)."""
+    buf = io.BytesIO()
+    for arr in (batch.unstable, batch.frequency_hz, batch.growth_rate_per_s):
+        np.save(buf, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def decode_batch(start: int, stop: int, data: bytes) -> SampleBatch:
+    """Inverse of :func:`encode_batch`."""
+    buf = io.BytesIO(data)
+    unstable, freq, growth = (np.load(buf, allow_pickle=False) for _ in range(3))
+    return SampleBatch(start=start, stop=stop, unstable=unstable, frequency_hz=freq, growth_rate_per_s=growth)
+
+
+def finished_points(sessions: Sessions, study_id: str) -> set[int]:
+    """Indexes of the finished grid points."""
+    with sessions() as s:
+        return set(s.scalars(select(PointResult.index).where(PointResult.study_id == study_id)))
+
+
+def chunk_ranges(sessions: Sessions, study_id: str, point_index: int) -> set[int]:
+    """Starts of the stored chunks of an unfinished point."""
+    with sessions() as s:
+        return set(
+            s.scalars(
+                select(SampleChunk.start).where(
+                    SampleChunk.study_id == study_id, SampleChunk.point_index == point_index
+                )
+            )
+        )
+
+
+def save_chunk(sessions: Sessions, study_id: str, point_index: int, batch: SampleBatch) -> bool:
+    """Store a finished chunk and count its samples; ``False`` (nothing stored) when the study is not running."""
+    with sessions.begin() as s:
+        n = batch.stop - batch.start
+        res = s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status == "running")
+            .values(done_samples=Study.done_samples + n)
+        )
+        if res.rowcount != 1:  # type: ignore[attr-defined]
+            return False
+        s.add(
+            SampleChunk(
+                study_id=study_id, point_index=point_index, start=batch.start, stop=batch.stop, data=encode_batch(batch)
+            )
+        )
+    return True
+
+
+def load_chunks(sessions: Sessions, study_id: str, point_index: int) -> list[SampleBatch]:
+    """The stored chunks of a point, in sample order."""
+    with sessions() as s:
+        rows = s.execute(
+            select(SampleChunk.start, SampleChunk.stop, SampleChunk.data)
+            .where(SampleChunk.study_id == study_id, SampleChunk.point_index == point_index)
+            .order_by(SampleChunk.start)
+        ).all()
+    return [decode_batch(int(a), int(b), bytes(d)) for a, b, d in rows]
+
+
+def finish_point(
+    sessions: Sessions, study_id: str, point_index: int, point: tuple[float, float, float], result: dict[str, Any]
+) -> bool:
+    """Store a finished point, drop its chunks; the study succeeds with its last point.
+
+    Returns ``False`` (nothing stored) when the study is no longer running.
+    """
+    with sessions.begin() as s:
+        res = s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status == "running")
+            .values(points_done=Study.points_done + 1)
+        )
+        if res.rowcount != 1:  # type: ignore[attr-defined]
+            return False
+        mu, sigma_mpa, patch_mm = point
+        s.add(
+            PointResult(
+                study_id=study_id,
+                index=point_index,
+                mu=mu,
+                sigma_mpa=sigma_mpa,
+                patch_mm=patch_mm,
+                result=result,
+                finished_at=utcnow(),
+            )
+        )
+        s.execute(delete(SampleChunk).where(SampleChunk.study_id == study_id, SampleChunk.point_index == point_index))
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.points_done == Study.points_total)
+            .values(status="succeeded", finished_at=utcnow())
+        )
+    return True
+
+
+def point_results(sessions: Sessions, study_id: str) -> list[PointResult]:
+    """Finished points of a study, in grid order."""
+    with sessions() as s:
+        return list(s.scalars(select(PointResult).where(PointResult.study_id == study_id).order_by(PointResult.index)))

@@ -1,0 +1,58 @@
+"""Prometheus metrics of one app: jobs by status, samples per second, request latency.
+
+Each app has its own :class:`prometheus_client.CollectorRegistry` (no global state).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+
+from prometheus_client import CollectorRegistry, Histogram, generate_latest
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
+from prometheus_client.registry import Collector
+
+__all__ = ["ServiceMetrics"]
+
+_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+
+
+class _JobCollector(Collector):
+    def __init__(
+        self, counts: Callable[[], dict[str, int]], samples: Callable[[], int], rate: Callable[[], float]
+    ) -> None:
+        self._counts, self._samples, self._rate = counts, samples, rate
+
+    def collect(self) -> Iterator[Metric]:
+        jobs = GaugeMetricFamily("squeal_jobs", "Studies by status", labels=["status"])
+        counts = self._counts()
+        for status in _STATUSES:
+            jobs.add_metric([status], counts.get(status, 0))
+        yield jobs
+        yield CounterMetricFamily("squeal_samples", "Samples computed by this process", value=self._samples())
+        yield GaugeMetricFamily(
+            "squeal_samples_per_second", "Samples computed per second (10 s window)", value=self._rate()
+        )
+
+
+class ServiceMetrics:
+    """The metrics of one app."""
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry(auto_describe=True)
+        self.latency = Histogram(
+            "squeal_http_request_duration_seconds",
+            "HTTP request latency by route",
+            ["method", "route", "status"],
+            registry=self.registry,
+            buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),
+        )
+
+    def watch_jobs(
+        self, counts: Callable[[], dict[str, int]], samples: Callable[[], int], rate: Callable[[], float]
+    ) -> None:
+        """Register the job gauges (read at scrape time)."""
+        self.registry.register(_JobCollector(counts, samples, rate))
+
+    def render(self) -> bytes:
+        """The text exposition format."""
+        return generate_latest(self.registry)

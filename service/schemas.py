@@ -1,0 +1,230 @@
+"""API schemas: the request and response bodies of the HTTP interface."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+__all__ = [
+    "AnalysisCreate",
+    "AnalysisPublic",
+    "ErrorPublic",
+    "GridSpec",
+    "HealthPublic",
+    "ModePublic",
+    "PointPublic",
+    "Progress",
+    "RandomField",
+    "StudiesPublic",
+    "StudyCreate",
+    "StudyPublic",
+    "StudyResultPublic",
+    "SweepCreate",
+    "SweepPublic",
+]
+
+StudyStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Mu = Annotated[float, Field(ge=0, le=10, allow_inf_nan=False, description="friction coefficient (0..10)")]
+SigmaMpa = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False, description="standard deviation (MPa)")]
+PatchMm = Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)")]
+ParamValue = Annotated[float, Field(allow_inf_nan=False)] | int
+
+_PARAMS_DOC = 'overrides of the preset, spec section 7 names in SI units (e.g. {"nx": 100})'
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def _unique_sorted(values: list[float]) -> list[float]:
+    if len(set(values)) != len(values):
+        raise ValueError("values must be distinct")
+    return values
+
+
+class GridSpec(_Strict):
+    """The study grid: every combination of the three lists is one grid point."""
+
+    mu: list[Mu] = Field(min_length=1, max_length=10_000, description="friction coefficients")
+    sigma_mpa: list[SigmaMpa] = Field(
+        min_length=1, max_length=10_000, description="standard deviations of the patch modulus (MPa)"
+    )
+    patch_mm: list[PatchMm] = Field(min_length=1, max_length=10_000, description="patch edges (mm)")
+
+    _distinct = field_validator("mu", "sigma_mpa", "patch_mm")(_unique_sorted)
+
+
+class StudyCreate(_Strict):
+    """A Monte-Carlo study over a grid; every point uses the same ``seed``."""
+
+    preset: str = Field(default="paper", max_length=64, description="parameter preset (paper, paper-as-printed)")
+    params: dict[str, ParamValue] = Field(default_factory=dict, max_length=64, description=_PARAMS_DOC)
+    grid: GridSpec
+    samples: int = Field(ge=1, description="random fields per grid point")
+    seed: int = Field(ge=0, le=2**63 - 1, description="seed of every point's SeedSequence")
+    tolerance: PosFloat = Field(default=1e-6, le=1.0, description="instability tolerance (spec section 4)")
+
+
+class Progress(BaseModel):
+    """Samples done of the total."""
+
+    done: int
+    total: int
+
+
+class StudyPublic(BaseModel):
+    """A study and its state."""
+
+    id: str
+    status: StudyStatus
+    preset: str
+    params: dict[str, Any]
+    grid: GridSpec
+    samples: int
+    seed: int
+    tolerance: float
+    progress: Progress
+    points: Progress = Field(description="grid points done of the total")
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    error: str | None = Field(description="why the study failed (null otherwise)")
+
+
+class StudiesPublic(BaseModel):
+    """A page of studies, newest first."""
+
+    data: list[StudyPublic]
+    next_cursor: str | None = Field(description="pass as `cursor` for the next page; null on the last page")
+
+
+class FrequencyStatsPublic(BaseModel):
+    """Frequency statistics of one mode (Hz)."""
+
+    min: float
+    max: float
+    mean: float
+    p05: float
+    p50: float
+    p95: float
+
+
+class ModeStatsPublic(BaseModel):
+    """Statistics of one mode over the samples."""
+
+    frequency_hz: FrequencyStatsPublic
+
+
+class PointPublic(BaseModel):
+    """One grid point: its coordinates and the ``squeal study --json`` fields."""
+
+    mu: float
+    sigma_mpa: float
+    patch_mm: float
+    samples: int
+    unstable: int
+    unstable_fraction: float
+    ci95: list[float]
+    modes: list[ModeStatsPublic]
+
+
+class StudyResultPublic(BaseModel):
+    """The result of a finished study, points in grid order (mu slowest, patch fastest)."""
+
+    points: list[PointPublic]
+
+
+class RandomField(_Strict):
+    """A random patch field as in ``squeal analyse --sigma-mpa S --patch-mm P --seed N``."""
+
+    sigma_mpa: SigmaMpa
+    patch_mm: PatchMm
+    seed: int = Field(default=0, ge=0, le=2**63 - 1)
+
+
+class _ModelRequest(_Strict):
+    preset: str = Field(default="paper", max_length=64)
+    params: dict[str, ParamValue] = Field(default_factory=dict, max_length=64, description=_PARAMS_DOC)
+    tolerance: PosFloat = Field(default=1e-6, le=1.0)
+    field: RandomField | None = Field(default=None, description="random field; homogeneous E0 when null")
+
+
+class AnalysisCreate(_ModelRequest):
+    """One analysis (``squeal analyse --json``)."""
+
+    mu: Mu = 0.3
+
+
+class ParticipationPublic(BaseModel):
+    """Modal participation of the three degrees of freedom."""
+
+    disc: float
+    pad_translation: float
+    pad_tilt: float
+
+
+class ModePublic(BaseModel):
+    """One complex mode."""
+
+    frequency_hz: float
+    growth_rate_per_s: float
+    damping_ratio: float
+    unstable: bool
+    participation: ParticipationPublic
+
+
+class AnalysisPublic(BaseModel):
+    """The ``squeal analyse --json`` object."""
+
+    mu: float
+    unstable: bool
+    normal_force_n: float
+    contact_length_m: float
+    max_pressure_pa: float
+    modes: list[ModePublic]
+
+
+class SweepCreate(_ModelRequest):
+    """A friction sweep (``squeal sweep --json``): ``mu_start, mu_start + mu_step, ..., mu_stop``."""
+
+    mu_start: Mu
+    mu_stop: Mu
+    mu_step: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
+    precision: float = Field(
+        default=1e-4, ge=1e-9, le=1.0, allow_inf_nan=False, description="bisection precision of the critical mu"
+    )
+
+
+class LockInPublic(BaseModel):
+    """A friction window with mode lock-in."""
+
+    mu_start: float
+    mu_end: float
+    modes: list[str]
+    open_start: bool
+    open_end: bool
+
+
+class SweepPublic(BaseModel):
+    """The ``squeal sweep --json`` object."""
+
+    points: list[AnalysisPublic]
+    lock_in: list[LockInPublic]
+
+
+class ErrorPublic(BaseModel):
+    """An error: ``detail`` says what is wrong and what to do."""
+
+    detail: str
+
+
+class HealthPublic(BaseModel):
+    """Liveness or readiness."""
+
+    status: Literal["ok", "unavailable"]
+    checks: dict[str, str] = Field(default_factory=dict)

@@ -1,0 +1,59 @@
+"""Service configuration from ``SQUEAL_*`` environment variables (pydantic-settings)."""
+
+from __future__ import annotations
+
+import os
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings"]
+
+
+def _cpus() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """Configuration of the service; every field is read from ``SQUEAL_<NAME>``.
+
+    Attributes
+    ----------
+    database_url
+        SQLAlchemy URL (SQLite file by default, ``postgresql+psycopg://...`` for PostgreSQL).
+    dask_scheduler
+        Address of a Dask scheduler (``tcp://host:8786``); selects the Dask runner.
+    runner
+        ``auto`` (Dask when a scheduler is configured, else the process pool), ``process``,
+        ``dask`` or ``inline`` (one thread inside the service, for tests).
+    workers
+        Processes of the process pool.
+    chunk_samples
+        Samples per worker task; results do not depend on it.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
+
+    database_url: str = "sqlite:///squeal-service.db"
+    dask_scheduler: str | None = None
+    runner: Literal["auto", "process", "dask", "inline"] = "auto"
+    workers: int = Field(default_factory=_cpus, ge=1, le=1024)
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = "info"
+    chunk_samples: int = Field(default=1024, ge=1, le=1_000_000)
+    max_samples_per_point: int = Field(default=1_000_000, ge=1)
+    max_grid_points: int = Field(default=1000, ge=1)
+    max_total_samples: int = Field(default=10_000_000, ge=1)
+    max_body_bytes: int = Field(default=8 * 1024 * 1024, ge=1024)
+    max_running_per_key: int = Field(default=4, ge=1)
+    retry_after_s: int = Field(default=30, ge=1)
+    max_sweep_points: int = Field(default=2001, ge=1)
+    max_cells: int = Field(default=1_000_000, ge=4)
+
+    def runner_kind(self) -> Literal["process", "dask", "inline"]:
+        """The runner actually used (``auto`` resolved)."""
+        if self.runner == "auto":
+            return "dask" if self.dask_scheduler else "process"
+        return self.runner
