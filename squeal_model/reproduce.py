@@ -86,7 +86,7 @@ _FIG6_SIGMAS_MPA = (10.0, 500.0, 1000.0)
 _FIG7_SIGMAS_MPA = (50.0, 500.0, 1000.0)
 _FIG9_PATCHES_MM = (2.0, 0.2, 0.005)
 _FIG4_SIGMAS_MPA = (50.0, 100.0, 300.0, 500.0, 700.0, 1000.0)
-_DPI = 120
+_DPI = 100
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,11 +144,24 @@ def _study_rows(cache: StudyCache, keys: Sequence[StudyKey]) -> list[list[object
 # -- figures -----------------------------------------------------------------------------
 
 
+_MAP_WIDTH_IN = 6.0
+_MAP_PANEL_IN = 2.95
+_MAP_MARGINS_IN = (0.55, 0.55)
+
+
+def _map_figure(n: int) -> Figure:
+    """An empty figure sized for ``n`` stacked pressure maps of the pad."""
+    return Figure(figsize=(_MAP_WIDTH_IN, sum(_MAP_MARGINS_IN) + n * _MAP_PANEL_IN))
+
+
 def _pressure_axes(fig: Figure, params: ModelParams, maps: Sequence[_Map], title: str) -> None:
+    height = fig.get_figheight()
+    top, bottom = 1.0 - _MAP_MARGINS_IN[0] / height, _MAP_MARGINS_IN[1] / height
     axes = fig.subplots(len(maps), 1, sharex=True, squeeze=False)[:, 0]
+    fig.subplots_adjust(left=0.12, right=0.84, bottom=bottom, top=top, hspace=0.3)
+    cax = fig.add_axes((0.87, bottom, 0.03, top - bottom))
     vmax = max(m.analysis.equilibrium.max_pressure_pa for m in maps) / 1e6
     extent = (0.0, params.pad_length_m * 1e3, 0.0, params.pad_width_m * 1e3)
-    image = None
     for ax, m in zip(axes, maps, strict=True):
         p = m.analysis.equilibrium.pressure_pa / 1e6
         image = ax.imshow(
@@ -157,13 +170,12 @@ def _pressure_axes(fig: Figure, params: ModelParams, maps: Sequence[_Map], title
         ax.set_title(f"{m.label}: max {p.max():.2f} MPa", fontsize=9)
         ax.set_ylabel("z (mm)")
     axes[-1].set_xlabel("x from the leading edge (mm); sliding towards +x")
-    assert image is not None
-    fig.colorbar(image, ax=list(axes), label="contact pressure (MPa)")
+    fig.colorbar(image, cax=cax, label="contact pressure (MPa)")
     fig.suptitle(title)
 
 
 def _fig2(path: Path, params: ModelParams, m: _Map) -> None:
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    fig = _map_figure(1)
     _pressure_axes(fig, params, [m], "Fig. 2 — pressure, homogeneous pad, µ = 0.3")
     _save(fig, path)
 
@@ -172,8 +184,9 @@ def _fig3(path: Path, s: Sweep) -> None:
     mu = np.array([p.mu for p in s.points])
     f = np.array([[m.frequency_hz for m in p.modes] for p in s.points])
     g = np.array([[m.growth_rate_per_s for m in p.modes] for p in s.points])
-    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    fig = Figure(figsize=(7.0, 6.0))
     ax_f, ax_g = fig.subplots(2, 1, sharex=True)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.09, top=0.93, hspace=0.08)
     colors = ("tab:orange", "tab:blue", "tab:red")
     for k in range(3):
         ax_f.plot(mu, f[:, k] / 1e3, ".-", ms=3, lw=1, color=colors[k], label=f"mode {k + 1}")
@@ -200,8 +213,9 @@ def _fig4_data(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fig4(path: Path, e_mpa: np.ndarray, pdf: np.ndarray) -> None:
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.2))
     ax = fig.subplots()
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
     for k, s in enumerate(_FIG4_SIGMAS_MPA):
         ax.plot(e_mpa, pdf[:, k], lw=1.2, label=f"σ = {s:g} MPa")
     ax.set_yscale("log")
@@ -223,8 +237,9 @@ def _fraction_plot(ax: Axes, x: np.ndarray, results: Sequence[StudyResult], *, l
 
 def _fig5(path: Path, cache: StudyCache) -> None:
     keys = sigma_sweep_keys()
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.2))
     ax = fig.subplots()
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
     _fraction_plot(ax, np.array([k[1] for k in keys]), cache.results(keys), label="this model (95 % CI)")
     ax.plot([1000.0], [30.0], "kx", ms=8, label="paper: 30 % at 1000 MPa")
     ax.axvline(60.0, color="0.6", ls="--", lw=0.8, label="paper: stable cases from ~60 MPa")
@@ -238,15 +253,16 @@ def _fig5(path: Path, cache: StudyCache) -> None:
 
 
 def _fig6_9(path: Path, params: ModelParams, maps: Sequence[_Map], title: str) -> None:
-    fig = Figure(figsize=(7.0, 8.5), layout="constrained")
+    fig = _map_figure(len(maps))
     _pressure_axes(fig, params, maps, title)
     _save(fig, path)
 
 
 def _fig7(path: Path, cache: StudyCache, reference: Analysis) -> None:
     ref = [m.frequency_hz for m in reference.modes]
-    fig = Figure(figsize=(10.0, 6.0), layout="constrained")
+    fig = Figure(figsize=(10.0, 6.0))
     axes = fig.subplots(2, len(_FIG7_SIGMAS_MPA), sharey="row")
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.9, wspace=0.08, hspace=0.2)
     for c, s in enumerate(_FIG7_SIGMAS_MPA):
         r = cache.result(REFERENCE_MU, s, SIGMA_SWEEP_PATCH_MM)
         idx = np.arange(r.samples)
@@ -283,8 +299,9 @@ def _patch_panel(ax: Axes, cache: StudyCache, mu: float) -> None:
 
 
 def _fig8(path: Path, cache: StudyCache) -> None:
-    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.6))
     ax = fig.subplots()
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.87)
     _patch_panel(ax, cache, REFERENCE_MU)
     ax.legend(fontsize=8, ncol=2)
     fig.suptitle(f"Fig. 8 — unstable samples vs patch size, {cache.samples} samples per point")
@@ -292,8 +309,9 @@ def _fig8(path: Path, cache: StudyCache) -> None:
 
 
 def _fig10(path: Path, cache: StudyCache) -> None:
-    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
+    fig = Figure(figsize=(11.0, 4.6))
     axes = fig.subplots(1, 2, sharey=True)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.11, top=0.87, wspace=0.05)
     for ax, mu in zip(axes, (0.2, 0.6), strict=True):
         _patch_panel(ax, cache, mu)
     axes[0].legend(fontsize=8, ncol=2)
