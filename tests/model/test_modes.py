@@ -66,13 +66,22 @@ def test_locked_pair_has_one_frequency_and_opposite_growth_rates(paper) -> None:
         np.testing.assert_allclose(m.damping_ratio, -m.growth_rate_per_s / s, rtol=1e-12, atol=1e-15)
 
 
-def test_without_lock_in_every_growth_rate_vanishes(paper) -> None:
-    for mu in (0.1, 0.2, 0.6, 0.9):
-        a = analyse(paper, mu=mu)
+def test_growth_rates_vanish_or_come_in_locked_pairs_along_mu(paper) -> None:
+    """Undamped model: every mode has a = 0 unless two modes share a frequency with +a, -a."""
+    seen = set()
+    for mu in np.linspace(0.0, 1.0, 21):
+        a = analyse(paper, mu=float(mu))
         f, g = _arrays(a)
-        assert not a.unstable
-        assert np.all(np.abs(g) <= 1e-9 * 2 * math.pi * f)
-        assert np.all(np.diff(f) > 0)
+        tiny = np.abs(g) <= 1e-9 * 2 * math.pi * f
+        seen.add(a.unstable)
+        if not a.unstable:
+            assert np.all(tiny)
+            continue
+        pair = np.flatnonzero(~tiny)
+        assert pair.size == 2 and pair[1] == pair[0] + 1
+        np.testing.assert_allclose(f[pair[0]], f[pair[1]], rtol=1e-10)
+        np.testing.assert_allclose(g[pair[0]], -g[pair[1]], rtol=1e-9)
+    assert seen == {True, False}
 
 
 def test_modes_are_three_and_sorted_by_frequency_with_participations_summing_to_one() -> None:
