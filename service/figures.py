@@ -23,8 +23,8 @@ def _panels(points: list[dict[str, Any]], x_key: str, line_key: str, x_label: st
             pts = sorted((p for p in at_mu if p[line_key] == line), key=lambda p: p[x_key])
             x = [p[x_key] for p in pts]
             y = [p["unstable_fraction"] for p in pts]
-            lo = [p["unstable_fraction"] - p["ci95"][0] for p in pts]
-            hi = [p["ci95"][1] - p["unstable_fraction"] for p in pts]
+            lo = [max(0.0, p["unstable_fraction"] - p["ci95"][0]) for p in pts]
+            hi = [max(0.0, p["ci95"][1] - p["unstable_fraction"]) for p in pts]
             ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, label=f"{line_label} = {line:g}")
         ax.set_xlabel(x_label)
         ax.set_ylabel("unstable fraction")

@@ -30,7 +30,8 @@ class Settings(BaseSettings):
     workers
         Processes of the process pool.
     chunk_samples
-        Samples per worker task; results do not depend on it.
+        Samples per worker task, a multiple of the core's batch of 1024 samples so that every
+        point is bitwise what ``squeal study`` computes.
     """
 
     model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
@@ -42,7 +43,7 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
     log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = "info"
-    chunk_samples: int = Field(default=1024, ge=1, le=1_000_000)
+    chunk_samples: int = Field(default=1024, ge=1024, le=1_048_576, multiple_of=1024)
     max_samples_per_point: int = Field(default=1_000_000, ge=1)
     max_grid_points: int = Field(default=1000, ge=1)
     max_total_samples: int = Field(default=10_000_000, ge=1)

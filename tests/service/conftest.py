@@ -1,0 +1,95 @@
+"""Fixtures of the service tests: an app on the ASGI transport with two API keys."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from fastapi import FastAPI
+
+from service import Settings, create_app
+from service.db import make_engine, make_sessionmaker, migrate
+from service.jobs.store import create_key
+from squeal_model import ModelParams, StudyPoint, make_params, run_study
+
+SMALL = {"nx": 30, "nz": 20}
+
+
+@dataclass
+class Api:
+    """A running app and two keys."""
+
+    app: FastAPI
+    key: str
+    other_key: str
+    settings: Settings
+
+    def client(self, key: str | None = None, *, auth: bool = True) -> httpx.AsyncClient:
+        headers = {"Authorization": f"Bearer {key or self.key}"} if auth else {}
+        return httpx.AsyncClient(transport=httpx.ASGITransport(app=self.app), base_url="http://test", headers=headers)
+
+
+def make_keys(url: str) -> tuple[str, str]:
+    engine = make_engine(url)
+    migrate(engine)
+    sessions = make_sessionmaker(engine)
+    keys = create_key(sessions, "alice")[1], create_key(sessions, "bob")[1]
+    engine.dispose()
+    return keys
+
+
+@contextlib.asynccontextmanager
+async def running_api(settings: Settings) -> AsyncIterator[Api]:
+    key, other = make_keys(settings.database_url)
+    app = create_app(settings)
+    async with app.router.lifespan_context(app):
+        yield Api(app=app, key=key, other_key=other, settings=settings)
+
+
+def sqlite_url(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'service.db'}"
+
+
+@pytest.fixture
+async def api(tmp_path: Path) -> AsyncIterator[Api]:
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_running_per_key=50)
+    async with running_api(settings) as a:
+        yield a
+
+
+def reference_point(params: ModelParams, mu: float, sigma_mpa: float, patch_mm: float, n: int, seed: int) -> Any:
+    """What ``squeal study --json`` prints for one point (the same float conversions as the CLI)."""
+    point = StudyPoint(mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=n, seed=seed)
+    return run_study(params, point).to_dict()
+
+
+def assert_points_equal_library(body: dict[str, Any], result: dict[str, Any]) -> None:
+    """Every point of a result equals ``run_study(...).to_dict()`` exactly."""
+    params = make_params(body.get("preset", "paper"), body.get("params", {}))
+    grid = body["grid"]
+    expected = [(m, s, p) for m in grid["mu"] for s in grid["sigma_mpa"] for p in grid["patch_mm"]]
+    assert [(p["mu"], p["sigma_mpa"], p["patch_mm"]) for p in result["points"]] == expected
+    for point in result["points"]:
+        coords = {k: point[k] for k in ("mu", "sigma_mpa", "patch_mm")}
+        got = {k: v for k, v in point.items() if k not in coords}
+        want = reference_point(params, **coords, n=body["samples"], seed=body["seed"])
+        assert got == want, coords
+
+
+async def wait_status(client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = 60) -> Any:
+    import asyncio
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        r = await client.get(f"/v1/studies/{study_id}")
+        assert r.status_code == 200, r.text
+        if r.json()["status"] in statuses:
+            return r.json()
+        assert time.monotonic() < deadline, r.json()
+        await asyncio.sleep(0.05)
