@@ -4,7 +4,8 @@ Run: .venv/bin/python benchmarks/core_study.py [--repeat N]
 
 Prints the median wall time of ``run_study`` per patch size, its peak traced
 memory, and the speed-up over the plain reference implementation
-(``tests/model/reference.py``) measured in the same run on a subset of samples.
+(``tests/model/reference.py``: per-spring arrays, brute-force active set, a loop
+over samples) measured in the same run on a subset of samples.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import squeal_model as sm  # noqa: E402
+import squeal_model as sm
 
 PATCHES_MM = (0.001, 0.005, 0.05, 0.1, 0.2, 0.4, 1.0, 1.5, 2.0, 5.0)
 
@@ -43,8 +44,10 @@ def main() -> int:
     parser.add_argument("--reference-samples", type=int, default=20)
     args = parser.parse_args()
     params = sm.make_params("paper")
-    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}, "
-          f"numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}, "
+        f"numpy {np.__version__}"
+    )
     print(f"{'patch_mm':>9} {'median_ms':>10} {'peak_MiB':>9}")
     worst = 0.0
     for patch in PATCHES_MM:
@@ -58,21 +61,20 @@ def main() -> int:
         print(f"{patch:9.3f} {t * 1e3:10.2f} {peak:9.1f}")
     print(f"worst patch size: {worst * 1e3:.2f} ms per {args.samples}-sample point (target 25 ms)")
 
-    try:
-        from tests.model.reference import reference_study_sample  # type: ignore[import-not-found]
-    except ImportError:
-        print("reference implementation not available (tests/model/reference.py); no speed-up measured")
-        return 0
+    from tests.model.reference import analyse as reference_analyse
+
     point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
     fast = _time(lambda: sm.run_study(params, point), args.repeat) / args.samples
     rng = np.random.default_rng(0)
     fields = [sm.sample_cell_modulus(params, 500e6, 1.5e-3, rng) for _ in range(args.reference_samples)]
     t0 = time.perf_counter()
     for E in fields:
-        reference_study_sample(params, E, 0.3)
+        reference_analyse(params, E, 0.3)
     slow = (time.perf_counter() - t0) / len(fields)
-    print(f"reference: {slow * 1e3:.1f} ms per sample; engine: {fast * 1e6:.1f} us per sample; "
-          f"speed-up {slow / fast:.0f}x")
+    print(
+        f"reference: {slow * 1e3:.1f} ms per sample; engine: {fast * 1e6:.1f} us per sample; "
+        f"speed-up {slow / fast:.0f}x"
+    )
     return 0
 
 

@@ -288,7 +288,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
     print("targets (spec section 8):")
     for t in d["targets"]:
         status = "ok  " if t["passed"] else "FAIL"
-        print(f"  {status} {t['name']:48s} target {t['target']:<14} ours {t['value']:.6g}")
+        lo, hi = t["acceptance"]
+        print(f"  {status} {t['name']:44s} paper {t['paper']:<20} ours {t['value']:<10.5g} accept [{lo:.5g}, {hi:.5g}]")
     print(f"cost {d['cost']:.3g} after {d['evaluations']} evaluations")
 
 

@@ -187,10 +187,10 @@ _PAPER_PRINTED: dict[str, Any] = {
 
 # Calibrated by `squeal calibrate` against spec section 8 (see docs/calibration.md).
 _CALIBRATED: dict[str, float] = {
-    "disc_stiffness_n_per_m": 2.9e9,
-    "pad_inertia_kg_m2": 1.5e-5,
-    "friction_arm_m": 0.019,
-    "pad_offset_m": -0.003,
+    "disc_stiffness_n_per_m": 3.016e9,
+    "pad_inertia_kg_m2": 1.500e-5,
+    "friction_arm_m": 0.01946,
+    "pad_offset_m": -0.003469,
 }
 
 PRESETS: Mapping[str, Mapping[str, Any]] = {
