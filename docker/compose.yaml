@@ -65,15 +65,16 @@ services:
       - "${DASK_WORKER_THREADS:-1}"
       - --memory-limit
       - ${DASK_WORKER_MEMORY_LIMIT:-auto}
-      - --no-dashboard
+      - --dashboard-address
+      - 0.0.0.0:0
     depends_on:
       dask-scheduler:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "squeal-healthcheck", "--dask-worker", "http://dask-scheduler:${DASK_HTTP_PORT:-8787}"]
-      interval: 10s
+      interval: 5s
       timeout: 5s
-      retries: 6
+      retries: 12
       start_period: 15s
 
   api:
@@ -89,10 +90,14 @@ services:
       SQUEAL_LOG_LEVEL: ${SQUEAL_LOG_LEVEL:-info}
     ports:
       - ${API_PUBLISH_ADDRESS:-127.0.0.1}:${API_PUBLISH_PORT:-8000}:${SQUEAL_PORT:-8000}
+    # The API sizes its queue of chunks in flight from the workers registered when it starts, so it
+    # starts after them (all replicas of `--scale dask-worker=N`); restart it after scaling up later.
     depends_on:
       postgres:
         condition: service_healthy
       dask-scheduler:
+        condition: service_healthy
+      dask-worker:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "squeal-healthcheck", "http://127.0.0.1:${SQUEAL_PORT:-8000}/healthz"]

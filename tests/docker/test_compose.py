@@ -164,6 +164,7 @@ def test_every_service_has_a_health_check_and_dependencies_wait_for_health(compo
     assert services["api"]["depends_on"] == {
         "postgres": {"condition": "service_healthy"},
         "dask-scheduler": {"condition": "service_healthy"},
+        "dask-worker": {"condition": "service_healthy"},
     }
     assert services["dask-worker"]["depends_on"] == {"dask-scheduler": {"condition": "service_healthy"}}
 
