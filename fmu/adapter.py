@@ -97,6 +97,7 @@ class SquealUnit:
         self.time = 0.0
         self._x = np.zeros(6)
         self._initialised = False
+        self.failure: str | None = None
         self._params: ModelParams | None = None
         self._field: np.ndarray | None = None
         self._tolerance = DEFAULT_INSTABILITY_TOLERANCE
@@ -163,7 +164,9 @@ class SquealUnit:
 
     # -- life cycle ---------------------------------------------------------------------
     def _configuration(self) -> tuple[Any, ...]:
-        params = tuple((n, self._values[n]) for n in sorted(self._explicit) if n not in ("mu", "support_displacement_m"))
+        params = tuple(
+            (n, self._values[n]) for n in sorted(self._explicit) if n not in ("mu", "support_displacement_m")
+        )
         array = None if self._field_array is None else self._field_array.tobytes()
         return (*params, ("preset", self._values["preset"]), ("array", array))
 
@@ -229,10 +232,15 @@ class SquealUnit:
             With the core's message, naming the quantity.
         """
         self._initialised = False
-        self._build()
-        d0 = float(self._values["initial_disc_displacement_m"])
-        self._x = np.array([d0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        self._relinearise()
+        self.failure = None
+        try:
+            self._build()
+            d0 = float(self._values["initial_disc_displacement_m"])
+            self._x = np.array([d0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            self._relinearise()
+        except Exception as exc:
+            self.failure = str(exc) if isinstance(exc, SquealError) else f"{type(exc).__name__}: {exc}"
+            raise
         self._initialised = True
         self._write_response()
 
@@ -293,6 +301,8 @@ class SquealUnit:
         InvalidParameterError, EquilibriumError
             The current inputs have no analysis (e.g. ``mu < 0``, total lift-off).
         """
+        if self.failure is not None:
+            raise FmuStateError(f"the instance did not initialise: {self.failure}")
         if not self._initialised:
             raise FmuStateError("doStep before initialisation ended (call exitInitializationMode first)")
         if not math.isfinite(step_size) or step_size < 0:
@@ -323,6 +333,7 @@ class SquealUnit:
             "time": self.time,
             "x": self._x.tolist(),
             "initialised": self._initialised,
+            "failure": self.failure,
         }
 
     def restore(self, state: dict[str, Any]) -> None:
@@ -335,7 +346,7 @@ class SquealUnit:
         self.time = float(state["time"])
         self._x = np.asarray(state["x"], dtype=float)
         self._initialised = bool(state["initialised"])
+        self.failure = state["failure"]
         if self._initialised and self._configuration() != self._config:
             self._build()
         self._key = None  # re-linearise at the next step
-

@@ -4,8 +4,9 @@ A thin adapter: the variables of :mod:`fmu.variables` are registered with getter
 setters onto one :class:`fmu.adapter.SquealUnit`, which calls :mod:`squeal_model`.
 Errors of the model become an FMI status and a log message:
 
-- bad parameters fail ``fmi2ExitInitializationMode`` (pythonfmu reports every Python
-  exception of a call as ``fmi2Fatal``, with the error's message in the log);
+- bad parameters are logged (status ``fmi2Error``) by ``fmi2ExitInitializationMode``, and
+  every ``fmi2DoStep`` then fails with the same reason. Raising instead would make pythonfmu
+  report ``fmi2Fatal``, after which its wrapper crashes the importer in ``fmi2FreeInstance``;
 - a step whose inputs have no analysis (``mu < 0``, total lift-off...) logs the reason
   with status ``fmi2Error`` and ends with ``fmi2Discard``, the only non-fatal failure
   status pythonfmu lets ``doStep`` return.
@@ -20,8 +21,9 @@ from xml.etree.ElementTree import Element, SubElement
 
 def _missing_module_message(exc: ImportError) -> str:
     """Say which module is missing and what the FMU needs from the importing Python."""
+    package = (exc.name or "a module").split(".")[0]
     return (
-        f"SquealPinOnDisc FMU: cannot import {exc.name or 'a module'!r} ({exc}). The FMU runs in the "
+        f"SquealPinOnDisc FMU: cannot import {package!r} ({exc}). The FMU runs in the "
         f"importer's Python ({sys.executable}, Python {sys.version.split()[0]}), which needs numpy and scipy "
         "(python -m pip install numpy scipy); squeal_model and fmu travel in the FMU's resources folder."
     )
@@ -38,6 +40,11 @@ except ImportError as _exc:
     raise ImportError(_missing_module_message(_exc)) from _exc
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+def _describe(exc: Exception) -> str:
+    """The model's own message for its errors; the type too for anything unexpected."""
+    return str(exc) if isinstance(exc, SquealError) else f"internal error {type(exc).__name__}: {exc}"
 
 
 class SquealPinOnDisc(Fmi2Slave):
@@ -106,19 +113,24 @@ class SquealPinOnDisc(Fmi2Slave):
         return root
 
     def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs (raises on bad input)."""
+        """Build the model from the parameters and analyse the initial inputs.
+
+        A bad parameter is logged with status error here and fails every ``doStep``: raising would
+        make pythonfmu report fmiFatal, after which its wrapper crashes in ``fmiFreeInstance``.
+        """
         try:
             self.unit.initialise()
-        except SquealError as exc:
-            self.log(f"{self.instance_name}: initialisation failed: {exc}", Fmi2Status.error)
-            raise
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self.log(f"{self.instance_name}: initialisation failed: {_describe(exc)}", Fmi2Status.error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard) with a logged reason when it fails."""
         try:
             self.unit.step(current_time, step_size)
-        except SquealError as exc:
-            self.log(f"{self.instance_name}: doStep at t = {current_time:g} s failed: {exc}", Fmi2Status.error)
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self.log(
+                f"{self.instance_name}: doStep at t = {current_time:g} s failed: {_describe(exc)}", Fmi2Status.error
+            )
             return False
         return True
 

@@ -10,9 +10,9 @@ Two pythonfmu3 0.3 traps are avoided here: its default array setter calls
 setters), and it cuts an array's start attribute longer than 1000 characters to one
 character (our field variable writes its whole start).
 
-Errors: bad parameters fail ``fmi3ExitInitializationMode`` (pythonfmu3 reports Python
-exceptions as ``fmi3Fatal``, with the message in the log); a failed step returns
-``fmi3Error`` with the reason logged.
+Errors: bad parameters are logged (status error) by ``fmi3ExitInitializationMode`` and
+every ``fmi3DoStep`` then returns ``fmi3Error`` with the same reason (raising would make
+pythonfmu3 report ``fmi3Fatal``); a failed step returns ``fmi3Error`` with the reason logged.
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from typing import Any
 
 def _missing_module_message(exc: ImportError) -> str:
     """Say which module is missing and what the FMU needs from the importing Python."""
+    package = (exc.name or "a module").split(".")[0]
     return (
-        f"SquealPinOnDisc FMU: cannot import {exc.name or 'a module'!r} ({exc}). The FMU runs in the "
+        f"SquealPinOnDisc FMU: cannot import {package!r} ({exc}). The FMU runs in the "
         f"importer's Python ({sys.executable}, Python {sys.version.split()[0]}), which needs numpy and scipy "
         "(python -m pip install numpy scipy); squeal_model and fmu travel in the FMU's resources folder."
     )
@@ -62,6 +63,11 @@ class _WholeStartFloat64(Float64):
         if len(self.dimensions) > 0:
             return " ".join(formatter(v) for v in value)
         return formatter(value)
+
+
+def _describe(exc: Exception) -> str:
+    """The model's own message for its errors; the type too for anything unexpected."""
+    return str(exc) if isinstance(exc, SquealError) else f"internal error {type(exc).__name__}: {exc}"
 
 
 class SquealPinOnDisc(Fmi3Slave):
@@ -171,19 +177,24 @@ class SquealPinOnDisc(Fmi3Slave):
         )
 
     def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs (raises on bad input)."""
+        """Build the model from the parameters and analyse the initial inputs.
+
+        A bad parameter is logged with status error here and fails every ``doStep``: raising would
+        make pythonfmu report fmiFatal, after which its wrapper crashes in ``fmiFreeInstance``.
+        """
         try:
             self.unit.initialise()
-        except SquealError as exc:
-            self.log(f"{self.instance_name}: initialisation failed: {exc}", Fmi3Status.error)
-            raise
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self.log(f"{self.instance_name}: initialisation failed: {_describe(exc)}", Fmi3Status.error)
 
     def do_step(self, current_time: float, step_size: float) -> Fmi3StepResult:
         """One communication step; fmi3Error with a logged reason when it fails."""
         try:
             self.unit.step(current_time, step_size)
-        except SquealError as exc:
-            self.log(f"{self.instance_name}: doStep at t = {current_time:g} s failed: {exc}", Fmi3Status.error)
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self.log(
+                f"{self.instance_name}: doStep at t = {current_time:g} s failed: {_describe(exc)}", Fmi3Status.error
+            )
             return Fmi3StepResult(status=Fmi3Status.error)
         return Fmi3StepResult()
 

@@ -147,7 +147,9 @@ _MODE_OUTPUTS = tuple(
             "1/s",
             f"growth rate (real part of s) of mode {k}; positive grows (1/s)",
         ),
-        VariableSpec(f"mode{k}_damping_ratio", "output", "Real", "", f"damping ratio -a/|s| of mode {k} (dimensionless)"),
+        VariableSpec(
+            f"mode{k}_damping_ratio", "output", "Real", "", f"damping ratio -a/|s| of mode {k} (dimensionless)"
+        ),
     )
 )
 
