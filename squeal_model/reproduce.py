@@ -380,6 +380,9 @@ def _report(
         "|---|---|",
         *(f"| {name} | {seconds:.2f} |" for name, seconds in timing.items()),
         "",
+        "Wall-clock seconds; the CPU row is the processor time of this process and its workers "
+        "(less sensitive than wall time to other load on the machine).",
+        "",
         "## Files",
         "",
         "| figure | content | files |",
@@ -439,6 +442,8 @@ def reproduce(
         A bad argument, or the output directory cannot be created or written.
     """
     t_start = time.perf_counter()
+    cpu0 = os.times()
+    cpu_start = cpu0.user + cpu0.system + cpu0.children_user + cpu0.children_system
     preset = "paper" if params is None else None
     params = make_params("paper") if params is None else params
     out_dir = Path(out)
@@ -539,6 +544,10 @@ def reproduce(
         files.append((10, FIGURES[10], ["fig10.png", "fig10_unstable_vs_patch.csv"]))
         timing["figures and CSV files"] = time.perf_counter() - t
         timing["total"] = time.perf_counter() - t_start
+        cpu = os.times()
+        timing["CPU time (user + system, with workers)"] = (
+            cpu.user + cpu.system + cpu.children_user + cpu.children_system - cpu_start
+        )
 
         report = out_dir / "report.md"
         text = _report(

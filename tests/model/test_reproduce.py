@@ -138,7 +138,8 @@ def test_report_has_one_row_per_target(run: Path, paper: ModelParams) -> None:
     assert f"samples per study point: {SAMPLES}" in report
     assert f"seed {SEED}" in report
     timing = _report_rows(report, "Timing")
-    assert timing[-1][0] == "total" and float(timing[-1][1]) > 0
+    assert [r[0] for r in timing][-2:] == ["total", "CPU time (user + system, with workers)"]
+    assert all(float(r[1]) > 0 for r in timing[-2:])
 
 
 def test_bad_output_directory(tmp_path: Path) -> None:
