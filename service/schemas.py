@@ -194,7 +194,7 @@ class SweepCreate(_ModelRequest):
 
     mu_start: Mu
     mu_stop: Mu
-    mu_step: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
+    mu_step: Annotated[float, Field(ge=1e-6, le=10, allow_inf_nan=False, description="step of mu (>= 1e-6)")]
     precision: float = Field(
         default=1e-4, ge=1e-9, le=1.0, allow_inf_nan=False, description="bisection precision of the critical mu"
     )
