@@ -314,6 +314,7 @@ def _fig10(path: Path, cache: StudyCache) -> None:
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.11, top=0.87, wspace=0.05)
     for ax, mu in zip(axes, (0.2, 0.6), strict=True):
         _patch_panel(ax, cache, mu)
+    axes[1].set_ylabel("")
     axes[0].legend(fontsize=8, ncol=2)
     fig.suptitle(f"Fig. 10 — unstable samples vs patch size, {cache.samples} samples per point")
     _save(fig, path)
