@@ -226,6 +226,7 @@ class RefModes:
     unstable: np.ndarray
     participation: np.ndarray  # (mode, dof)
     eigenvalues: np.ndarray
+    condition: float  # condition number of the unit eigenvector matrix (large next to a coalescence)
 
 
 def modes(p: ModelParams, K: np.ndarray, tolerance: float = 1e-6) -> RefModes:
@@ -253,6 +254,7 @@ def modes(p: ModelParams, K: np.ndarray, tolerance: float = 1e-6) -> RefModes:
         unstable=np.array([a[i] > tolerance * mod[i] for i in range(3)]),
         participation=np.array([r[3] for r in rows]),
         eigenvalues=np.array([r[4] for r in rows]),
+        condition=float(np.linalg.cond(v / np.linalg.norm(v, axis=0))),
     )
 
 
@@ -350,8 +352,12 @@ def assert_modes_match(
     damping: np.ndarray | None = None,
     unstable: np.ndarray | None = None,
     rtol: float = 1e-9,
+    ptol: float | None = None,
 ) -> None:
-    """Assert that one sample's modes (core arrays, shape ``(3,)``) match the reference."""
+    """Assert that one sample's modes (core arrays, shape ``(3,)``) match the reference.
+
+    ``ptol`` is the absolute tolerance of the participations (default ``rtol``).
+    """
     mine = canonical_order(np.asarray(frequency), np.asarray(growth))
     theirs = canonical_order(ref.frequency_hz, ref.growth_rate_per_s)
     f, a = np.asarray(frequency)[mine], np.asarray(growth)[mine]
@@ -364,4 +370,6 @@ def assert_modes_match(
     if unstable is not None:
         np.testing.assert_array_equal(np.asarray(unstable)[mine], ref.unstable[theirs])
     if participation is not None:
-        np.testing.assert_allclose(np.asarray(participation)[mine], ref.participation[theirs], rtol=0, atol=rtol)
+        np.testing.assert_allclose(
+            np.asarray(participation)[mine], ref.participation[theirs], rtol=0, atol=rtol if ptol is None else ptol
+        )
