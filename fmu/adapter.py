@@ -43,6 +43,7 @@ from squeal_model import (
 from squeal_model.io import read_field
 from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 
+from ._blas import single_threaded_blas
 from .variables import OUTPUTS
 
 __all__ = ["FmuStateError", "SquealUnit"]
@@ -237,7 +238,8 @@ class SquealUnit:
             self._build()
             d0 = float(self._values["initial_disc_displacement_m"])
             self._x = np.array([d0, 0.0, 0.0, 0.0, 0.0, 0.0])
-            self._relinearise()
+            with single_threaded_blas():
+                self._relinearise()
         except Exception as exc:
             self.failure = str(exc) if isinstance(exc, SquealError) else f"{type(exc).__name__}: {exc}"
             raise
@@ -307,18 +309,19 @@ class SquealUnit:
             raise FmuStateError("doStep before initialisation ended (call exitInitializationMode first)")
         if not math.isfinite(step_size) or step_size < 0:
             raise FmuStateError(f"communication step size must be finite and >= 0, got {step_size} s")
-        self._relinearise()
-        assert self._key is not None and self._A is not None
-        key = (*self._key, float(step_size))
-        phi = self._expm.get(key)
-        if phi is None:
-            phi = expm(self._A * step_size)
-            self._expm[key] = phi
-            if len(self._expm) > _EXPM_CACHE_SIZE:
-                self._expm.popitem(last=False)
-        else:
-            self._expm.move_to_end(key)
-        self._x = phi @ self._x
+        with single_threaded_blas():
+            self._relinearise()
+            assert self._key is not None and self._A is not None
+            key = (*self._key, float(step_size))
+            phi = self._expm.get(key)
+            if phi is None:
+                phi = expm(self._A * step_size)
+                self._expm[key] = phi
+                if len(self._expm) > _EXPM_CACHE_SIZE:
+                    self._expm.popitem(last=False)
+            else:
+                self._expm.move_to_end(key)
+            self._x = phi @ self._x
         self.time = current_time + step_size
         self._write_response()
 

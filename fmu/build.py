@@ -21,7 +21,7 @@ FMI2_NAME = "SquealPinOnDisc.fmu"
 FMI3_NAME = "SquealPinOnDisc-fmi3.fmu"
 
 _HERE = Path(__file__).resolve().parent
-_RUNTIME_FILES = ("__init__.py", "adapter.py", "variables.py", "py.typed")
+_RUNTIME_FILES = ("__init__.py", "_blas.py", "adapter.py", "variables.py", "py.typed")
 _SLAVES = {2: "squeal_fmi2_slave.py", 3: "squeal_fmi3_slave.py"}
 
 
