@@ -6,9 +6,9 @@ Usage::
 
 Runs :func:`squeal_model.reproduce.reproduce` (about 330 study points at 1000 samples,
 the homogeneous sweep, the pressure maps, nine figures with their CSV files and the
-report) in a fresh process-level state, prints the wall time of each repetition and
-the phases recorded in the report, and exits with status 1 when the best time
-exceeds the target.
+report), prints the wall and CPU time of each repetition (with the load average, since
+other work on the machine inflates the wall time) and the phases recorded in the
+report, and exits with status 1 when the best wall time exceeds the target.
 """
 
 from __future__ import annotations
@@ -22,6 +22,11 @@ import time
 from pathlib import Path
 
 TARGET_S = 15.0
+
+
+def _cpu() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def main() -> int:
@@ -43,10 +48,16 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeat):
             out = args.out if args.out is not None else Path(tmp) / f"run{i}"
+            load = os.getloadavg()[0]
+            c0 = _cpu()
             t = time.perf_counter()
             report = reproduce(out, samples=args.samples, workers=args.workers, progress=False)
             times.append(time.perf_counter() - t)
-            print(f"run {i + 1}: {times[-1]:.2f} s (samples={args.samples}, workers={args.workers})")
+            cpu = _cpu() - c0
+            print(
+                f"run {i + 1}: {times[-1]:.2f} s wall, {cpu:.2f} s CPU (samples={args.samples}, "
+                f"workers={args.workers}; load average before: {load:.2f})"
+            )
         assert report is not None
         text = report.read_text(encoding="utf-8")
     phases = text.split("## Timing\n", 1)[1].split("\n## ", 1)[0].strip()
