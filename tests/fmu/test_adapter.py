@@ -94,3 +94,12 @@ def test_variable_table_covers_the_model_parameters() -> None:
     table = markdown_table()
     for v in (*VARIABLES, *FMI3_ARRAYS):
         assert f"`{v.name}`" in table
+
+
+def test_cli_build_error_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from squeal_model.cli import main
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert main(["fmu", "build", "--out", str(blocker)]) == 2
+    assert capsys.readouterr().err == f"squeal: error: cannot create the output folder '{blocker}': File exists\n"
