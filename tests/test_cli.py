@@ -120,6 +120,7 @@ def test_sweep_json(capsys) -> None:
         assert set(w) == {"mu_start", "mu_end", "modes", "open_start", "open_end"}
         assert len(w["modes"]) == 2 and w["mu_start"] <= w["mu_end"]
     w = next(w for w in d["lock_in"] if w["mu_start"] <= 0.3 <= w["mu_end"])
+    assert w["modes"] == ["disc", "pad_tilt"]  # spec section 8: the disc mode and the pad tilt coalesce
     # the critical friction coefficients are bisected to 1e-4
     if not w["open_start"]:
         assert analyse(params, mu=w["mu_start"]).unstable
