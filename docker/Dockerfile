@@ -31,6 +31,7 @@ COPY README.md ./
 COPY squeal_model/ squeal_model/
 COPY service/ service/
 RUN pip install --no-cache-dir --no-deps --no-build-isolation . \
+    && python -c "import squeal_model, service.app, service.cli, distributed" \
     && squeal --help > /dev/null \
     && squeal-service --help > /dev/null \
     && dask scheduler --help > /dev/null

@@ -26,7 +26,8 @@ services:
     volumes:
       - postgres-data:/var/lib/postgresql/data
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready --username=\"$${POSTGRES_USER}\" --dbname=\"$${POSTGRES_DB}\""]
+      # Over TCP: during its first-start initialisation the server listens on its Unix socket only.
+      test: ["CMD-SHELL", "pg_isready --host=127.0.0.1 --username=\"$${POSTGRES_USER}\" --dbname=\"$${POSTGRES_DB}\""]
       interval: 5s
       timeout: 5s
       retries: 12
@@ -71,10 +72,10 @@ services:
       dask-scheduler:
         condition: service_healthy
     healthcheck:
-      test: ["CMD", "squeal-healthcheck", "--dask-worker", "http://dask-scheduler:${DASK_HTTP_PORT:-8787}"]
-      interval: 5s
-      timeout: 5s
-      retries: 12
+      test: ["CMD", "squeal-healthcheck", "--dask-worker", "tcp://dask-scheduler:${DASK_SCHEDULER_PORT:-8786}"]
+      interval: 10s
+      timeout: 10s
+      retries: 6
       start_period: 15s
 
   api:

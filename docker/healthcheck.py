@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Container health check of the squeal image (standard library only, no curl needed).
+"""Container health check of the squeal image (no curl needed: urllib for HTTP, Dask's RPC for workers).
 
 Usage::
 
     squeal-healthcheck                      # the API: GET http://127.0.0.1:$SQUEAL_PORT/healthz
     squeal-healthcheck URL                  # any HTTP endpoint that answers 200 when healthy
-    squeal-healthcheck --dask-worker URL    # a Dask worker: is it registered with the scheduler
-                                            # whose HTTP server is URL (e.g. http://dask-scheduler:8787)?
+    squeal-healthcheck --dask-worker ADDR   # a Dask worker: is it registered with the scheduler
+                                            # at ADDR (e.g. tcp://dask-scheduler:8786)?
 
 Exit status 0 when healthy, 1 otherwise with a one-line reason on stderr, as
 Docker's ``HEALTHCHECK`` expects.
@@ -15,13 +15,13 @@ Docker's ``HEALTHCHECK`` expects.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import socket
 import sys
 import urllib.error
 import urllib.request
 from collections.abc import Sequence
+from typing import Any
 
 TIMEOUT_S = 4.0
 
@@ -45,19 +45,32 @@ def local_addresses() -> set[str]:
     return found
 
 
-def worker_registered(scheduler_http: str) -> str | None:
+def worker_registered(scheduler: str) -> str | None:
     """Return ``None`` when a running worker of this host is registered, else the reason it is not.
 
     Parameters
     ----------
-    scheduler_http
-        Base URL of the scheduler's HTTP server (its ``/json/identity.json`` lists the workers).
+    scheduler
+        Address of the Dask scheduler (``tcp://dask-scheduler:8786``); asked over Dask's own protocol
+        (its HTTP ``/json/identity.json`` fails intermittently once tasks have run).
     """
-    identity = json.loads(_get(scheduler_http.rstrip("/") + "/json/identity.json"))
-    workers: dict[str, dict[str, object]] = identity.get("workers", {})
+    import asyncio
+
+    from distributed.core import rpc
+
+    async def identity() -> dict[str, Any]:
+        scheduler_rpc = rpc(scheduler, timeout=TIMEOUT_S)
+        try:
+            answer: dict[str, Any] = await asyncio.wait_for(scheduler_rpc.identity(), TIMEOUT_S)
+            return answer
+        finally:
+            await scheduler_rpc.close_rpc()
+
+    workers: dict[str, dict[str, Any]] = asyncio.run(identity()).get("workers", {})
     mine = local_addresses()
     for worker in workers.values():
-        if str(worker.get("host")) in mine and worker.get("status", "running") == "running":
+        running = str(worker.get("status", "running")).rsplit(".", 1)[-1] == "running"
+        if str(worker.get("host")) in mine and running:
             return None
     return f"no running worker of this host ({', '.join(sorted(mine))}) among {len(workers)} registered"
 
@@ -66,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the check; returns the exit status."""
     parser = argparse.ArgumentParser(prog="squeal-healthcheck", description="Health check of the squeal image.")
     parser.add_argument("url", nargs="?", help="URL answering 200 when healthy (default: the API's /healthz)")
-    parser.add_argument("--dask-worker", metavar="SCHEDULER_HTTP", help="check this host's worker is registered")
+    parser.add_argument("--dask-worker", metavar="SCHEDULER", help="check this host's worker is registered there")
     args = parser.parse_args(argv)
     try:
         if args.dask_worker:
@@ -77,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         url = args.url or f"http://127.0.0.1:{os.environ.get('SQUEAL_PORT', '8000')}/healthz"
         _get(url)
-    except (OSError, urllib.error.URLError, RuntimeError, ValueError) as exc:
+    except (OSError, urllib.error.URLError, RuntimeError, ValueError, TimeoutError) as exc:
         print(f"unhealthy: {exc}", file=sys.stderr)
         return 1
     return 0

@@ -319,5 +319,5 @@ def test_compose_stack_runs_a_study_on_postgres_and_two_dask_workers(stack: Host
     )
     chunks = len(points) * -(-int(STUDY["samples"]) // CHUNK_SAMPLES)
     assert finished and max(float(count) for _, count in finished) >= chunks, finished
-    identity = httpx.get(f"{scheduler_http}/json/identity.json", timeout=10).json()
-    assert identity["n_workers"] == WORKERS
+    workers = re.findall(r'^dask_scheduler_workers\{state="[^"]+"\} (\S+)$', metrics, re.M)
+    assert sum(float(n) for n in workers) == WORKERS, workers
