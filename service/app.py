@@ -178,4 +178,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(_Latency, metrics=metrics)  # type: ignore[arg-type]
     app.state.settings = settings
     app.state.metrics = metrics
+    app.state.key_cache = {}
     return app

@@ -109,6 +109,9 @@ def _serve(settings: Settings) -> None:
     from .app import create_app
 
     _engine(settings).dispose()
+    # Database calls run in worker threads; a short GIL switch interval keeps their hand-over to and
+    # from the busy event loop quick under many concurrent requests.
+    sys.setswitchinterval(0.0005)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
 
 

@@ -19,19 +19,19 @@ __all__ = ["CurrentKey", "ManagerDep", "SessionsDep", "SettingsDep"]
 _bearer = HTTPBearer(auto_error=False, description="an API key from `squeal-service keys create --name NAME`")
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The settings the app was created with."""
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_sessions(request: Request) -> store.Sessions:
+async def get_sessions(request: Request) -> store.Sessions:
     """The database session factory."""
     sessions: store.Sessions = request.app.state.sessions
     return sessions
 
 
-def get_manager(request: Request) -> JobManager:
+async def get_manager(request: Request) -> JobManager:
     """The job manager."""
     manager: JobManager = request.app.state.manager
     return manager
@@ -45,14 +45,25 @@ _UNAUTHORISED = {"WWW-Authenticate": "Bearer"}
 
 
 async def current_key(
-    sessions: SessionsDep, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+    request: Request,
+    sessions: SessionsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> ApiKey:
-    """The API key of the request (``Authorization: Bearer <key>``); ``401`` when missing or unknown."""
+    """The API key of the request (``Authorization: Bearer <key>``); ``401`` when missing or unknown.
+
+    Known keys are cached in the app (keys are never modified once created).
+    """
     if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
         raise ApiError(401, "missing API key: send the header `Authorization: Bearer <key>`", _UNAUTHORISED)
-    key = await run_in_threadpool(store.find_key, sessions, credentials.credentials)
+    cache: dict[str, ApiKey] = request.app.state.key_cache
+    key = cache.get(credentials.credentials)
     if key is None:
-        raise ApiError(401, "unknown API key", _UNAUTHORISED)
+        key = await run_in_threadpool(store.find_key, sessions, credentials.credentials)
+        if key is None:
+            raise ApiError(401, "unknown API key", _UNAUTHORISED)
+        if len(cache) > 10_000:
+            cache.clear()
+        cache[credentials.credentials] = key
     return key
 
 

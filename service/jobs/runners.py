@@ -17,6 +17,7 @@ import concurrent.futures
 import contextlib
 import multiprocessing
 import operator
+import os
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol, TypeVar
@@ -53,7 +54,7 @@ class InlineRunner:
 
 
 class ProcessRunner:
-    """Run tasks in a local pool of ``workers`` processes (started with ``spawn``)."""
+    """Run tasks in a local pool of ``workers`` processes (started with ``spawn``, niceness +10)."""
 
     def __init__(self, workers: int) -> None:
         self._workers = workers
@@ -62,8 +63,12 @@ class ProcessRunner:
         self.parallelism = workers
 
     def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
+        # Workers run at a lower priority so that the API stays responsive while they compute.
         return concurrent.futures.ProcessPoolExecutor(
-            max_workers=self._workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self._workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=os.nice,
+            initargs=(10,),
         )
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
