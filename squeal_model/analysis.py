@@ -212,14 +212,19 @@ def sweep(
         j = i
         while j + 1 < len(points) and flags[j + 1]:
             j += 1
-        kw = {"modulus_pa": modulus_pa, "tolerance": tolerance, "precision": precision}
+
+        def edge(stable: float, unstable: float) -> float:
+            return locate_lock_in(
+                params, stable, unstable, modulus_pa=modulus_pa, tolerance=tolerance, precision=precision
+            )
+
         if i > 0:
-            start = locate_lock_in(params, mus[i - 1], mus[i], **kw)
+            start = edge(mus[i - 1], mus[i])
             names = _coalescing_modes(points[i - 1])
         else:
             start = float(mus[i])
             names = _coalescing_modes(points[j + 1]) if j + 1 < len(points) else _coalescing_modes(points[i])
-        end = locate_lock_in(params, mus[j + 1], mus[j], **kw) if j + 1 < len(points) else float(mus[j])
+        end = edge(mus[j + 1], mus[j]) if j + 1 < len(points) else float(mus[j])
         windows.append(
             LockInWindow(
                 mu_start=start,

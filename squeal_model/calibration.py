@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
@@ -64,7 +65,7 @@ class Residual:
         """Whether the value lies inside the acceptance band."""
         return self.low <= self.value <= self.high
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping."""
         return {
             "name": self.name,
@@ -109,7 +110,7 @@ class CalibrationResult:
     cost: float
     evaluations: int
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping."""
         return {
             "fitted": dict(self.fitted),

@@ -315,9 +315,9 @@ def solve_equilibrium_batch(
 
     singular = ~(np.abs(_det3(K_out)) > _SINGULAR_RCOND)
     if singular.any():
-        i = int(np.flatnonzero(singular)[0])
+        bad = int(np.flatnonzero(singular)[0])
         raise SingularSystemError(
-            f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
+            f"sample {bad}: the static stiffness matrix is singular at mu = {mu_arr[bad]:g}; "
             "check the support stiffnesses and the disc stiffness"
         )
     normal = S_out[:, 0] * (q[:, 0] - q[:, 1]) - S_out[:, 1] * q[:, 2]

@@ -56,7 +56,7 @@ class ModesBatch:
     @property
     def system_unstable(self) -> np.ndarray:
         """``(n,)`` whether any mode is unstable."""
-        return self.unstable.any(axis=1)
+        return np.asarray(self.unstable.any(axis=1))
 
 
 def mass_diagonal(params: ModelParams) -> np.ndarray:

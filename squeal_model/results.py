@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -69,7 +70,7 @@ class Mode:
         """The DOF with the largest kinetic-energy share."""
         return max(self.participation, key=self.participation.__getitem__)
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping (the ``squeal analyse --json`` mode object)."""
         return {
             "frequency_hz": self.frequency_hz,
@@ -93,7 +94,7 @@ class Analysis:
         """Whether any mode is unstable."""
         return any(m.unstable for m in self.modes)
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping, the ``squeal analyse --json`` contract."""
         return {
             "mu": self.mu,
@@ -121,7 +122,7 @@ class LockInWindow:
     open_start: bool = False
     open_end: bool = False
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping."""
         return {
             "mu_start": self.mu_start,
@@ -139,7 +140,7 @@ class Sweep:
     points: tuple[Analysis, ...]
     lock_in: tuple[LockInWindow, ...]
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping, the ``squeal sweep --json`` contract."""
         return {
             "points": [p.to_dict() for p in self.points],
@@ -177,9 +178,9 @@ class FrequencyStats:
             histogram=hist,
         )
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping."""
-        d: dict[str, object] = {
+        d: dict[str, Any] = {
             "min": self.min,
             "max": self.max,
             "mean": self.mean,
@@ -223,7 +224,7 @@ class StudyResult:
         """Fraction of unstable samples."""
         return self.unstable / self.samples
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping, the ``squeal study --json`` contract."""
         return {
             "samples": self.samples,
