@@ -9,6 +9,7 @@ When Debian's ``docker-compose`` is installed a test checks this reading against
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 from collections.abc import Mapping
@@ -23,6 +24,7 @@ DOCKER = ROOT / "docker"
 DOCKERFILE = DOCKER / "Dockerfile"
 COMPOSE = DOCKER / "compose.yaml"
 ENV_EXAMPLE = DOCKER / ".env.example"
+_NOT_SOURCES = {"build", "dist", "node_modules", "__pycache__"}
 
 _VARIABLE = re.compile(
     r"\$(?:(?P<escaped>\$)|(?P<bare>[A-Za-z_][A-Za-z0-9_]*)|\{(?P<braced>[A-Za-z_][A-Za-z0-9_]*)"
@@ -201,13 +203,11 @@ def parse_dockerfile(path: Path) -> list[Stage]:
 def find_dockerfiles(root: Path = ROOT) -> list[Path]:
     """Every Dockerfile of the repository (``Dockerfile``, ``Dockerfile.*``, ``*.Dockerfile``)."""
     found = []
-    for path in root.rglob("*"):
-        parts = path.relative_to(root).parts
-        if any(p.startswith(".") or p in {"build", "dist", "node_modules"} for p in parts[:-1]):
-            continue
-        name = path.name
-        if not path.is_file() or name.endswith(".dockerignore"):
-            continue
-        if name == "Dockerfile" or name.startswith("Dockerfile.") or name.endswith(".Dockerfile"):
-            found.append(path)
+    for directory, subdirectories, files in os.walk(root):
+        subdirectories[:] = [d for d in subdirectories if not d.startswith(".") and d not in _NOT_SOURCES]
+        for name in files:
+            if name.endswith(".dockerignore"):
+                continue
+            if name == "Dockerfile" or name.startswith("Dockerfile.") or name.endswith(".Dockerfile"):
+                found.append(Path(directory) / name)
     return sorted(found)
