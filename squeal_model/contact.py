@@ -163,7 +163,9 @@ def _run_sums(
     """``(S0, S1, S2)`` over the runs ``start <= j < stop`` of each row of ``k``."""
     cols = np.arange(k.shape[1])
     inside = (cols >= start[:, None]) & (cols < stop[:, None])
-    S = np.where(inside, k, 0.0) @ X
+    # einsum, not BLAS: a matrix product's rounding depends on the number of rows, and a
+    # sample's result must not depend on the batch it is computed in.
+    S = np.einsum("nj,jk->nk", np.where(inside, k, 0.0), X)
     return S[:, 0], S[:, 1], S[:, 2]
 
 

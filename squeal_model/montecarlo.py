@@ -64,7 +64,11 @@ class StudyPoint:
 
     def validate(self, params: ModelParams) -> None:
         """Check the point against the model parameters (raises InvalidParameterError)."""
-        if isinstance(self.mu, bool) or not math.isfinite(self.mu) or self.mu < 0:
+        for name in ("mu", "sigma_pa", "patch_m"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise InvalidParameterError(name, f"must be a number, got {value!r}")
+        if not math.isfinite(self.mu) or self.mu < 0:
             raise InvalidParameterError("mu", f"friction coefficient must be finite and >= 0, got {self.mu}")
         validate_random_field(params, self.sigma_pa, self.patch_m)
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, (int, np.integer)):
@@ -147,7 +151,9 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return low, high
 
 
 def summarise(batches: list[SampleBatch], *, histogram_bins: int | None = None) -> StudyResult:

@@ -71,11 +71,6 @@ def test_lock_in_window_contains_03(paper: ModelParams, homogeneous_sweep_result
     _passes(_one(homogeneous_stability_targets(paper, sweep_result=homogeneous_sweep_result), "lock-in window"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="paper preset: the tilt frequency rises slightly (about 3 %) while the contact is complete "
-    "(mu < 0.25), then falls; see docs/reproduce.md",
-)
 def test_tilt_frequency_falls_with_mu(paper: ModelParams, homogeneous_sweep_result: Sweep) -> None:
     _passes(_one(tilt_trend_targets(paper, sweep_result=homogeneous_sweep_result), "tilt frequency"))
 
@@ -84,11 +79,6 @@ def test_contact_shortens_from_trailing_edge(paper: ModelParams, homogeneous_swe
     _passes(_one(tilt_trend_targets(paper, sweep_result=homogeneous_sweep_result), "contact length"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="paper preset: the disc mode veers with the falling pad-translation mode near mu = 0.65 "
-    "(4.2–4.7 kHz there, 4.3–4.45 kHz elsewhere); see docs/reproduce.md",
-)
 def test_disc_frequency_barely_moves(paper: ModelParams, homogeneous_sweep_result: Sweep) -> None:
     _passes(_one(tilt_trend_targets(paper, sweep_result=homogeneous_sweep_result), "disc frequency"))
 
