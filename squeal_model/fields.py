@@ -252,20 +252,19 @@ class PatchSampler:
         self._inverse = np.argsort(self._agg_index)
         self._agg_std_full = self._agg_std[self._inverse]
         # patch-by-patch groups: flat list of (weight, group) over their patches
-        weights: list[np.ndarray] = []
-        owners: list[np.ndarray] = []
-        for gx in np.unique(np.nonzero(~agg)[0]):
-            px = lx.members[lx.indptr[gx] : lx.indptr[gx + 1]]
-            wx = lx.lengths[px]
-            for gz in np.flatnonzero(~agg[gx]):
-                pz = lz.members[lz.indptr[gz] : lz.indptr[gz + 1]]
-                wz = lz.lengths[pz]
-                weights.append(np.outer(wx, wz).ravel())
-                owners.append(np.full(wx.size * wz.size, gx * self._shape[1] + gz))
-        self._ind_w = np.concatenate(weights) if weights else np.zeros(0)
-        owner = np.concatenate(owners) if owners else np.zeros(0, dtype=np.int64)
+        # patch-by-patch groups: flat (weight, group) lists over their patches, row-major in
+        # (x-group, z-group) and, inside a group, x-patch-major
+        gx_i, gz_i = np.nonzero(~agg)
+        size_x = np.diff(lx.indptr)[gx_i]
+        size_z = np.diff(lz.indptr)[gz_i]
+        total = size_x * size_z
+        owner_k = np.repeat(np.arange(gx_i.size), total)
+        local = np.arange(owner_k.size) - np.repeat(np.cumsum(total) - total, total)
+        px = lx.members[lx.indptr[gx_i][owner_k] + local // size_z[owner_k]]
+        pz = lz.members[lz.indptr[gz_i][owner_k] + local % size_z[owner_k]]
+        self._ind_w = lx.lengths[px] * lz.lengths[pz]
+        owner = (gx_i * self._shape[1] + gz_i)[owner_k]
         self._ind_groups, self._ind_starts = np.unique(owner, return_index=True)
-        # owners are contiguous per group by construction
         self._ind_w_sigma = self._ind_w * sigma
 
     @property
