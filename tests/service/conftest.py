@@ -78,7 +78,15 @@ def assert_points_equal_library(body: dict[str, Any], result: dict[str, Any]) ->
         coords = {k: point[k] for k in ("mu", "sigma_mpa", "patch_mm")}
         got = {k: v for k, v in point.items() if k not in coords}
         want = reference_point(params, **coords, n=body["samples"], seed=body["seed"])
-        assert got == want, coords
+        assert got == want, (coords, _differences(got, want))
+
+
+def _differences(got: Any, want: Any, path: str = "") -> list[str]:
+    if isinstance(got, dict) and isinstance(want, dict):
+        return [d for k in sorted(set(got) | set(want)) for d in _differences(got.get(k), want.get(k), f"{path}.{k}")]
+    if isinstance(got, list) and isinstance(want, list) and len(got) == len(want):
+        return [d for i, (g, w) in enumerate(zip(got, want, strict=True)) for d in _differences(g, w, f"{path}[{i}]")]
+    return [] if got == want else [f"{path}: {got!r} != {want!r}"]
 
 
 async def wait_status(client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = 60) -> Any:
