@@ -126,9 +126,10 @@ def mu_grid(start: float, stop: float, step: float) -> np.ndarray:
         raise InvalidParameterError("mu_step", f"must be positive, got {step}")
     if stop < start:
         raise InvalidParameterError("mu_stop", f"must be >= mu_start ({start}), got {stop}")
-    count = int(np.floor((stop - start) / step + 1e-9)) + 1
-    if count > 100_000:
-        raise InvalidParameterError("mu_step", f"gives {count} points; at most 100000")
+    ratio = (stop - start) / step
+    if not np.isfinite(ratio) or ratio > 100_000:
+        raise InvalidParameterError("mu_step", f"{step:g} gives more than 100000 points from {start:g} to {stop:g}")
+    count = int(np.floor(ratio + 1e-9)) + 1
     return np.round(start + step * np.arange(count), 12)
 
 
@@ -157,8 +158,12 @@ def locate_lock_in(
 
     Returns the unstable end of the final bracket, whose width is below ``precision``.
     """
+    if not (np.isfinite(precision) and precision >= 1e-12):
+        raise InvalidParameterError("precision", f"must be at least 1e-12, got {precision:g}")
     lo, hi = float(mu_stable), float(mu_unstable)
-    while abs(hi - lo) > precision:
+    for _ in range(200):
+        if abs(hi - lo) <= precision:
+            break
         mid = 0.5 * (lo + hi)
         if analyse(params, mu=mid, modulus_pa=modulus_pa, tolerance=tolerance).unstable:
             hi = mid
@@ -196,6 +201,8 @@ def sweep(
         The analyses and each lock-in window ``[mu_start, mu_end]``, whose edges are
         the critical friction coefficients to ``precision``.
     """
+    if not (np.isfinite(precision) and precision >= 1e-12):
+        raise InvalidParameterError("precision", f"must be at least 1e-12, got {precision:g}")
     mus = np.asarray(mu, dtype=float)
     if mus.size == 0:
         raise InvalidParameterError("mu", "the sweep needs at least one friction coefficient")

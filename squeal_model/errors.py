@@ -51,6 +51,11 @@ class InvalidParameterError(SquealError, ValueError):
     def __init__(self, name: str, message: str) -> None:
         super().__init__(f"{name}: {message}")
         self.name = name
+        self.message = message
+
+    def __reduce__(self) -> tuple[type[InvalidParameterError], tuple[str, str]]:
+        # picklable, so that the error crosses process boundaries (process pools, Dask)
+        return (type(self), (self.name, self.message))
 
 
 class FieldError(SquealError, ValueError):
