@@ -251,6 +251,7 @@ class PatchSampler:
         # when every group is aggregated: normal k feeds group agg_index[k]
         self._inverse = np.argsort(self._agg_index)
         self._agg_std_full = self._agg_std[self._inverse]
+        self._agg_in_order = bool(np.array_equal(self._agg_index, np.arange(self._mean.size)))
         # patch-by-patch groups: flat list of (weight, group) over their patches
         # patch-by-patch groups: flat (weight, group) lists over their patches, row-major in
         # (x-group, z-group) and, inside a group, x-patch-major
@@ -281,7 +282,9 @@ class PatchSampler:
         """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from :meth:`draw_normals`' numbers."""
         n = normals.shape[0]
         mean = self._mean.ravel()
-        if self._agg_index.size == mean.size:
+        if self._agg_in_order:
+            G = normals * self._agg_std + mean
+        elif self._agg_index.size == mean.size:
             G = normals[:, self._inverse] * self._agg_std_full + mean
         else:
             G = np.broadcast_to(mean, (n, mean.size)).copy()

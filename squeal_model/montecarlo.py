@@ -96,15 +96,15 @@ def _block_generator(seed: int, block: int) -> np.random.Generator:
 
 def _column_draws(sampler: PatchSampler, seed: int, start: int, stop: int) -> np.ndarray:
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
-    normals, truncated = [], []
+    normals = np.empty((stop - start, sampler.n_normal))
+    truncated = np.empty((stop - start, sampler.n_truncated))
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
         b0 = block * RNG_BLOCK
         z, t = sampler.draw_normals(_block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-        normals.append(z[lo:hi])
-        truncated.append(t[lo:hi])
-    G = sampler.group_sums(np.concatenate(normals), np.concatenate(truncated))
-    return sampler.columns_from_sums(G)
+        normals[b0 + lo - start : b0 + hi - start] = z[lo:hi]
+        truncated[b0 + lo - start : b0 + hi - start] = t[lo:hi]
+    return sampler.columns_from_sums(sampler.group_sums(normals, truncated))
 
 
 def sample_range(
