@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ._checks import non_negative_real
 from .contact import solve_equilibrium_batch
 from .errors import InvalidParameterError
 from .fields import column_stiffness, homogeneous_field, validate_field
@@ -17,11 +18,7 @@ __all__ = ["analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
 
 
 def _validate_mu(mu: float) -> float:
-    if isinstance(mu, bool) or not isinstance(mu, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError("mu", f"must be a number, got {mu!r}")
-    if not np.isfinite(mu) or mu < 0:
-        raise InvalidParameterError("mu", f"friction coefficient must be finite and >= 0, got {mu}")
-    return float(mu)
+    return non_negative_real("mu", mu, what="friction coefficient")
 
 
 def analyse_many(

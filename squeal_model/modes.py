@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InvalidParameterError
+from ._checks import non_negative_real
 from .params import ModelParams
 
 __all__ = [
@@ -66,11 +66,7 @@ def mass_diagonal(params: ModelParams) -> np.ndarray:
 
 def validate_tolerance(tolerance: float) -> float:
     """Check an instability tolerance (a non-negative finite factor)."""
-    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.floating)):
-        raise InvalidParameterError("instability_tolerance", f"must be a number, got {tolerance!r}")
-    if not np.isfinite(tolerance) or tolerance < 0:
-        raise InvalidParameterError("instability_tolerance", f"must be finite and >= 0, got {tolerance}")
-    return float(tolerance)
+    return non_negative_real("instability_tolerance", tolerance)
 
 
 def complex_modes_batch(

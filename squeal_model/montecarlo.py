@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import non_negative_real
 from .contact import solve_equilibrium_batch
 from .errors import CancelledError, InvalidParameterError
 from .fields import PatchSampler, validate_random_field
@@ -64,12 +65,7 @@ class StudyPoint:
 
     def validate(self, params: ModelParams) -> None:
         """Check the point against the model parameters (raises InvalidParameterError)."""
-        for name in ("mu", "sigma_pa", "patch_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise InvalidParameterError(name, f"must be a number, got {value!r}")
-        if not math.isfinite(self.mu) or self.mu < 0:
-            raise InvalidParameterError("mu", f"friction coefficient must be finite and >= 0, got {self.mu}")
+        non_negative_real("mu", self.mu, what="friction coefficient")
         validate_random_field(params, self.sigma_pa, self.patch_m)
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, (int, np.integer)):
             raise InvalidParameterError("n_samples", f"must be an integer, got {self.n_samples!r}")
