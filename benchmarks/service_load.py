@@ -5,7 +5,14 @@ Starts ``squeal-service serve`` (process pool, SQLite) on 127.0.0.1, submits a l
 ``--interval`` seconds; ``0`` for back-to-back requests), and reports requests per second and latency
 percentiles. Run from the repository root::
 
-    .venv/bin/python benchmarks/service_load.py [--clients 50] [--duration 30] [--interval 0.5]
+    .venv/bin/python benchmarks/service_load.py [--clients 50] [--duration 30] [--interval 0.5] [--client raw]
+
+Each client holds its own keep-alive HTTP/1.1 connection. ``--client raw`` (the default) speaks
+HTTP/1.1 over asyncio streams (about 0.1 ms of client CPU per request), so that the latencies are the
+service's and not the load generator's; ``--client httpx`` shares one ``httpx.AsyncClient`` (pool of
+``--clients`` connections) as the first version of this script did: on the 2-core machine that client
+alone spends about 5 ms of CPU per request, i.e. some 250 ms per round of 50 requests, which it
+counts as latency.
 """
 
 from __future__ import annotations
@@ -27,7 +34,52 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.support.servers import create_key, service_process
 
 
-async def poll(url: str, key: str, sid: str, clients: int, duration: float, interval: float) -> tuple[list[float], int]:
+async def poll_raw(
+    url: str, key: str, sid: str, clients: int, duration: float, interval: float
+) -> tuple[list[float], int]:
+    """``clients`` connections, each sending ``GET /v1/studies/{sid}`` and reading the JSON answer."""
+    parsed = httpx.URL(url)
+    host, port = parsed.host, parsed.port or 80
+    request = (
+        f"GET /v1/studies/{sid} HTTP/1.1\r\nHost: {host}:{port}\r\nAuthorization: Bearer {key}\r\n"
+        "Accept: application/json\r\n\r\n"
+    ).encode()
+    latencies: list[float] = []
+    errors = 0
+    stop = time.monotonic() + duration
+
+    async def client() -> None:
+        nonlocal errors
+        reader, writer = await asyncio.open_connection(host, port)
+        try:
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                writer.write(request)
+                head = await reader.readuntil(b"\r\n\r\n")
+                status_line, *header_lines = head.decode("latin-1").split("\r\n")
+                headers = dict(line.split(": ", 1) for line in header_lines if line)
+                lengths = [v for k, v in headers.items() if k.lower() == "content-length"]
+                if not lengths:
+                    raise RuntimeError(f"answer without Content-Length: {head!r}")
+                body = await reader.readexactly(int(lengths[0]))
+                ok = status_line.split(" ", 2)[1] == "200" and json.loads(body)["id"] == sid
+                latencies.append(time.perf_counter() - t0)
+                if not ok:
+                    errors += 1
+                if interval > 0:
+                    await asyncio.sleep(max(0.0, interval - (time.perf_counter() - t0)))
+        finally:
+            writer.close()
+            await writer.wait_closed()
+
+    await asyncio.gather(*(client() for _ in range(clients)))
+    return latencies, errors
+
+
+async def poll_httpx(
+    url: str, key: str, sid: str, clients: int, duration: float, interval: float
+) -> tuple[list[float], int]:
+    """``clients`` tasks sharing one ``httpx.AsyncClient`` with a pool of ``clients`` connections."""
     latencies: list[float] = []
     errors = 0
     limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
@@ -59,6 +111,15 @@ def main() -> int:
         "--interval", type=float, default=0.5, help="seconds between one client's polls (0: back to back)"
     )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="process-pool workers")
+    parser.add_argument(
+        "--samples",
+        type=int,
+        default=1_000_000,
+        help="samples per grid point of the 9-point study (enough that it runs for the whole --duration)",
+    )
+    parser.add_argument(
+        "--client", choices=("raw", "httpx"), default="raw", help="load generator (see the module docstring)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         env = {
@@ -72,13 +133,16 @@ def main() -> int:
             headers = {"Authorization": f"Bearer {key}"}
             body = {
                 "grid": {"mu": [0.3], "sigma_mpa": [100.0, 200.0, 300.0], "patch_mm": [1.0, 2.0, 5.0]},
-                "samples": 200_000,
+                "samples": args.samples,
                 "seed": 1,
             }
             sid = httpx.post(f"{server.url}/v1/studies", json=body, headers=headers).json()["id"]
             while httpx.get(f"{server.url}/v1/studies/{sid}", headers=headers).json()["progress"]["done"] == 0:
                 time.sleep(0.2)
+            poll = poll_raw if args.client == "raw" else poll_httpx
+            load0, cpu0 = os.getloadavg()[0], time.process_time()
             lat, errors = asyncio.run(poll(server.url, key, sid, args.clients, args.duration, args.interval))
+            client_cpu = time.process_time() - cpu0
             status = httpx.get(f"{server.url}/v1/studies/{sid}", headers=headers).json()
             httpx.delete(f"{server.url}/v1/studies/{sid}", headers=headers)
     a = np.array(lat) * 1e3
@@ -87,12 +151,15 @@ def main() -> int:
         "duration_s": args.duration,
         "interval_s": args.interval,
         "workers": args.workers,
+        "client": args.client,
         "requests": int(a.size),
         "errors": errors,
         "requests_per_s": round(a.size / args.duration, 1),
         "p50_ms": round(float(np.percentile(a, 50)), 2),
         "p99_ms": round(float(np.percentile(a, 99)), 2),
         "max_ms": round(float(a.max()), 2),
+        "client_cpu_ms_per_request": round(1e3 * client_cpu / max(1, a.size), 3),
+        "load_average_1min_before_after": [round(load0, 2), round(os.getloadavg()[0], 2)],
         "study_status_at_end": status["status"],
         "study_samples_done_at_end": status["progress"]["done"],
     }

@@ -18,6 +18,7 @@ from .db import make_engine, make_sessionmaker, migrate
 from .errors import ApiError, RequestInvalidError
 from .jobs import store
 from .jobs.manager import JobManager
+from .jobs.reads import StudyReads
 from .jobs.runners import open_runner
 from .metrics import ServiceMetrics
 from .settings import Settings
@@ -135,13 +136,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         sessions = make_sessionmaker(engine)
         with contextlib.ExitStack() as stack:
             runner = await asyncio.to_thread(stack.enter_context, open_runner(settings))
-            manager = JobManager(sessions, runner, parallelism=runner.parallelism)
+            reads = StudyReads(sessions)
+            stack.callback(reads.close)
+            manager = JobManager(sessions, runner, on_write=reads.refresh)
             metrics.watch_jobs(
                 lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
             )
             app.state.settings = settings
             app.state.sessions = sessions
             app.state.manager = manager
+            app.state.reads = reads
             app.state.metrics = metrics
             await manager.start()
             try:

@@ -11,10 +11,11 @@ from starlette.concurrency import run_in_threadpool
 from ..errors import ApiError
 from ..jobs import store
 from ..jobs.manager import JobManager
+from ..jobs.reads import StudyReads
 from ..models import ApiKey
 from ..settings import Settings
 
-__all__ = ["CurrentKey", "ManagerDep", "SessionsDep", "SettingsDep"]
+__all__ = ["CurrentKey", "ManagerDep", "ReadsDep", "SessionsDep", "SettingsDep"]
 
 _bearer = HTTPBearer(auto_error=False, description="an API key from `squeal-service keys create --name NAME`")
 
@@ -37,7 +38,14 @@ async def get_manager(request: Request) -> JobManager:
     return manager
 
 
+async def get_reads(request: Request) -> StudyReads:
+    """The coalesced reader of study rows."""
+    reads: StudyReads = request.app.state.reads
+    return reads
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+ReadsDep = Annotated[StudyReads, Depends(get_reads)]
 SessionsDep = Annotated[store.Sessions, Depends(get_sessions)]
 ManagerDep = Annotated[JobManager, Depends(get_manager)]
 
@@ -46,7 +54,6 @@ _UNAUTHORISED = {"WWW-Authenticate": "Bearer"}
 
 async def current_key(
     request: Request,
-    sessions: SessionsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> ApiKey:
     """The API key of the request (``Authorization: Bearer <key>``); ``401`` when missing or unknown.
@@ -58,6 +65,7 @@ async def current_key(
     cache: dict[str, ApiKey] = request.app.state.key_cache
     key = cache.get(credentials.credentials)
     if key is None:
+        sessions: store.Sessions = request.app.state.sessions
         key = await run_in_threadpool(store.find_key, sessions, credentials.credentials)
         if key is None:
             raise ApiError(401, "unknown API key", _UNAUTHORISED)

@@ -16,9 +16,10 @@ from ..db import as_utc
 from ..errors import ApiError, RequestInvalidError
 from ..figures import FIGURES, render_figure
 from ..jobs import specs, store
+from ..jobs.reads import StudyReads
 from ..models import PointResult, Study
 from ..schemas import ErrorPublic, Progress, StudiesPublic, StudyCreate, StudyPublic, StudyResultPublic
-from .deps import CurrentKey, ManagerDep, SessionsDep, SettingsDep
+from .deps import CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep
 
 __all__ = ["router", "study_public"]
 
@@ -31,7 +32,7 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
-def study_public(study: Study) -> StudyPublic:
+def study_public(study: Study | store.StudyRecord) -> StudyPublic:
     """The public view of a stored study."""
     created = as_utc(study.created_at)
     assert created is not None
@@ -53,9 +54,9 @@ def study_public(study: Study) -> StudyPublic:
     )
 
 
-async def _owned(sessions: store.Sessions, study_id: str, key_id: int) -> Study:
-    study = await run_in_threadpool(store.get_study, sessions, study_id, key_id)
-    if study is None:
+async def _owned(reads: StudyReads, study_id: str, key_id: int) -> store.StudyRecord:
+    study = await reads.get(study_id)
+    if study is None or study.key_id != key_id:
         raise ApiError(404, f"no study {study_id!r} for this API key")
     return study
 
@@ -78,6 +79,7 @@ async def create_study(
     sessions: SessionsDep,
     settings: SettingsDep,
     manager: ManagerDep,
+    reads: ReadsDep,
     idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
 ) -> StudyPublic:
     """Queue a Monte-Carlo study; every grid point uses the study's seed.
@@ -100,6 +102,7 @@ async def create_study(
     except store.StudyLimitError as exc:
         raise ApiError(429, str(exc), {"Retry-After": str(settings.retry_after_s)}) from None
     if created:
+        reads.invalidate(study.id)
         manager.launch(study.id)
     response.headers["Location"] = f"/v1/studies/{study.id}"
     return study_public(study)
@@ -126,9 +129,9 @@ async def list_studies(
 
 
 @router.get("/{study_id}", response_model=StudyPublic, summary="Status of a study", responses=_ERRORS)
-async def get_study(study_id: str, key: CurrentKey, sessions: SessionsDep) -> StudyPublic:
+async def get_study(study_id: str, key: CurrentKey, reads: ReadsDep) -> StudyPublic:
     """Status, progress (samples and grid points) and timestamps of a study."""
-    return study_public(await _owned(sessions, study_id, key.id))
+    return study_public(await _owned(reads, study_id, key.id))
 
 
 @router.delete(
@@ -137,15 +140,21 @@ async def get_study(study_id: str, key: CurrentKey, sessions: SessionsDep) -> St
     summary="Cancel a study",
     responses={**_ERRORS, 409: {"model": ErrorPublic, "description": "the study has already ended"}},
 )
-async def cancel_study(study_id: str, key: CurrentKey, sessions: SessionsDep, manager: ManagerDep) -> StudyPublic:
+async def cancel_study(
+    study_id: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep, manager: ManagerDep
+) -> StudyPublic:
     """Cancel a queued or running study; its finished grid points are kept."""
-    study = await _owned(sessions, study_id, key.id)
+    study = await _owned(reads, study_id, key.id)
     if study.status in ("succeeded", "failed"):
         raise ApiError(409, f"study {study_id} has already {study.status}; nothing to cancel")
-    study = await run_in_threadpool(store.cancel_study, sessions, study_id, key.id)
-    assert study is not None
+    try:
+        cancelled = await run_in_threadpool(store.cancel_study, sessions, study_id, key.id)
+    finally:
+        reads.invalidate(study_id)
+    if cancelled is None:
+        raise ApiError(404, f"no study {study_id!r} for this API key")
     await manager.cancel(study_id)
-    return study_public(study)
+    return study_public(cancelled)
 
 
 @router.get(
@@ -154,20 +163,20 @@ async def cancel_study(study_id: str, key: CurrentKey, sessions: SessionsDep, ma
     responses={**_ERRORS, 200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}},
     response_class=StreamingResponse,
 )
-async def study_events(study_id: str, request: Request, key: CurrentKey, sessions: SessionsDep) -> StreamingResponse:
+async def study_events(study_id: str, request: Request, key: CurrentKey, reads: ReadsDep) -> StreamingResponse:
     """Progress as Server-Sent Events until the study ends.
 
     A ``progress`` event (data: the study status JSON) whenever the progress changes, then one
     ``end`` event with the final status.
     """
-    await _owned(sessions, study_id, key.id)
+    await _owned(reads, study_id, key.id)
 
     async def events() -> AsyncIterator[str]:
         last: tuple[str, int] | None = None
         idle = 0.0
         while True:
-            study = await run_in_threadpool(store.get_study, sessions, study_id, key.id)
-            if study is None:
+            study = await reads.get(study_id)
+            if study is None or study.key_id != key.id:
                 return
             public = study_public(study)
             state = (public.status, public.progress.done)
@@ -190,7 +199,7 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, session
     )
 
 
-async def _finished_points(sessions: store.Sessions, study: Study) -> list[PointResult]:
+async def _finished_points(sessions: store.Sessions, study: store.StudyRecord) -> list[PointResult]:
     if study.status in store.ACTIVE:
         raise ApiError(
             409,
@@ -208,12 +217,12 @@ _RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the stu
 
 
 @router.get("/{study_id}/result", response_model=StudyResultPublic, summary="Result", responses=_RESULT_ERRORS)
-async def study_result(study_id: str, key: CurrentKey, sessions: SessionsDep) -> dict[str, Any]:
+async def study_result(study_id: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep) -> dict[str, Any]:
     """Every finished grid point with the ``squeal study --json`` fields (all points once succeeded).
 
     A cancelled or failed study returns the points that finished before it ended.
     """
-    study = await _owned(sessions, study_id, key.id)
+    study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
     return {"points": [_point_dict(p) for p in points]}
 
@@ -242,9 +251,9 @@ def _csv(points: list[PointResult]) -> str:
     response_class=Response,
     responses={**_RESULT_ERRORS, 200: {"content": {"text/csv": {"schema": {"type": "string"}}}}},
 )
-async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep) -> Response:
+async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep) -> Response:
     """The result as CSV, one row per grid point."""
-    study = await _owned(sessions, study_id, key.id)
+    study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
     return Response(
         _csv(points),
@@ -259,11 +268,11 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     response_class=Response,
     responses={**_RESULT_ERRORS, 200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-async def study_figure(study_id: str, name: str, key: CurrentKey, sessions: SessionsDep) -> Response:
+async def study_figure(study_id: str, name: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep) -> Response:
     """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``."""
     if name not in FIGURES:
         raise ApiError(404, f"no figure {name!r}; available: {', '.join(FIGURES)}")
-    study = await _owned(sessions, study_id, key.id)
+    study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
     if not points:
         raise ApiError(409, f"study {study.id} has no finished grid points to plot")

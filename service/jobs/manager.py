@@ -2,33 +2,44 @@
 
 Each active study has one asyncio task. It walks the grid points in order and
 the chunks of ``chunk_samples`` samples of each point, submitting
-``squeal_model.sample_range`` tasks to the runner while a shared pool of slots
-(twice the runner's parallelism) has room. Every finished chunk is stored with
-its per-sample data, so a restart (even after ``kill -9``) recomputes only the
-chunks that had not finished; when all chunks of a point are stored the point
-is summarised with ``squeal_model.summarise`` on the runner and stored, and its
-chunks are dropped. Database calls run in worker threads, samples on the runner:
-nothing CPU-bound runs on the event loop.
+:func:`.tasks.sample_chunk` tasks to the runner while a shared pool of slots
+(twice the runner's current parallelism, read again whenever a slot is taken or
+freed, so workers that join a Dask cluster are used at once) has room. Every
+finished chunk is stored with its per-sample data before it counts as done, so a
+restart (even after ``kill -9``) recomputes only the chunks that had not
+finished; when all chunks of a point are stored the point is summarised
+(:func:`.tasks.summarise_chunks`) on the runner and stored, and its chunks are
+dropped.
+
+The service process only moves bytes: the workers encode the per-sample arrays
+and summarise points. Database calls run on one thread of the manager; chunks
+that finish while a write is under way are stored together in the next
+transaction (one commit for all of them). Nothing CPU-bound runs on the event loop.
 """
 
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
+import functools
 import logging
 import time
 from collections import deque
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
-from squeal_model import SquealError, StudyPoint, make_params, sample_range, summarise
-from squeal_model.montecarlo import SampleBatch
+from squeal_model import SquealError, StudyPoint, make_params
 
 from . import store
 from .runners import Runner
+from .tasks import sample_chunk, summarise_chunks
 
 __all__ = ["JobManager", "error_message"]
 
 log = logging.getLogger("squeal.service.jobs")
+
+T = TypeVar("T")
 
 
 class _StoppedError(Exception):
@@ -59,6 +70,98 @@ class _Rate:
         return sum(n for _, n in self._events) / self._window
 
 
+class _Slots:
+    """A semaphore whose size ``limit()`` is read again whenever a slot is requested or freed."""
+
+    def __init__(self, limit: Callable[[], int]) -> None:
+        self._limit = limit
+        self.used = 0
+        self._waiters: deque[asyncio.Future[None]] = deque()
+
+    async def acquire(self) -> None:
+        """Take a slot, waiting while all are in use."""
+        if not self._waiters and self.used < self._limit():
+            self.used += 1
+            return
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiters.append(fut)
+        self._grant()
+        try:
+            await fut
+        except BaseException:
+            if fut.done() and not fut.cancelled():
+                self.release()  # granted, but the waiter was cancelled meanwhile: hand the slot on
+            else:
+                with contextlib.suppress(ValueError):
+                    self._waiters.remove(fut)
+            raise
+
+    def release(self) -> None:
+        """Free a slot."""
+        self.used -= 1
+        self._grant()
+
+    def _grant(self) -> None:
+        limit = self._limit()
+        while self._waiters and self.used < limit:
+            fut = self._waiters.popleft()
+            if not fut.done():
+                self.used += 1
+                fut.set_result(None)
+
+
+class _ChunkWriter:
+    """Store finished chunks; chunks that arrive while a write runs share the next transaction."""
+
+    def __init__(self, save: Callable[[list[store.ChunkData]], set[str]], db: Callable[..., Any]) -> None:
+        self._save = save
+        self._db = db
+        self._pending: list[tuple[store.ChunkData, asyncio.Future[bool]]] = []
+        self._task: asyncio.Task[None] | None = None
+
+    async def save(self, chunk: store.ChunkData) -> bool:
+        """Store ``chunk`` (committed when this returns); ``False`` when its study is not running."""
+        fut: asyncio.Future[bool] = asyncio.get_running_loop().create_future()
+        self._pending.append((chunk, fut))
+        if self._task is None:
+            self._task = asyncio.create_task(self._drain(), name="squeal-chunk-writer")
+        return await asyncio.shield(fut)
+
+    async def _drain(self) -> None:
+        try:
+            while self._pending:
+                batch, self._pending = self._pending, []
+                try:
+                    stored = await self._db(self._save, [c for c, _ in batch])
+                    outcomes: list[bool | BaseException] = [c.study_id in stored for c, _ in batch]
+                except Exception:
+                    # Isolate the failure: store the chunks one by one, each with its own outcome.
+                    outcomes = []
+                    for c, _ in batch:
+                        try:
+                            outcomes.append(c.study_id in await self._db(self._save, [c]))
+                        except Exception as exc:
+                            outcomes.append(exc)
+                for (_, fut), outcome in zip(batch, outcomes, strict=True):
+                    if fut.done():
+                        continue
+                    if isinstance(outcome, BaseException):
+                        fut.set_exception(outcome)
+                    else:
+                        fut.set_result(outcome)
+        finally:
+            self._task = None
+            for _, fut in self._pending:
+                fut.cancel()
+            self._pending = []
+
+    async def stop(self) -> None:
+        """Wait for the write under way (pending chunks are dropped; they are recomputed later)."""
+        if self._task is not None:
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+
+
 class JobManager:
     """Run the service's studies on ``runner``, recording progress through :mod:`.store`.
 
@@ -67,22 +170,63 @@ class JobManager:
     sessions
         Session factory of the service database.
     runner
-        Where the sample tasks run.
-    parallelism
-        Tasks the runner executes at once; twice as many are kept in flight.
+        Where the sample tasks run; twice its current ``parallelism`` chunks are kept in flight.
+    on_write
+        Called with a study's id on the database thread after each committed write of that study
+        (the app refreshes its status snapshot).
     """
 
-    def __init__(self, sessions: store.Sessions, runner: Runner, *, parallelism: int) -> None:
+    def __init__(
+        self, sessions: store.Sessions, runner: Runner, *, on_write: Callable[[str], None] | None = None
+    ) -> None:
         self._sessions = sessions
         self.runner = runner
-        self._slots = asyncio.Semaphore(max(1, 2 * parallelism))
+        self._on_write = on_write
+        self._slots = _Slots(self.chunks_in_flight_limit)
         self._tasks: dict[str, asyncio.Task[None]] = {}
+        self._db_thread = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-db")
+        self._writer = _ChunkWriter(self._save_chunks, self._db)
         self.samples_total = 0
         self.rate = _Rate()
 
+    def chunks_in_flight_limit(self) -> int:
+        """Chunks kept in flight now: twice the runner's current parallelism."""
+        return max(1, 2 * self.runner.parallelism)
+
+    @property
+    def chunks_in_flight(self) -> int:
+        """Chunks submitted to the runner and not yet returned."""
+        return self._slots.used
+
+    async def _db(self, fn: Callable[..., T], /, *args: Any) -> T:
+        """Run ``fn(*args)`` on the manager's database thread."""
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self._db_thread, functools.partial(fn, *args))
+
+    def _written(self, study_id: str) -> None:
+        if self._on_write is not None:
+            try:
+                self._on_write(study_id)
+            except Exception as exc:  # the write itself has committed; only its report failed
+                log.warning("after a write of study %s: %s", study_id, error_message(exc))
+
+    def _write(self, fn: Callable[..., T], study_id: str, /, *args: Any) -> T:
+        """``fn(sessions, study_id, *args)``, then report the write (on the database thread)."""
+        try:
+            return fn(self._sessions, study_id, *args)
+        finally:
+            self._written(study_id)
+
+    def _save_chunks(self, chunks: list[store.ChunkData]) -> set[str]:
+        try:
+            return store.save_chunks(self._sessions, chunks)
+        finally:
+            for study_id in {c.study_id for c in chunks}:
+                self._written(study_id)
+
     async def start(self) -> None:
         """Resume every queued or running study found in the database."""
-        for study_id in await asyncio.to_thread(store.unfinished_study_ids, self._sessions):
+        for study_id in await self._db(store.unfinished_study_ids, self._sessions):
             log.info("resuming study %s", study_id)
             self.launch(study_id)
 
@@ -105,6 +249,8 @@ class JobManager:
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
+        await self._writer.stop()
+        await asyncio.to_thread(self._db_thread.shutdown, wait=True)
 
     @property
     def active(self) -> int:
@@ -124,17 +270,17 @@ class JobManager:
             if isinstance(exc, _StoppedError):
                 return
             log.warning("study %s failed: %s", study_id, error_message(exc))
-            await asyncio.to_thread(store.fail_study, self._sessions, study_id, error_message(exc))
+            await self._db(self._write, store.fail_study, study_id, error_message(exc))
         finally:
             self._tasks.pop(study_id, None)
 
     async def _execute(self, study_id: str) -> None:
-        study = await asyncio.to_thread(store.get_study, self._sessions, study_id)
+        study = await self._db(store.get_study, self._sessions, study_id)
         if study is None or study.status not in store.ACTIVE:
             return
         params = make_params(study.preset, study.params)
         grid = store.grid_points(study.grid)
-        done_points = await asyncio.to_thread(store.finished_points, self._sessions, study_id)
+        done_points = await self._db(store.finished_points, self._sessions, study_id)
         started = study.status == "running"
         size = study.chunk_samples
         n = int(study.samples)
@@ -145,7 +291,7 @@ class JobManager:
                 point = StudyPoint(
                     mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=n, seed=int(study.seed)
                 )
-                stored = await asyncio.to_thread(store.chunk_ranges, self._sessions, study_id, index)
+                stored = await self._db(store.chunk_ranges, self._sessions, study_id, index)
                 missing = [a for a in range(0, n, size) if a not in stored]
                 state = {"remaining": len(missing)}
                 if not missing:
@@ -167,7 +313,7 @@ class JobManager:
                     )
 
     async def _start(self, study_id: str) -> bool:
-        if not await asyncio.to_thread(store.start_study, self._sessions, study_id):
+        if not await self._db(self._write, store.start_study, study_id):
             raise _StoppedError(study_id)
         return True
 
@@ -184,11 +330,11 @@ class JobManager:
         state: dict[str, int],
     ) -> None:
         try:
-            fut = self.runner.submit(sample_range, params, point, a, b, tolerance=study.tolerance)
-            batch: SampleBatch = await asyncio.wrap_future(fut)
+            fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
+            data: bytes = await asyncio.wrap_future(fut)
         finally:
             self._slots.release()
-        if not await asyncio.to_thread(store.save_chunk, self._sessions, study_id, index, batch):
+        if not await self._writer.save(store.ChunkData(study_id, index, a, b, data)):
             raise _StoppedError(study_id)
         self.samples_total += b - a
         self.rate.add(b - a)
@@ -199,10 +345,11 @@ class JobManager:
     async def _finish_point(
         self, study_id: str, index: int, coords: tuple[float, float, float], n_samples: int
     ) -> None:
-        batches = await asyncio.to_thread(store.load_chunks, self._sessions, study_id, index)
-        if sum(b.stop - b.start for b in batches) != n_samples:
+        chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
+        if sum(c.stop - c.start for c in chunks) != n_samples:
             raise RuntimeError(f"grid point {index}: the stored chunks do not cover its {n_samples} samples")
-        result = await asyncio.wrap_future(self.runner.submit(summarise, batches))
-        stored = await asyncio.to_thread(store.finish_point, self._sessions, study_id, index, coords, result.to_dict())
+        encoded = [(c.start, c.stop, c.data) for c in chunks]
+        result = await asyncio.wrap_future(self.runner.submit(summarise_chunks, encoded))
+        stored = await self._db(self._write, store.finish_point, study_id, index, coords, result)
         if not stored:
             raise _StoppedError(study_id)

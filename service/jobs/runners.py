@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import logging
 import multiprocessing
 import operator
 import os
@@ -28,9 +29,16 @@ __all__ = ["DaskRunner", "InlineRunner", "ProcessRunner", "Runner", "open_runner
 
 T = TypeVar("T")
 
+log = logging.getLogger("squeal.service.jobs")
+
 
 class Runner(Protocol):
     """Something that runs a picklable function somewhere and hands back a future."""
+
+    @property
+    def parallelism(self) -> int:
+        """Tasks it runs at once now (read often: keep it cheap)."""
+        ...
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)``; the future holds its result or exception."""
@@ -87,17 +95,41 @@ class ProcessRunner:
 
 
 class DaskRunner:
-    """Run tasks on a Dask distributed cluster through a client connected to ``address``."""
+    """Run tasks on a Dask distributed cluster through a client connected to ``address``.
 
-    def __init__(self, address: str, *, timeout_s: float = 10.0) -> None:
+    :attr:`parallelism` follows the cluster: a background thread counts the workers' threads
+    (``Client.nthreads()``) every ``refresh_s`` seconds, so workers that join or leave after the
+    service started change how many chunks it keeps in flight.
+    """
+
+    def __init__(self, address: str, *, timeout_s: float = 10.0, refresh_s: float = 2.0) -> None:
         from distributed import Client
 
         try:
             self._client = Client(address, timeout=timeout_s, set_as_default=False)
         except OSError as exc:
             raise ConnectionError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-        nthreads = self._client.nthreads()
-        self.parallelism = max(1, sum(nthreads.values()))
+        self._nthreads = self._count_threads()
+        self._refresh_s = refresh_s
+        self._closed = threading.Event()
+        self._refresher = threading.Thread(target=self._refresh, name="squeal-dask-nthreads", daemon=True)
+        self._refresher.start()
+
+    def _count_threads(self) -> int:
+        return sum(self._client.nthreads().values())
+
+    def _refresh(self) -> None:
+        while not self._closed.wait(self._refresh_s):
+            try:
+                self._nthreads = self._count_threads()
+            except Exception as exc:  # the scheduler is away for a moment: keep the last count
+                if not self._closed.is_set():
+                    log.debug("cannot count the Dask workers' threads: %s", exc)
+
+    @property
+    def parallelism(self) -> int:
+        """Threads of the cluster's workers at the last count (at least 1)."""
+        return max(1, self._nthreads)
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)`` on the cluster; the Dask future is bridged to a standard one."""
@@ -122,6 +154,8 @@ class DaskRunner:
 
     def close(self) -> None:
         """Disconnect from the cluster."""
+        self._closed.set()
+        self._refresher.join(timeout=self._refresh_s + 10.0)
         self._client.close()
 
 

@@ -7,36 +7,33 @@ loop) and each runs in its own transaction.
 from __future__ import annotations
 
 import hashlib
-import io
 import itertools
 import secrets
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, fields
+from datetime import datetime
+from typing import Any, cast
 
-import numpy as np
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import CursorResult, Table, bindparam, delete, func, insert, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
-
-from squeal_model.montecarlo import SampleBatch
 
 from ..models import ApiKey, PointResult, SampleChunk, Study, utcnow
 
 __all__ = [
     "ACTIVE",
     "TERMINAL",
+    "ChunkData",
     "IdempotencyConflictError",
     "StudyLimitError",
+    "StudyRecord",
     "StudySpec",
     "cancel_study",
     "chunk_ranges",
     "count_by_status",
     "create_key",
     "create_study",
-    "decode_batch",
-    "encode_batch",
     "fail_study",
     "find_key",
     "finish_point",
@@ -47,7 +44,8 @@ __all__ = [
     "list_studies",
     "load_chunks",
     "point_results",
-    "save_chunk",
+    "read_study",
+    "save_chunks",
     "start_study",
     "unfinished_study_ids",
 ]
@@ -55,6 +53,11 @@ __all__ = [
 ACTIVE = ("queued", "running")
 TERMINAL = ("succeeded", "failed", "cancelled")
 Sessions = sessionmaker[Session]
+
+# Hot paths (status reads, chunk writes) use Core statements on the tables: no ORM unit of work,
+# no identity map, no session synchronisation of bulk updates.
+_studies = cast(Table, Study.__table__)
+_chunks = cast(Table, SampleChunk.__table__)
 
 
 class IdempotencyConflictError(Exception):
@@ -76,6 +79,43 @@ class StudySpec:
     seed: int
     tolerance: float
     chunk_samples: int
+
+
+@dataclass(frozen=True, slots=True)
+class StudyRecord:
+    """An immutable snapshot of a study row: what its status, ownership and result checks need."""
+
+    id: str
+    key_id: int
+    status: str
+    preset: str
+    params: dict[str, Any]
+    grid: dict[str, Any]
+    samples: int
+    seed: int
+    tolerance: float
+    points_total: int
+    points_done: int
+    total_samples: int
+    done_samples: int
+    error: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+_READ_STUDY = select(*(_studies.c[f.name] for f in fields(StudyRecord))).where(_studies.c.id == bindparam("study_id"))
+
+
+@dataclass(frozen=True, slots=True)
+class ChunkData:
+    """A finished chunk of a grid point: samples ``start <= i < stop`` encoded by :mod:`.tasks`."""
+
+    study_id: str
+    point_index: int
+    start: int
+    stop: int
+    data: bytes
 
 
 def grid_points(grid: dict[str, Sequence[float]]) -> list[tuple[float, float, float]]:
@@ -209,6 +249,14 @@ def get_study(sessions: Sessions, study_id: str, key_id: int | None = None) -> S
         return s.scalars(q).first()
 
 
+def read_study(sessions: Sessions, study_id: str) -> StudyRecord | None:
+    """A snapshot of the study ``study_id`` (any owner), or ``None``; one cheap Core query."""
+    engine = sessions.kw["bind"]
+    with engine.connect() as conn:
+        row = conn.execute(_READ_STUDY, {"study_id": study_id}).first()
+    return None if row is None else StudyRecord(*row)
+
+
 def list_studies(
     sessions: Sessions, key_id: int, *, limit: int, before_seq: int | None, status: str | None
 ) -> tuple[list[Study], int | None]:
@@ -274,21 +322,6 @@ def fail_study(sessions: Sessions, study_id: str, message: str) -> None:
 # -- points and chunks -----------------------------------------------------------------------
 
 
-def encode_batch(batch: SampleBatch) -> bytes:
-    """Per-sample arrays of a batch as bytes (three ``.npy`` records, no pickle)."""
-    buf = io.BytesIO()
-    for arr in (batch.unstable, batch.frequency_hz, batch.growth_rate_per_s):
-        np.save(buf, np.ascontiguousarray(arr), allow_pickle=False)
-    return buf.getvalue()
-
-
-def decode_batch(start: int, stop: int, data: bytes) -> SampleBatch:
-    """Inverse of :func:`encode_batch`."""
-    buf = io.BytesIO(data)
-    unstable, freq, growth = (np.load(buf, allow_pickle=False) for _ in range(3))
-    return SampleBatch(start=start, stop=stop, unstable=unstable, frequency_hz=freq, growth_rate_per_s=growth)
-
-
 def finished_points(sessions: Sessions, study_id: str) -> set[int]:
     """Indexes of the finished grid points."""
     with sessions() as s:
@@ -307,34 +340,44 @@ def chunk_ranges(sessions: Sessions, study_id: str, point_index: int) -> set[int
         )
 
 
-def save_chunk(sessions: Sessions, study_id: str, point_index: int, batch: SampleBatch) -> bool:
-    """Store a finished chunk and count its samples; ``False`` (nothing stored) when the study is not running."""
+def save_chunks(sessions: Sessions, chunks: Sequence[ChunkData]) -> set[str]:
+    """Store finished chunks (of one or more studies) and count their samples, in one transaction.
+
+    Returns the ids of the studies whose chunks were stored; chunks of a study that is no
+    longer running are not stored.
+    """
+    by_study: dict[str, list[ChunkData]] = {}
+    for c in chunks:
+        by_study.setdefault(c.study_id, []).append(c)
+    stored: set[str] = set()
     with sessions.begin() as s:
-        n = batch.stop - batch.start
-        res = s.execute(
-            update(Study)
-            .where(Study.id == study_id, Study.status == "running")
-            .values(done_samples=Study.done_samples + n)
-        )
-        if res.rowcount != 1:  # type: ignore[attr-defined]
-            return False
-        s.add(
-            SampleChunk(
-                study_id=study_id, point_index=point_index, start=batch.start, stop=batch.stop, data=encode_batch(batch)
+        for study_id, items in by_study.items():
+            res = s.execute(
+                update(_studies)
+                .where(_studies.c.id == study_id, _studies.c.status == "running")
+                .values(done_samples=_studies.c.done_samples + sum(c.stop - c.start for c in items))
             )
-        )
-    return True
+            if isinstance(res, CursorResult) and res.rowcount == 1:
+                stored.add(study_id)
+        rows = [
+            {"study_id": c.study_id, "point_index": c.point_index, "start": c.start, "stop": c.stop, "data": c.data}
+            for c in chunks
+            if c.study_id in stored
+        ]
+        if rows:
+            s.execute(insert(_chunks), rows)
+    return stored
 
 
-def load_chunks(sessions: Sessions, study_id: str, point_index: int) -> list[SampleBatch]:
+def load_chunks(sessions: Sessions, study_id: str, point_index: int) -> list[ChunkData]:
     """The stored chunks of a point, in sample order."""
     with sessions() as s:
         rows = s.execute(
-            select(SampleChunk.start, SampleChunk.stop, SampleChunk.data)
-            .where(SampleChunk.study_id == study_id, SampleChunk.point_index == point_index)
-            .order_by(SampleChunk.start)
+            select(_chunks.c.start, _chunks.c.stop, _chunks.c.data)
+            .where(_chunks.c.study_id == study_id, _chunks.c.point_index == point_index)
+            .order_by(_chunks.c.start)
         ).all()
-    return [decode_batch(int(a), int(b), bytes(d)) for a, b, d in rows]
+    return [ChunkData(study_id, point_index, int(a), int(b), bytes(d)) for a, b, d in rows]
 
 
 def finish_point(

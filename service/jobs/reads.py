@@ -1,0 +1,147 @@
+"""Study snapshots for the status, events and result routes, without a database trip per request.
+
+Many clients poll the same study at once, and every database read from the event loop
+costs a hand-over to a thread and back, which under load is slower than the rest of
+the request. :class:`StudyReads` therefore keeps the latest snapshot of each study:
+
+- every write of this process refreshes or drops the study's snapshot as soon as it
+  has committed (the job manager refreshes it on its database thread; routes that
+  write drop it before they answer), so a client always sees what was committed
+  before it asked, including its own cancellation;
+- a missing snapshot is read once for all the requests that arrive before that read
+  begins (they share it), on a thread of its own;
+- a snapshot older than ``max_age_s`` is read again, which bounds how stale an answer
+  can be when another process writes the row;
+- every read or refresh notes the study's generation (bumped by every write) when it
+  begins and stores its snapshot only if no write happened meanwhile, so an older
+  snapshot never replaces a newer one.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import threading
+import time
+
+from . import store
+
+__all__ = ["StudyReads"]
+
+
+class StudyReads:
+    """Snapshots of study rows, kept fresh by this process's writes.
+
+    Parameters
+    ----------
+    sessions
+        Session factory of the service database.
+    max_age_s
+        Snapshots older than this are read again.
+    max_entries
+        Snapshots kept at most (all are dropped when there would be more).
+    """
+
+    def __init__(self, sessions: store.Sessions, *, max_age_s: float = 1.0, max_entries: int = 10_000) -> None:
+        self._sessions = sessions
+        self._max_age = max_age_s
+        self._max_entries = max_entries
+        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-read")
+        self._lock = threading.Lock()
+        self._snapshots: dict[str, tuple[float, store.StudyRecord | None]] = {}
+        # Generation of each study: the value of a process-wide write counter at its last write
+        # (``_floor`` for studies not written since the tables were last emptied).
+        self._generations: dict[str, int] = {}
+        self._counter = 0
+        self._floor = 0
+        # The read of each study that has not begun yet; it leaves this dict when its query begins.
+        self._next: dict[str, asyncio.Future[store.StudyRecord | None]] = {}
+
+    async def get(self, study_id: str) -> store.StudyRecord | None:
+        """The study ``study_id`` (any owner) as committed before this call began, or ``None``."""
+        with self._lock:
+            cached = self._snapshots.get(study_id)
+            if cached is not None and time.monotonic() - cached[0] <= self._max_age:
+                return cached[1]
+            future = self._next.get(study_id)
+            if future is None:
+                future = self._schedule(study_id)
+        # Shielded: a client that goes away must not cancel the read that others wait for.
+        return await asyncio.shield(future)
+
+    def invalidate(self, study_id: str) -> None:
+        """Drop the snapshot of ``study_id``: call it after committing a write of that study."""
+        with self._lock:
+            self._bump(study_id)
+
+    def refresh(self, study_id: str) -> None:
+        """Read ``study_id`` again and keep the snapshot (blocking: call it from a worker thread after a write)."""
+        with self._lock:
+            generation = self._bump(study_id)
+        record = store.read_study(self._sessions, study_id)
+        self._store(study_id, generation, record)
+
+    def close(self) -> None:
+        """Stop the reader thread."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def _generation(self, study_id: str) -> int:
+        return self._generations.get(study_id, self._floor)
+
+    def _bump(self, study_id: str) -> int:
+        if len(self._generations) >= self._max_entries:
+            self._empty()
+        self._snapshots.pop(study_id, None)
+        self._counter += 1
+        self._generations[study_id] = self._counter
+        return self._counter
+
+    def _empty(self) -> None:
+        # Reads and refreshes under way noted generations <= the counter: none of them will store.
+        self._snapshots.clear()
+        self._generations.clear()
+        self._counter += 1
+        self._floor = self._counter
+
+    def _store(self, study_id: str, generation: int, record: store.StudyRecord | None) -> None:
+        with self._lock:
+            if self._generation(study_id) != generation:
+                return  # written meanwhile: this snapshot may be older than the write
+            if len(self._snapshots) >= self._max_entries:
+                self._empty()
+                return
+            self._snapshots[study_id] = (time.monotonic(), record)
+
+    def _schedule(self, study_id: str) -> asyncio.Future[store.StudyRecord | None]:
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[store.StudyRecord | None] = loop.create_future()
+        future.add_done_callback(_retrieve)
+        self._next[study_id] = future
+
+        def run() -> store.StudyRecord | None:
+            with self._lock:
+                if self._next.get(study_id) is future:
+                    del self._next[study_id]
+                generation = self._generation(study_id)
+            record = store.read_study(self._sessions, study_id)
+            self._store(study_id, generation, record)
+            return record
+
+        def done(f: asyncio.Future[store.StudyRecord | None]) -> None:
+            if future.done():
+                return
+            if f.cancelled():
+                future.cancel()
+            elif (exc := f.exception()) is not None:
+                future.set_exception(exc)
+            else:
+                future.set_result(f.result())
+
+        loop.run_in_executor(self._pool, run).add_done_callback(done)
+        return future
+
+
+def _retrieve(future: asyncio.Future[store.StudyRecord | None]) -> None:
+    """Mark a failed read's exception as seen when every waiter has gone away."""
+    if not future.cancelled():
+        future.exception()

@@ -1,0 +1,46 @@
+"""The worker tasks: plain picklable functions the runners execute (no database, no HTTP).
+
+The workers encode a chunk's per-sample arrays for storage and summarise a grid
+point from the stored encodings, so the service process only moves bytes between
+the runner and the database and never spends its interpreter lock on per-sample
+arrays. The encoding (three ``.npy`` records, no pickle) is lossless: a point
+summarised from stored chunks is bitwise ``squeal_model.run_study``.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from squeal_model import ModelParams, StudyPoint, sample_range, summarise
+from squeal_model.montecarlo import SampleBatch
+
+__all__ = ["decode_batch", "encode_batch", "sample_chunk", "summarise_chunks"]
+
+
+def encode_batch(batch: SampleBatch) -> bytes:
+    """Per-sample arrays of a batch as bytes (three ``.npy`` records, no pickle)."""
+    buf = io.BytesIO()
+    for arr in (batch.unstable, batch.frequency_hz, batch.growth_rate_per_s):
+        np.save(buf, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def decode_batch(start: int, stop: int, data: bytes) -> SampleBatch:
+    """Inverse of :func:`encode_batch`."""
+    buf = io.BytesIO(data)
+    unstable, freq, growth = (np.load(buf, allow_pickle=False) for _ in range(3))
+    return SampleBatch(start=start, stop=stop, unstable=unstable, frequency_hz=freq, growth_rate_per_s=growth)
+
+
+def sample_chunk(params: ModelParams, point: StudyPoint, start: int, stop: int, *, tolerance: float) -> bytes:
+    """Samples ``start <= i < stop`` of a point (``squeal_model.sample_range``), encoded for storage."""
+    return encode_batch(sample_range(params, point, start, stop, tolerance=tolerance))
+
+
+def summarise_chunks(chunks: Sequence[tuple[int, int, bytes]]) -> dict[str, Any]:
+    """The ``squeal study --json`` object of a point from its encoded chunks ``(start, stop, data)``."""
+    return summarise([decode_batch(a, b, d) for a, b, d in chunks]).to_dict()

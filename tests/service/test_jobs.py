@@ -1,0 +1,178 @@
+"""Units of the job machinery: status snapshots, the chunk slots, batched chunk writes, the worker tasks."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.db import make_engine, make_sessionmaker, migrate
+from service.jobs import store
+from service.jobs.manager import _Slots
+from service.jobs.reads import StudyReads
+from service.jobs.tasks import decode_batch, sample_chunk, summarise_chunks
+from squeal_model import StudyPoint, make_params, run_study, sample_range
+
+from .conftest import SMALL
+
+pytestmark = pytest.mark.service
+
+SPEC = store.StudySpec(
+    preset="paper",
+    params=SMALL,
+    grid={"mu": [0.3], "sigma_mpa": [100.0], "patch_mm": [3.0]},
+    samples=2048,
+    seed=3,
+    tolerance=1e-6,
+    chunk_samples=1024,
+)
+
+
+@pytest.fixture
+def sessions(tmp_path: Path) -> Iterator[store.Sessions]:
+    engine = make_engine(f"sqlite:///{tmp_path / 'jobs.db'}")
+    migrate(engine)
+    yield make_sessionmaker(engine)
+    engine.dispose()
+
+
+def new_study(sessions: store.Sessions) -> str:
+    key, _ = store.create_key(sessions, "k")
+    study, _ = store.create_study(sessions, key.id, SPEC, request_hash="h", idempotency_key=None, max_active=10)
+    return study.id
+
+
+async def test_snapshots_follow_the_writes_reported_to_them(sessions: store.Sessions) -> None:
+    sid = new_study(sessions)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    try:
+        first = await reads.get(sid)
+        assert first is not None and first.status == "queued" and first.done_samples == 0
+        assert await reads.get("no-such-study") is None
+        # A write nobody reports is not seen while the snapshot is young ...
+        assert store.start_study(sessions, sid)
+        assert (await reads.get(sid)) is first
+        # ... a reported one is seen at once, refreshed on the writer's thread or read again.
+        await asyncio.to_thread(reads.refresh, sid)
+        running = await reads.get(sid)
+        assert running is not None and running.status == "running"
+        chunk = store.ChunkData(sid, 0, 0, 1024, b"x")
+        assert store.save_chunks(sessions, [chunk]) == {sid}
+        reads.invalidate(sid)
+        after = await reads.get(sid)
+        assert after is not None and after.done_samples == 1024
+    finally:
+        reads.close()
+
+
+async def test_old_snapshots_are_read_again(sessions: store.Sessions) -> None:
+    sid = new_study(sessions)
+    reads = StudyReads(sessions, max_age_s=0.0)
+    try:
+        assert (await reads.get(sid)).status == "queued"  # type: ignore[union-attr]
+        store.start_study(sessions, sid)  # written by "another process": not reported
+        assert (await reads.get(sid)).status == "running"  # type: ignore[union-attr]
+    finally:
+        reads.close()
+
+
+async def test_a_read_overtaken_by_a_write_is_not_kept_and_waiting_requests_share_one_read(
+    sessions: store.Sessions, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sid = new_study(sessions)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    real_read = store.read_study
+    stalls = {1: (threading.Event(), threading.Event()), 3: (threading.Event(), threading.Event())}
+    calls = 0
+
+    def slow_read(s: store.Sessions, study_id: str) -> store.StudyRecord | None:
+        nonlocal calls
+        calls += 1
+        record = real_read(s, study_id)
+        if calls in stalls:  # this read has its row, then stalls
+            began, release = stalls[calls]
+            began.set()
+            release.wait(10)
+        return record
+
+    monkeypatch.setattr(store, "read_study", slow_read)
+    try:
+        # 1. A write commits and is reported while a read that saw the row before it stalls.
+        first = asyncio.ensure_future(reads.get(sid))
+        assert await asyncio.to_thread(stalls[1][0].wait, 10)
+        store.start_study(sessions, sid)
+        reads.invalidate(sid)
+        stalls[1][1].set()
+        assert (await first).status == "queued"  # type: ignore[union-attr]  (asked before the write)
+        assert (await reads.get(sid)).status == "running"  # type: ignore[union-attr]  (the old row was not kept)
+        assert calls == 2
+        # 2. The requests that arrive while a read runs share the next one.
+        reads.invalidate(sid)
+        blocked = asyncio.ensure_future(reads.get(sid))
+        assert await asyncio.to_thread(stalls[3][0].wait, 10)
+        later = [asyncio.ensure_future(reads.get(sid)) for _ in range(20)]
+        await asyncio.sleep(0.05)
+        stalls[3][1].set()
+        await blocked
+        answers = await asyncio.gather(*later)
+        assert all(a is answers[0] for a in answers) and calls == 4
+    finally:
+        for _, release in stalls.values():
+            release.set()
+        reads.close()
+
+
+async def test_slots_follow_a_changing_limit_and_survive_cancelled_waiters() -> None:
+    limit = 2
+    slots = _Slots(lambda: limit)
+    await slots.acquire()
+    await slots.acquire()
+    third = asyncio.ensure_future(slots.acquire())
+    cancelled = asyncio.ensure_future(slots.acquire())
+    await asyncio.sleep(0)
+    assert not third.done() and slots.used == 2
+    cancelled.cancel()
+    await asyncio.sleep(0)
+    limit = 4  # more workers joined
+    slots.release()
+    await asyncio.wait_for(third, 1)
+    await asyncio.wait_for(slots.acquire(), 1)  # room at once under the new limit
+    assert slots.used == 3
+    limit = 1  # workers left: nothing new until enough slots are free
+    fourth = asyncio.ensure_future(slots.acquire())
+    for _ in range(2):
+        slots.release()
+    await asyncio.sleep(0)
+    assert not fourth.done() and slots.used == 1
+    slots.release()
+    await asyncio.wait_for(fourth, 1)
+    assert slots.used == 1
+
+
+def test_chunk_writes_of_a_stopped_study_are_dropped(sessions: store.Sessions) -> None:
+    running, queued = new_study(sessions), new_study(sessions)
+    store.start_study(sessions, running)
+    chunks = [store.ChunkData(running, 0, 0, 1024, b"a"), store.ChunkData(queued, 0, 0, 1024, b"b")]
+    chunks.append(store.ChunkData(running, 0, 1024, 2048, b"c"))
+    assert store.save_chunks(sessions, chunks) == {running}
+    assert [(c.start, c.data) for c in store.load_chunks(sessions, running, 0)] == [(0, b"a"), (1024, b"c")]
+    assert store.load_chunks(sessions, queued, 0) == []
+    assert store.read_study(sessions, running).done_samples == 2048  # type: ignore[union-attr]
+
+
+def test_worker_tasks_are_bitwise_the_library() -> None:
+    params = make_params("paper", SMALL)
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=2e-3, n_samples=2500, seed=5)
+    encoded = [
+        (a, min(a + 1024, 2500), sample_chunk(params, point, a, min(a + 1024, 2500), tolerance=1e-6))
+        for a in (0, 1024, 2048)
+    ]
+    direct = sample_range(params, point, 0, 1024)
+    decoded = decode_batch(0, 1024, encoded[0][2])
+    for name in ("unstable", "frequency_hz", "growth_rate_per_s"):
+        np.testing.assert_array_equal(getattr(decoded, name), getattr(direct, name), strict=True)
+    assert summarise_chunks(encoded[::-1]) == run_study(params, point).to_dict()
