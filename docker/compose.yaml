@@ -91,14 +91,12 @@ services:
       SQUEAL_LOG_LEVEL: ${SQUEAL_LOG_LEVEL:-info}
     ports:
       - ${API_PUBLISH_ADDRESS:-127.0.0.1}:${API_PUBLISH_PORT:-8000}:${SQUEAL_PORT:-8000}
-    # The API sizes its queue of chunks in flight from the workers registered when it starts, so it
-    # starts after them (all replicas of `--scale dask-worker=N`); restart it after scaling up later.
+    # The API follows the cluster (it recounts the workers' threads every 2 s and keeps twice as many
+    # chunks in flight), so it needs no workers to start and no restart after `--scale dask-worker=N`.
     depends_on:
       postgres:
         condition: service_healthy
       dask-scheduler:
-        condition: service_healthy
-      dask-worker:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "squeal-healthcheck", "http://127.0.0.1:${SQUEAL_PORT:-8000}/healthz"]

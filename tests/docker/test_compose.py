@@ -161,10 +161,10 @@ def test_every_service_has_a_health_check_and_dependencies_wait_for_health(compo
     services = compose["services"]
     for name, service in services.items():
         assert service["healthcheck"]["test"][0] in {"CMD", "CMD-SHELL"}, name
+    # Not on the workers: the API follows the cluster as workers join and leave.
     assert services["api"]["depends_on"] == {
         "postgres": {"condition": "service_healthy"},
         "dask-scheduler": {"condition": "service_healthy"},
-        "dask-worker": {"condition": "service_healthy"},
     }
     assert services["dask-worker"]["depends_on"] == {"dask-scheduler": {"condition": "service_healthy"}}
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import asyncio
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +12,7 @@ import pytest
 
 from service import Settings
 from tests.support.postgres import postgres_url  # noqa: F401  (session fixture)
-from tests.support.servers import dask_cluster
+from tests.support.servers import dask_cluster, dask_worker
 
 from .conftest import SMALL, assert_points_equal_library, running_api, sqlite_url, wait_status
 
@@ -59,3 +61,30 @@ async def test_dask_runner(dask_scheduler: str, tmp_path: Path) -> None:
         assert (await c.get("/readyz")).json()["checks"] == {"database": "ok", "executor": "ok"}
         r = await c.post("/v1/analyses", json={"params": SMALL, "mu": 0.3})
         assert r.status_code == 200 and r.json()["mu"] == 0.3
+
+
+async def _until(condition: Callable[[], bool], timeout: float = 45.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        await asyncio.sleep(0.1)
+
+
+async def test_dask_chunks_in_flight_follow_workers_joining_and_leaving(dask_scheduler: str, tmp_path: Path) -> None:
+    settings = Settings(database_url=sqlite_url(tmp_path), dask_scheduler=dask_scheduler)
+    async with running_api(settings) as api, api.client() as c:
+        manager = api.app.state.manager
+        assert (manager.runner.parallelism, manager.chunks_in_flight_limit()) == (2, 4)
+        with dask_worker(dask_scheduler):
+            await _until(lambda: manager.runner.parallelism == 3)
+            assert manager.chunks_in_flight_limit() == 6
+            body = {**BODY, "grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0, 4.0]}, "samples": 8192}
+            sid = (await c.post("/v1/studies", json=body)).json()["id"]
+            most = 0
+            while (await c.get(f"/v1/studies/{sid}")).json()["status"] in ("queued", "running"):
+                most = max(most, manager.chunks_in_flight)
+                await asyncio.sleep(0.01)
+            assert most == 6  # the third worker's share is in flight, not the 4 sized at start-up
+            assert_points_equal_library(body, (await c.get(f"/v1/studies/{sid}/result")).json())
+        await _until(lambda: manager.runner.parallelism == 2)
+        assert manager.chunks_in_flight_limit() == 4

@@ -15,12 +15,13 @@ import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import httpx
 
 from .postgres import free_port
 
-__all__ = ["ServiceProcess", "create_key", "dask_cluster", "service_process", "venv_bin"]
+__all__ = ["ServiceProcess", "create_key", "dask_cluster", "dask_worker", "service_process", "venv_bin"]
 
 
 def venv_bin(name: str) -> str:
@@ -102,6 +103,39 @@ def service_process(env: Mapping[str, str], log: Path, *, port: int | None = Non
         fh.close()
 
 
+def _start_worker(address: str, env: Mapping[str, str], out: Any) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [
+            venv_bin("dask"),
+            "worker",
+            address,
+            "--host",
+            "127.0.0.1",
+            "--nthreads",
+            "1",
+            "--nworkers",
+            "1",
+            "--no-dashboard",
+            "--memory-limit",
+            "0",
+        ],
+        env=env,
+        stdout=out,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+
+
+@contextlib.contextmanager
+def dask_worker(address: str) -> Iterator[None]:
+    """One more ``dask worker`` (one thread) for the scheduler at ``address``; stopped on exit."""
+    proc = _start_worker(address, {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}, subprocess.DEVNULL)
+    try:
+        yield
+    finally:
+        _stop(proc)
+
+
 @contextlib.contextmanager
 def dask_cluster(workers: int = 2, log_dir: Path | None = None) -> Iterator[str]:
     """Start ``dask scheduler`` and ``workers`` ``dask worker`` processes; yield the scheduler address."""
@@ -131,28 +165,7 @@ def dask_cluster(workers: int = 2, log_dir: Path | None = None) -> Iterator[str]
             )
         )
         for _ in range(workers):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        venv_bin("dask"),
-                        "worker",
-                        address,
-                        "--host",
-                        "127.0.0.1",
-                        "--nthreads",
-                        "1",
-                        "--nworkers",
-                        "1",
-                        "--no-dashboard",
-                        "--memory-limit",
-                        "0",
-                    ],
-                    env=env,
-                    stdout=out,
-                    stderr=subprocess.STDOUT,
-                    start_new_session=True,
-                )
-            )
+            procs.append(_start_worker(address, env, out))
         from distributed import Client
 
         with Client(address, timeout=60) as client:
