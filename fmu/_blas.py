@@ -13,7 +13,7 @@ Where the libraries are not found (another BLAS, another layout) this does nothi
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -23,9 +23,11 @@ import scipy
 __all__ = ["single_threaded_blas"]
 
 
-def _local_setters() -> list[ctypes._CFuncPtr]:
-    setters = []
+def _local_setters() -> list[Callable[[int], int]]:
+    setters: list[Callable[[int], int]] = []
     for package in (np, scipy):
+        if package.__file__ is None:
+            continue
         libs = Path(package.__file__).resolve().parent.parent / f"{package.__name__}.libs"
         for lib in sorted(libs.glob("*openblas*")) if libs.is_dir() else []:
             try:

@@ -136,6 +136,12 @@ class SquealPinOnDisc(Fmi3Slave):
         def setter(value: Any, name: str = spec.name) -> None:
             unit.set(name, value)
 
+        def int_getter(name: str = spec.name) -> int:
+            return int(unit.get(name))
+
+        def int_setter(value: Any, name: str = spec.name) -> None:
+            unit.set(name, int(getattr(value, "value", value)))
+
         if spec.name in _STRUCTURAL:
             return UInt64(
                 spec.name,
@@ -143,8 +149,8 @@ class SquealPinOnDisc(Fmi3Slave):
                 variability=Fmi3Variability.fixed,
                 initial=Fmi3Initial.exact,
                 description=spec.description,
-                getter=lambda name=spec.name: int(unit.get(name)),
-                setter=lambda value, name=spec.name: unit.set(name, int(getattr(value, "value", value))),
+                getter=int_getter,
+                setter=int_setter,
             )
         kind = {"Real": Float64, "Integer": Int32, "Boolean": Boolean, "String": String}[spec.kind]
         if spec.causality == "output":
