@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import time
 from collections.abc import AsyncIterator
@@ -112,13 +113,18 @@ class _Latency:
             self.metrics.latency.labels(scope["method"], path, str(status)).observe(time.perf_counter() - start)
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> FastAPI:
     """Build the service.
 
     Parameters
     ----------
     settings
         Configuration; read from the ``SQUEAL_*`` environment when ``None``.
+    freeze_gc
+        After start-up, take the objects alive then out of the cyclic garbage collector's sight
+        (:func:`gc.freeze`; for the server process). The libraries leave millions of long-lived
+        objects, and every full collection walked them all: a pause of 40-160 ms of the event loop
+        on the 2-core machine, the longest stalls under load.
 
     Returns
     -------
@@ -148,6 +154,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.reads = reads
             app.state.metrics = metrics
             await manager.start()
+            if freeze_gc:
+                gc.collect()
+                gc.freeze()
             try:
                 yield
             finally:

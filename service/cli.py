@@ -112,7 +112,9 @@ def _serve(settings: Settings) -> None:
     # Database calls run in worker threads; a short GIL switch interval keeps their hand-over to and
     # from the busy event loop quick under many concurrent requests.
     sys.setswitchinterval(0.0005)
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
+    uvicorn.run(
+        create_app(settings, freeze_gc=True), host=settings.host, port=settings.port, log_level=settings.log_level
+    )
 
 
 def _cmd_keys(args: argparse.Namespace) -> None:

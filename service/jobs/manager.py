@@ -24,6 +24,8 @@ import concurrent.futures
 import contextlib
 import functools
 import logging
+import os
+import tempfile
 import time
 from collections import deque
 from collections.abc import Callable
@@ -33,7 +35,7 @@ from squeal_model import SquealError, StudyPoint, make_params
 
 from . import store
 from .runners import Runner
-from .tasks import sample_chunk, summarise_chunks
+from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
 
 __all__ = ["JobManager", "error_message"]
 
@@ -349,7 +351,20 @@ class JobManager:
         if sum(c.stop - c.start for c in chunks) != n_samples:
             raise RuntimeError(f"grid point {index}: the stored chunks do not cover its {n_samples} samples")
         encoded = [(c.start, c.stop, c.data) for c in chunks]
-        result = await asyncio.wrap_future(self.runner.submit(summarise_chunks, encoded))
+        del chunks
+        if self.runner.shares_files:
+            # Pickling megabytes would hold the interpreter lock (and stall every request) for tens of ms.
+            fd, path = tempfile.mkstemp(prefix="squeal-point-", suffix=".chunks")
+            os.close(fd)
+            try:
+                layout = await asyncio.to_thread(write_chunk_file, path, encoded)
+                del encoded
+                result = await asyncio.wrap_future(self.runner.submit(summarise_chunk_file, path, layout))
+            finally:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+        else:
+            result = await asyncio.wrap_future(self.runner.submit(summarise_chunks, encoded))
         stored = await self._db(self._write, store.finish_point, study_id, index, coords, result)
         if not stored:
             raise _StoppedError(study_id)

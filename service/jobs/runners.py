@@ -40,6 +40,11 @@ class Runner(Protocol):
         """Tasks it runs at once now (read often: keep it cheap)."""
         ...
 
+    @property
+    def shares_files(self) -> bool:
+        """Whether its tasks run in other processes of this host (large inputs can go as files)."""
+        ...
+
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)``; the future holds its result or exception."""
         ...
@@ -51,6 +56,7 @@ class InlineRunner:
     def __init__(self) -> None:
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-inline")
         self.parallelism = 1
+        self.shares_files = False  # same process: arguments are passed, not pickled
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)`` on the runner's thread."""
@@ -69,6 +75,7 @@ class ProcessRunner:
         self._lock = threading.Lock()
         self._pool = self._new_pool()
         self.parallelism = workers
+        self.shares_files = True
 
     def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
         # Workers run at a lower priority so that the API stays responsive while they compute.
@@ -110,6 +117,7 @@ class DaskRunner:
         except OSError as exc:
             raise ConnectionError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         self._nthreads = self._count_threads()
+        self.shares_files = False  # workers may run on other hosts
         self._refresh_s = refresh_s
         self._closed = threading.Event()
         self._refresher = threading.Thread(target=self._refresh, name="squeal-dask-nthreads", daemon=True)

@@ -18,7 +18,14 @@ import numpy as np
 from squeal_model import ModelParams, StudyPoint, sample_range, summarise
 from squeal_model.montecarlo import SampleBatch
 
-__all__ = ["decode_batch", "encode_batch", "sample_chunk", "summarise_chunks"]
+__all__ = [
+    "decode_batch",
+    "encode_batch",
+    "sample_chunk",
+    "summarise_chunk_file",
+    "summarise_chunks",
+    "write_chunk_file",
+]
 
 
 def encode_batch(batch: SampleBatch) -> bytes:
@@ -44,3 +51,21 @@ def sample_chunk(params: ModelParams, point: StudyPoint, start: int, stop: int, 
 def summarise_chunks(chunks: Sequence[tuple[int, int, bytes]]) -> dict[str, Any]:
     """The ``squeal study --json`` object of a point from its encoded chunks ``(start, stop, data)``."""
     return summarise([decode_batch(a, b, d) for a, b, d in chunks]).to_dict()
+
+
+def write_chunk_file(path: str, chunks: Sequence[tuple[int, int, bytes]]) -> list[tuple[int, int, int]]:
+    """Write encoded chunks one after the other to ``path``; return their ``(start, stop, size)``.
+
+    For an executor on the same host: handing a point's data (megabytes) over as a file keeps the
+    service from pickling it, which holds the interpreter lock for tens of milliseconds at once.
+    """
+    with open(path, "wb") as f:
+        for _, _, data in chunks:
+            f.write(data)
+    return [(a, b, len(data)) for a, b, data in chunks]
+
+
+def summarise_chunk_file(path: str, layout: Sequence[tuple[int, int, int]]) -> dict[str, Any]:
+    """:func:`summarise_chunks` of the chunks :func:`write_chunk_file` wrote to ``path``."""
+    with open(path, "rb") as f:
+        return summarise_chunks([(a, b, f.read(size)) for a, b, size in layout])

@@ -14,7 +14,7 @@ from service.db import make_engine, make_sessionmaker, migrate
 from service.jobs import store
 from service.jobs.manager import _Slots
 from service.jobs.reads import StudyReads
-from service.jobs.tasks import decode_batch, sample_chunk, summarise_chunks
+from service.jobs.tasks import decode_batch, sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
 from squeal_model import StudyPoint, make_params, run_study, sample_range
 
 from .conftest import SMALL
@@ -164,7 +164,7 @@ def test_chunk_writes_of_a_stopped_study_are_dropped(sessions: store.Sessions) -
     assert store.read_study(sessions, running).done_samples == 2048  # type: ignore[union-attr]
 
 
-def test_worker_tasks_are_bitwise_the_library() -> None:
+def test_worker_tasks_are_bitwise_the_library(tmp_path: Path) -> None:
     params = make_params("paper", SMALL)
     point = StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=2e-3, n_samples=2500, seed=5)
     encoded = [
@@ -176,3 +176,6 @@ def test_worker_tasks_are_bitwise_the_library() -> None:
     for name in ("unstable", "frequency_hz", "growth_rate_per_s"):
         np.testing.assert_array_equal(getattr(decoded, name), getattr(direct, name), strict=True)
     assert summarise_chunks(encoded[::-1]) == run_study(params, point).to_dict()
+    layout = write_chunk_file(str(tmp_path / "point.chunks"), encoded)
+    assert layout == [(a, b, len(d)) for a, b, d in encoded]
+    assert summarise_chunk_file(str(tmp_path / "point.chunks"), layout) == run_study(params, point).to_dict()
