@@ -368,7 +368,12 @@ _FRESH = textwrap.dedent(
         ok = False
         messages.append(str(exc))
     core = sys.modules.get("squeal_model")
-    print(json.dumps({{"ok": ok, "core": getattr(core, "__file__", None), "messages": messages}}))
+    print(json.dumps({{"ok": ok, "core": getattr(core, "__file__", None), "messages": messages}}), flush=True)
+    # After fmpy has freed the FMI 3.0 instance and unloaded its library, pythonfmu3's native wrapper
+    # sometimes corrupts the heap while this interpreter finalises ("corrupted double-linked list",
+    # about 1 exit in 4 here; upstream NTNU-IHB/PythonFMU#228). Leave without finalising, so that this
+    # test judges what ran; docs/fmu.md lists the upstream issue.
+    os._exit(0)
     """
 )
 
