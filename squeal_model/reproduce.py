@@ -46,6 +46,7 @@ from .targets import (
     TargetResult,
     all_targets,
     campaign_keys,
+    dispersion_diagnostic,
     homogeneous_analysis,
     homogeneous_sweep,
     patch_sweep_keys,
@@ -327,6 +328,31 @@ def _md(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+def _dispersion_section(params: ModelParams, cache: StudyCache) -> list[str]:
+    """The frequency ranges at half the contact-stiffness spread (a diagnostic, not a target)."""
+    rows = dispersion_diagnostic(params, studies=cache)
+    out = [
+        "",
+        "## Frequency dispersion against the paper's (diagnostic, not a target)",
+        "",
+        "The paper's ranges at sigma = 1000 MPa, patch 1.5 mm are 4035–4387 Hz (tilt), 4286–4387 Hz (disc) and "
+        "7568–7830 Hz (pad translation). The pad translation follows the total contact stiffness, so the width "
+        "of its range measures how much that stiffness spreads (its standard deviation scales as sigma × patch "
+        "edge). See docs/calibration.md.",
+        "",
+        "| sigma (MPa) | patch (mm) | tilt (Hz) | disc (Hz) | pad translation (Hz) | translation width / paper's "
+        "| worst end vs paper |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ranges = " | ".join(f"{lo:.0f}–{hi:.0f}" for lo, hi in r.ranges_hz)
+        out.append(
+            f"| {r.sigma_mpa:g} | {r.patch_mm:g} | {ranges} | {r.translation_width_ratio:.2f} | "
+            f"{r.worst_end_pct:.1f} % |"
+        )
+    return out
+
+
 def _report(
     *,
     params: ModelParams,
@@ -354,6 +380,7 @@ def _report(
         result = "pass" if t.passed else "**FAIL**"
         lines.append(f"| {i} | {_md(t.name)} | {_md(t.paper)} | {_md(t.ours)} | {_md(t.acceptance)} | {result} |")
     windows = ", ".join(f"{w.mu_start:.4f}–{w.mu_end:.4f} ({' + '.join(w.modes)})" for w in sweep_result.lock_in)
+    lines += _dispersion_section(params, cache)
     lines += [
         "",
         "## Run",

@@ -40,17 +40,20 @@ from .results import Analysis, StudyResult, Sweep
 __all__ = [
     "DEFAULT_SAMPLES",
     "DEFAULT_SEED",
+    "DISPERSION_CONDITIONS_MPA_MM",
     "MAP_SAMPLES",
     "PATCH_GRID_MM",
     "PATCH_SIGMAS_MPA",
     "REFERENCE_MU",
     "SIGMA_GRID_MPA",
     "SIGMA_SWEEP_PATCH_MM",
+    "DispersionRow",
     "StudyCache",
     "StudyKey",
     "TargetResult",
     "all_targets",
     "campaign_keys",
+    "dispersion_diagnostic",
     "homogeneous_analysis",
     "homogeneous_frequency_targets",
     "homogeneous_pressure_targets",
@@ -558,6 +561,65 @@ def sigma1000_frequency_targets(params: ModelParams, *, studies: StudyCache | No
             )
         )
     return out
+
+
+#: Study conditions of the dispersion diagnostic: the paper's, and two with about half its
+#: contact-stiffness spread (the total contact stiffness has a standard deviation ~ ``sigma * patch``).
+DISPERSION_CONDITIONS_MPA_MM: tuple[tuple[float, float], ...] = ((1000.0, 1.5), (500.0, 1.5), (1000.0, 0.7))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DispersionRow:
+    """Frequency ranges of one study condition against the paper's at ``sigma = 1000 MPa``, 1.5 mm.
+
+    Attributes
+    ----------
+    sigma_mpa, patch_mm
+        The study condition (``mu = 0.3``).
+    ranges_hz
+        ``(min, max)`` of each mode in frequency order (tilt, disc, pad translation).
+    worst_end_pct
+        The largest relative distance (%) of any range end from the paper's.
+    translation_width_ratio
+        Width of the pad-translation range over the paper's (7568–7830 Hz). The pad
+        translation follows the total contact stiffness, so this ratio measures how
+        much more the contact stiffness spreads here than in the paper.
+    """
+
+    sigma_mpa: float
+    patch_mm: float
+    ranges_hz: tuple[tuple[float, float], ...]
+    worst_end_pct: float
+    translation_width_ratio: float
+
+
+def dispersion_diagnostic(params: ModelParams, *, studies: StudyCache | None = None) -> list[DispersionRow]:
+    """The paper's sigma = 1000 MPa frequency ranges against ours at :data:`DISPERSION_CONDITIONS_MPA_MM`.
+
+    Not a target: it shows how much of the range mismatch a smaller contact-stiffness
+    spread would remove (``docs/calibration.md``).
+    """
+    cache = _studies(params, studies)
+    rows = []
+    for sigma, patch in DISPERSION_CONDITIONS_MPA_MM:
+        r = cache.result(REFERENCE_MU, sigma, patch)
+        ranges = tuple((r.modes[m].min, r.modes[m].max) for _, m, _, _ in _SIGMA1000_RANGES)
+        worst = max(
+            100.0 * abs(ours / paper - 1.0)
+            for (lo, hi), (_, _, plo, phi) in zip(ranges, _SIGMA1000_RANGES, strict=True)
+            for ours, paper in ((lo, plo), (hi, phi))
+        )
+        _, _, tlo, thi = _SIGMA1000_RANGES[2]
+        rows.append(
+            DispersionRow(
+                sigma_mpa=sigma,
+                patch_mm=patch,
+                ranges_hz=ranges,
+                worst_end_pct=worst,
+                translation_width_ratio=(ranges[2][1] - ranges[2][0]) / (thi - tlo),
+            )
+        )
+    return rows
 
 
 def patch_size_targets(params: ModelParams, *, studies: StudyCache | None = None) -> list[TargetResult]:

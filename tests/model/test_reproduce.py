@@ -18,6 +18,7 @@ from squeal_model.targets import (
     StudyCache,
     all_targets,
     campaign_keys,
+    dispersion_diagnostic,
 )
 
 SAMPLES = 20
@@ -140,6 +141,17 @@ def test_report_has_one_row_per_target(run: Path, paper: ModelParams) -> None:
     timing = _report_rows(report, "Timing")
     assert [r[0] for r in timing][-2:] == ["total", "CPU time (user + system, with workers)"]
     assert all(float(r[1]) > 0 for r in timing[-2:])
+
+
+def test_report_shows_the_dispersion_diagnostic(run: Path, paper: ModelParams) -> None:
+    report = (run / "report.md").read_text(encoding="utf-8")
+    rows = _report_rows(report, "Frequency dispersion against the paper's (diagnostic, not a target)")
+    cache = StudyCache(paper, samples=SAMPLES, seed=SEED)
+    expected = dispersion_diagnostic(paper, studies=cache)
+    assert [(float(r[0]), float(r[1])) for r in rows] == [(e.sigma_mpa, e.patch_mm) for e in expected]
+    for r, e in zip(rows, expected, strict=True):
+        assert r[2:5] == [f"{lo:.0f}–{hi:.0f}" for lo, hi in e.ranges_hz]
+        assert float(r[5]) == pytest.approx(e.translation_width_ratio, abs=0.005)
 
 
 def test_bad_output_directory(tmp_path: Path) -> None:

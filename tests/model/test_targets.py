@@ -19,6 +19,7 @@ from squeal_model.targets import (
     StudyCache,
     TargetResult,
     campaign_keys,
+    dispersion_diagnostic,
     homogeneous_frequency_targets,
     homogeneous_pressure_targets,
     homogeneous_stability_targets,
@@ -169,7 +170,7 @@ def test_unstable_fraction_at_1000_mpa(paper: ModelParams, studies: StudyCache) 
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="paper preset: the lowest mode reaches down to about 3.9 kHz (paper: 4035 Hz); "
-                "see docs/reproduce.md",
+                "no allowed calibration meets it, see docs/calibration.md",
             ),
         ),
         pytest.param(
@@ -177,7 +178,7 @@ def test_unstable_fraction_at_1000_mpa(paper: ModelParams, studies: StudyCache) 
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="paper preset: in stable samples the upper mode of the pair reaches about 4.7 kHz "
-                "(paper: at most 4387 Hz); see docs/reproduce.md",
+                "(paper: at most 4387 Hz); no allowed calibration meets it, see docs/calibration.md",
             ),
         ),
         "pad translation",
@@ -185,6 +186,24 @@ def test_unstable_fraction_at_1000_mpa(paper: ModelParams, studies: StudyCache) 
 )
 def test_frequency_ranges_at_1000_mpa(paper: ModelParams, studies: StudyCache, mode: str) -> None:
     _passes(_one(sigma1000_frequency_targets(paper, studies=studies), f": {mode} frequency"))
+
+
+@pytest.mark.slow
+def test_range_mismatch_is_the_contact_stiffness_spread(paper: ModelParams, studies: StudyCache) -> None:
+    """What docs/calibration.md states about the two failing ranges.
+
+    At the paper's condition our pad-translation range (set by the total contact
+    stiffness, not by the calibrated parameters) is about twice as wide as the
+    paper's; at half the stiffness spread (sigma halved, or patches 0.7 mm) every
+    range end lies within ±3 % of the paper's.
+    """
+    paper_condition, half_sigma, small_patch = dispersion_diagnostic(paper, studies=studies)
+    assert (paper_condition.sigma_mpa, paper_condition.patch_mm) == (1000.0, 1.5)
+    assert paper_condition.translation_width_ratio > 1.7
+    assert paper_condition.worst_end_pct > 3.0
+    for row in (half_sigma, small_patch):
+        assert 0.75 < row.translation_width_ratio < 1.3, row
+        assert row.worst_end_pct < 3.0, row
 
 
 @pytest.mark.slow
