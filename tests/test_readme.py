@@ -1,24 +1,44 @@
-"""The README: its two set-up commands and the guides copied from docs/."""
+"""The README's two set-up commands: the first installs only what the service needs, CI runs the second."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_readme_opens_with_the_two_setup_commands() -> None:
+def _setup_commands() -> list[str]:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    block = text.split("```bash\n", 1)[1].split("```", 1)[0].strip().splitlines()
+    return text.split("```bash\n", 1)[1].split("```", 1)[0].strip().splitlines()
+
+
+def _extras(command: str) -> set[str]:
+    m = re.search(r'pip install -q -e "\.\[([\w,-]+)\]"', command)
+    assert m, f"no editable install of the project in {command!r}"
+    return set(m.group(1).split(","))
+
+
+def test_readme_opens_with_the_two_setup_commands() -> None:
+    block = _setup_commands()
     assert len(block) == 2
     assert block[0].endswith("squeal-service quickstart")
     assert block[1].endswith("python -m pytest")
-    assert block[1] in (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+
+
+def test_ci_runs_exactly_the_readme_test_command() -> None:
+    assert _setup_commands()[1] in (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+
+
+def test_first_command_installs_the_service_not_the_test_stack() -> None:
+    assert _extras(_setup_commands()[0]) == {"service"}
+    assert _extras(_setup_commands()[1]) == {"test"}
 
 
 def test_readme_guides_are_in_sync_with_docs() -> None:
+    import subprocess
+    import sys
+
     result = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "sync_readme.py"), "--check"], capture_output=True, text=True
     )
