@@ -5,10 +5,11 @@ initialisation ends and advances one communication step at a time. All physics c
 from :mod:`squeal_model`: the outputs are those of :func:`squeal_model.analyse` for the
 current inputs, and the time response is the linearised system of spec section 4,
 
-    x' = A x,   x = (q, q'),   A = [[0, I], [-M^-1 K, 0]],
+    x' = A x,   x = (q, q'),   A = [[0, I], [-M^-1 K, -M^-1 C]],
 
-with ``K`` the stiffness matrix of the equilibrium (``Analysis.equilibrium.stiffness``)
-and ``M = diag(mass_diagonal(params))``, propagated exactly over a step by
+with ``K`` the stiffness matrix of the equilibrium (``Analysis.equilibrium.stiffness``),
+``M = diag(mass_diagonal(params))`` and the damping ``C`` of spec section 10
+(``squeal_model.state_matrices``; zero unless a damping ratio is set), propagated exactly over a step by
 ``expm(A dt)``. ``K`` is re-linearised whenever an input changes; the exponential is
 cached per ``(mu, u, dt)``.
 
@@ -36,8 +37,8 @@ from squeal_model import (
     column_stiffness,
     homogeneous_field,
     make_params,
-    mass_diagonal,
     sample_cell_modulus,
+    state_matrices,
     validate_field,
 )
 from squeal_model.io import read_field
@@ -263,10 +264,7 @@ class SquealUnit:
             self._step_params = self._params.with_displacement(u_value)
         params = self._step_params
         analysis = analyse(params, mu=mu, modulus_pa=self._field, tolerance=self._tolerance)
-        m = mass_diagonal(params)
-        A = np.zeros((6, 6))
-        A[:3, 3:] = np.eye(3)
-        A[3:, :3] = -analysis.equilibrium.stiffness / m[:, None]
+        A = state_matrices(params, analysis.equilibrium.stiffness[None])[0]
         self._A, self._key = A, key
         self._write_analysis(analysis)
 

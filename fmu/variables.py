@@ -70,6 +70,10 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
         ("nz", "Integer", "", "number of contact springs along z (across the pad), dimensionless"),
         ("friction_arm_m", "Real", "m", "height h of the pad reference point G above the friction interface (m)"),
         ("pad_offset_m", "Real", "m", "position c of the pad centre relative to G along x (m)"),
+        # -- damping (spec section 10) --
+        ("disc_damping_ratio", "Real", "", "viscous damping ratio zeta_d of the disc, in [0, 1) (dimensionless)"),
+        ("pad_damping_ratio", "Real", "", "viscous damping ratio zeta_p of pad translation, in [0, 1) (dimensionless)"),
+        ("tilt_damping_ratio", "Real", "", "viscous damping ratio zeta_phi of the pad tilt, in [0, 1) (dimensionless)"),
     )
 )
 

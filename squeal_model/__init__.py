@@ -32,10 +32,19 @@ from .fields import (
     truncated_normal_pdf,
     validate_field,
 )
-from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES, ModesBatch, complex_modes_batch, mass_diagonal
+from .modes import (
+    DEFAULT_INSTABILITY_TOLERANCE,
+    DOF_NAMES,
+    ModesBatch,
+    complex_modes_batch,
+    damping_diagonal,
+    mass_diagonal,
+    state_matrices,
+)
 from .montecarlo import StudyPoint, run_study, sample_range, summarise, wilson_interval
 from .params import PRESETS, ModelParams, make_params, preset_names
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
+from .sensitivity import Sensitivity, coalescing_pair, sensitivity
 
 __version__ = "0.1.0"
 
@@ -61,6 +70,7 @@ __all__ = [
     "ModesBatch",
     "NoContactError",
     "PatchSampler",
+    "Sensitivity",
     "SingularSystemError",
     "SquealError",
     "StudyPoint",
@@ -69,8 +79,10 @@ __all__ = [
     "analyse",
     "analyse_many",
     "assemble_stiffness",
+    "coalescing_pair",
     "column_stiffness",
     "complex_modes_batch",
+    "damping_diagonal",
     "homogeneous_field",
     "load_vector",
     "locate_lock_in",
@@ -82,7 +94,9 @@ __all__ = [
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",
+    "sensitivity",
     "solve_equilibrium_batch",
+    "state_matrices",
     "summarise",
     "sweep",
     "truncated_normal_pdf",

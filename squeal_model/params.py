@@ -32,6 +32,8 @@ _POSITIVE = (
 )
 _NON_NEGATIVE = ("support_stiffness_1_n_per_m", "support_stiffness_2_n_per_m", "friction_arm_m")
 _FINITE = ("support_displacement_m", "pad_offset_m")
+# -- damping (spec section 10): viscous damping ratios, default 0 (the paper's undamped model) --
+_DAMPING_RATIOS = ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -66,6 +68,10 @@ class ModelParams:
         Height ``h`` of ``G`` above the friction interface (m).
     pad_offset_m
         Position ``c`` of the pad centre relative to ``G`` along ``x`` (m).
+    disc_damping_ratio, pad_damping_ratio, tilt_damping_ratio
+        Viscous damping ratios ``zeta_d``, ``zeta_p``, ``zeta_phi`` of the disc, the pad's
+        translation and its tilt (spec section 10), each in ``[0, 1)``; 0 (the default) is the
+        paper's undamped model.
     """
 
     disc_mass_kg: float
@@ -84,6 +90,10 @@ class ModelParams:
     nz: int
     friction_arm_m: float
     pad_offset_m: float
+    # -- damping (spec section 10) --
+    disc_damping_ratio: float = 0.0
+    pad_damping_ratio: float = 0.0
+    tilt_damping_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -106,6 +116,8 @@ class ModelParams:
                 raise InvalidParameterError(f.name, f"must be positive, got {value:g}")
             if f.name in _NON_NEGATIVE and value < 0.0:
                 raise InvalidParameterError(f.name, f"must not be negative, got {value:g}")
+            if f.name in _DAMPING_RATIOS and not 0.0 <= value < 1.0:
+                raise InvalidParameterError(f.name, f"must be a damping ratio in [0, 1), got {value:g}")
             object.__setattr__(self, f.name, value)
         if self.support_stiffness_1_n_per_m + self.support_stiffness_2_n_per_m <= 0.0:
             raise InvalidParameterError(
@@ -140,6 +152,11 @@ class ModelParams:
     def homogeneous_column_stiffness_n_per_m(self) -> float:
         """Column stiffness ``k_j = E0 dx B / t`` of a homogeneous pad (N/m)."""
         return self.young_modulus_pa * self.dx_m * self.pad_width_m / self.pad_thickness_m
+
+    @property
+    def damped(self) -> bool:
+        """Whether any damping ratio is non-zero (spec section 10)."""
+        return any(getattr(self, name) != 0.0 for name in _DAMPING_RATIOS)
 
     # -- variation -----------------------------------------------------------------------
     def replace(self, **changes: Any) -> ModelParams:
@@ -193,10 +210,14 @@ _CALIBRATED: dict[str, float] = {
     "pad_offset_m": -0.003469,
 }
 
+# The paper's model has no damping (spec section 10: every ratio defaults to 0).
+_UNDAMPED: dict[str, float] = dict.fromkeys(_DAMPING_RATIOS, 0.0)
+
 PRESETS: Mapping[str, Mapping[str, Any]] = {
-    "paper": {**_PAPER_PRINTED, **_CALIBRATED},
+    "paper": {**_PAPER_PRINTED, **_CALIBRATED, **_UNDAMPED},
     "paper-as-printed": {
         **_PAPER_PRINTED,
+        **_UNDAMPED,
         "friction_arm_m": _CALIBRATED["friction_arm_m"],
         "pad_offset_m": _CALIBRATED["pad_offset_m"],
     },

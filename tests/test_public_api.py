@@ -28,6 +28,7 @@ PUBLIC = [
     "ModesBatch",
     "NoContactError",
     "PatchSampler",
+    "Sensitivity",
     "SingularSystemError",
     "SquealError",
     "StudyPoint",
@@ -36,8 +37,10 @@ PUBLIC = [
     "analyse",
     "analyse_many",
     "assemble_stiffness",
+    "coalescing_pair",
     "column_stiffness",
     "complex_modes_batch",
+    "damping_diagonal",
     "homogeneous_field",
     "load_vector",
     "locate_lock_in",
@@ -49,7 +52,9 @@ PUBLIC = [
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",
+    "sensitivity",
     "solve_equilibrium_batch",
+    "state_matrices",
     "summarise",
     "sweep",
     "truncated_normal_pdf",
@@ -76,7 +81,8 @@ def test_every_public_name_is_importable() -> None:
 
 def test_version_and_submodules() -> None:
     assert isinstance(squeal_model.__version__, str) and squeal_model.__version__.count(".") >= 2
-    for sub in ("analysis", "cli", "contact", "errors", "fields", "io", "modes", "montecarlo", "params", "results"):
+    subs = ("analysis", "cli", "contact", "errors", "fields", "io", "modes", "montecarlo", "params", "results")
+    for sub in (*subs, "sensitivity"):
         mod = importlib.import_module(f"squeal_model.{sub}")
         for name in getattr(mod, "__all__", []):
             assert hasattr(mod, name), f"squeal_model.{sub}.{name}"

@@ -103,3 +103,35 @@ def test_cli_build_error_is_one_line(tmp_path, capsys) -> None:  # type: ignore[
     blocker.write_text("")
     assert main(["fmu", "build", "--out", str(blocker)]) == 2
     assert capsys.readouterr().err == f"squeal: error: cannot create the output folder '{blocker}': File exists\n"
+
+
+def test_damping_parameters_reach_the_outputs_and_the_time_response() -> None:
+    """Spec section 10 through the FMU: the modes are the core's damped modes, the response decays."""
+    ratios = {"disc_damping_ratio": 0.01, "pad_damping_ratio": 0.01, "tilt_damping_ratio": 0.01}
+    unit = _unit(mu=0.1, initial_disc_displacement_m=3e-6, **ratios)
+    params = make_params("paper", {"nx": 30, "nz": 20, **ratios})
+    a = analyse(params, mu=0.1)
+    assert unit.get("mode1_growth_rate_per_s") == a.modes[0].growth_rate_per_s < 0
+    m = mass_diagonal(params)
+    K = a.equilibrium.stiffness
+    c = [2 * 0.01 * np.sqrt(params.disc_stiffness_n_per_m * m[0])]
+    kh = params.homogeneous_column_stiffness_n_per_m
+    x1, x2 = params.support_arms_m
+    k1, k2 = params.support_stiffness_1_n_per_m, params.support_stiffness_2_n_per_m
+    c.append(2 * 0.01 * np.sqrt((k1 + k2 + kh * params.nx) * m[1]))
+    c.append(2 * 0.01 * np.sqrt((k1 * x1**2 + k2 * x2**2 + kh * np.sum(params.column_x_m**2)) * m[2]))
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.diag(1 / m) @ K, -np.diag(np.array(c) / m)]])
+    x0 = np.array([3e-6, 0, 0, 0, 0, 0])
+    unit.step(0.0, 0.02)
+    want = expm(A * 0.02) @ x0
+    got = [unit.get(n) for n in ("disc_displacement_m", "pad_displacement_m", "pad_rotation_rad")]
+    np.testing.assert_allclose(got, want[:3], rtol=1e-8, atol=1e-9 * np.abs(want[:3]).max())
+    assert np.abs(got[0]) < 0.5 * 3e-6  # 0.02 s of 1 % damping at 4.4 kHz decays the disc
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, float("nan")])
+def test_bad_damping_ratio_is_an_error_naming_it(value: float) -> None:
+    unit = SquealUnit()
+    unit.set("disc_damping_ratio", value)
+    with pytest.raises(InvalidParameterError, match="disc_damping_ratio"):
+        unit.initialise()
