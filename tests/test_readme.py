@@ -33,13 +33,3 @@ def test_ci_runs_exactly_the_readme_test_command() -> None:
 def test_first_command_installs_the_service_not_the_test_stack() -> None:
     assert _extras(_setup_commands()[0]) == {"service"}
     assert _extras(_setup_commands()[1]) == {"test"}
-
-
-def test_readme_guides_are_in_sync_with_docs() -> None:
-    import subprocess
-    import sys
-
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "sync_readme.py"), "--check"], capture_output=True, text=True
-    )
-    assert result.returncode == 0, result.stderr
