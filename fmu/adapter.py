@@ -11,7 +11,11 @@ with ``K`` the stiffness matrix of the equilibrium (``Analysis.equilibrium.stiff
 ``M = diag(mass_diagonal(params))`` and the damping ``C`` of spec section 10
 (``squeal_model.state_matrices``; zero unless a damping ratio is set), propagated exactly over a step by
 ``expm(A dt)``. ``K`` is re-linearised whenever an input changes; the exponential is
-cached per ``(mu, u, dt)``.
+cached per ``(mu, u, dt)``. The response is linear, so its size is arbitrary: when
+``|y_d|`` or ``|y_p|`` would exceed ``response_limit_m`` the state is scaled down to that
+limit and ``response_saturated`` is set (inside lock-in it would otherwise grow without
+bound and overflow); a step whose exponential itself overflows fails with
+:class:`ResponseOverflowError`.
 
 The unit never logs nor knows FMI statuses: it raises :class:`squeal_model.SquealError`
 subclasses, which the slaves turn into an FMI status and a log message.
@@ -47,7 +51,7 @@ from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 from ._blas import single_threaded_blas
 from .variables import OUTPUTS
 
-__all__ = ["FmuStateError", "SquealUnit"]
+__all__ = ["FmuStateError", "ResponseOverflowError", "SquealUnit"]
 
 _MODEL_NAMES = ModelParams.names()
 _EXPM_CACHE_SIZE = 256
@@ -59,6 +63,7 @@ _DEFAULTS: dict[str, Any] = {
     "field_seed": 0,
     "instability_tolerance": DEFAULT_INSTABILITY_TOLERANCE,
     "initial_disc_displacement_m": 1e-6,
+    "response_limit_m": 1.0,
     "mu": 0.3,
 }
 _ZERO_OUTPUTS: dict[str, float | bool] = {v.name: (False if v.kind == "Boolean" else 0.0) for v in OUTPUTS}
@@ -66,6 +71,10 @@ _ZERO_OUTPUTS: dict[str, float | bool] = {v.name: (False if v.kind == "Boolean" 
 
 class FmuStateError(SquealError, RuntimeError):
     """The unit was called in a state where the call is not allowed (e.g. a step before initialisation)."""
+
+
+class ResponseOverflowError(SquealError, ArithmeticError):
+    """One communication step is so long that the growth of the time response overflows a float."""
 
 
 def _number(name: str, value: Any) -> float:
@@ -80,8 +89,8 @@ class SquealUnit:
     Parameters
     ----------
     fmi3
-        ``True`` for the FMI 3.0 unit, whose ``young_modulus_pa`` is the ``(nz, nx)``
-        cell field (Pa) instead of the scalar ``E0``.
+        ``True`` for the FMI 3.0 unit, which also takes the ``(nz, nx)`` cell field (Pa)
+        as the array ``cell_young_modulus_pa``.
 
     Notes
     -----
@@ -94,7 +103,7 @@ class SquealUnit:
         self.fmi3 = fmi3
         self._values: dict[str, Any] = dict(_DEFAULTS)
         self._explicit: set[str] = set()
-        self._field_array: np.ndarray | None = None  # FMI 3.0 young_modulus_pa, flat, when set
+        self._field_array: np.ndarray | None = None  # FMI 3.0 cell_young_modulus_pa, flat, when set
         self._outputs: dict[str, float | bool] = dict(_ZERO_OUTPUTS)
         self.time = 0.0
         self._x = np.zeros(6)
@@ -103,6 +112,7 @@ class SquealUnit:
         self._params: ModelParams | None = None
         self._field: np.ndarray | None = None
         self._tolerance = DEFAULT_INSTABILITY_TOLERANCE
+        self._limit = float(_DEFAULTS["response_limit_m"])
         self._config: tuple[Any, ...] | None = None
         self._key: tuple[float, float] | None = None
         self._step_params: ModelParams | None = None
@@ -123,11 +133,11 @@ class SquealUnit:
         """Value of a scalar variable (parameter, input or output)."""
         if name in self._outputs:
             return self._outputs[name]
+        if name == "young_modulus_pa" and self._field_array is not None and self._params is not None:
+            return self._params.young_modulus_pa  # E0 of a field given as cell_young_modulus_pa: its mean
         if name in self._explicit or name in self._values:
             return self._values[name]
         if name in _MODEL_NAMES:
-            if self.fmi3 and name == "young_modulus_pa":
-                raise KeyError(name)
             return self._preset_value(name)
         raise KeyError(name)
 
@@ -145,16 +155,16 @@ class SquealUnit:
         return int(self.get("nz")), int(self.get("nx"))
 
     def get_field_array(self) -> list[float]:
-        """FMI 3.0 ``young_modulus_pa``: the flat ``nz * nx`` cell field (Pa), row-major."""
+        """FMI 3.0 ``cell_young_modulus_pa``: the flat ``nz * nx`` cell field (Pa), row-major."""
         if self._field is not None and self._initialised:
             return self._field.ravel().tolist()
         if self._field_array is not None:
             return self._field_array.tolist()
         nz, nx = self.field_shape()
-        return [float(self._preset_value("young_modulus_pa"))] * (nz * nx)
+        return [float(self.get("young_modulus_pa"))] * (nz * nx)
 
     def set_field_array(self, values: Any) -> None:
-        """FMI 3.0 ``young_modulus_pa``: store a flat field (Pa); checked by :meth:`initialise`."""
+        """FMI 3.0 ``cell_young_modulus_pa``: store a flat field (Pa); checked by :meth:`initialise`."""
         self._field_array = np.array(values, dtype=float).ravel()
 
     def get_column_stiffness(self) -> list[float]:
@@ -184,8 +194,15 @@ class SquealUnit:
         d0 = _number("initial_disc_displacement_m", self._values["initial_disc_displacement_m"])
         if not math.isfinite(d0):
             raise InvalidParameterError("initial_disc_displacement_m", f"must be finite, got {d0}")
+        limit = _number("response_limit_m", self._values["response_limit_m"])
+        if not (math.isfinite(limit) and limit > 0.0):
+            raise InvalidParameterError("response_limit_m", f"must be finite and > 0, got {limit:g} m")
+        if abs(d0) > limit:
+            raise InvalidParameterError(
+                "initial_disc_displacement_m", f"{d0:g} m exceeds response_limit_m = {limit:g} m"
+            )
         field, params = self._make_field(params)
-        self._params, self._field, self._tolerance = params, field, tolerance
+        self._params, self._field, self._tolerance, self._limit = params, field, tolerance, limit
         self._config = self._configuration()
         self._key = None
         self._step_params = None
@@ -200,7 +217,9 @@ class SquealUnit:
         array = self._field_array if self.fmi3 else None
         sources = [name for name, used in (("field_file", bool(path)), ("field_sigma_pa", sigma != 0.0)) if used]
         if array is not None:
-            sources.append("young_modulus_pa")
+            sources.append("cell_young_modulus_pa")
+            if "young_modulus_pa" in self._explicit:
+                sources.append("young_modulus_pa")
         if len(sources) > 1:
             raise InvalidParameterError(
                 sources[0], f"cannot be combined with {' and '.join(sources[1:])}; give the field one way only"
@@ -218,7 +237,7 @@ class SquealUnit:
             expected = params.nz * params.nx
             if array.size != expected:
                 raise FieldShapeError(
-                    f"young_modulus_pa has {array.size} values, expected nz * nx = {params.nz} * {params.nx} "
+                    f"cell_young_modulus_pa has {array.size} values, expected nz * nx = {params.nz} * {params.nx} "
                     f"= {expected} (Pa, row-major: nz rows along z of nx columns along x)"
                 )
             field = validate_field(array.reshape(params.nz, params.nx), params)
@@ -239,6 +258,7 @@ class SquealUnit:
             self._build()
             d0 = float(self._values["initial_disc_displacement_m"])
             self._x = np.array([d0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            self._outputs["response_saturated"] = False
             with single_threaded_blas():
                 self._relinearise()
         except Exception as exc:
@@ -300,6 +320,10 @@ class SquealUnit:
             Not initialised, or a negative or non-finite step.
         InvalidParameterError, EquilibriumError
             The current inputs have no analysis (e.g. ``mu < 0``, total lift-off).
+        ResponseOverflowError
+            The step is so long that ``expm(A dt)`` overflows.
+
+        A failed step changes nothing: outputs, time and response keep their values.
         """
         if self.failure is not None:
             raise FmuStateError(f"the instance did not initialise: {self.failure}")
@@ -307,6 +331,7 @@ class SquealUnit:
             raise FmuStateError("doStep before initialisation ended (call exitInitializationMode first)")
         if not math.isfinite(step_size) or step_size < 0:
             raise FmuStateError(f"communication step size must be finite and >= 0, got {step_size} s")
+        outputs = dict(self._outputs)
         with single_threaded_blas():
             self._relinearise()
             assert self._key is not None and self._A is not None
@@ -319,7 +344,19 @@ class SquealUnit:
                     self._expm.popitem(last=False)
             else:
                 self._expm.move_to_end(key)
-            self._x = phi @ self._x
+            x = phi @ self._x
+        if not np.all(np.isfinite(x)):
+            growth = self._outputs["max_growth_rate_per_s"]
+            self._outputs = outputs  # the step failed: the last good outputs remain
+            raise ResponseOverflowError(
+                f"the time response overflows within one step of {step_size:g} s (growth rate {growth:g} 1/s, "
+                f"factor exp({float(growth) * step_size:.4g})): use shorter communication steps"
+            )
+        amplitude = max(abs(float(x[0])), abs(float(x[1])))
+        if amplitude > self._limit:
+            x = x * (self._limit / amplitude)  # the linear response scaled down: same shape and phase
+            self._outputs["response_saturated"] = True
+        self._x = x
         self.time = current_time + step_size
         self._write_response()
 

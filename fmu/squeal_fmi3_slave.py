@@ -1,9 +1,9 @@
 """FMI 3.0 co-simulation slave of the squeal pin-on-disc model (pythonfmu3; built by ``fmu.build``).
 
 The same unit as the FMI 2.0 slave (:class:`fmu.adapter.SquealUnit`), plus arrays: the
-cell field ``young_modulus_pa`` (``nz x nx`` Pa, a parameter) and the column stiffness
-``column_stiffness_n_per_m`` (``nx`` N/m, an output), whose dimensions are the structural
-parameters ``nz`` and ``nx``.
+cell field ``cell_young_modulus_pa`` (``nz x nx`` Pa, a parameter) and the column stiffness
+``column_stiffness_n_per_m`` (``nx`` N/m, a calculated parameter), whose dimensions are the
+structural parameters ``nz`` and ``nx``.
 
 Two pythonfmu3 0.3 traps are avoided here: its default array setter calls
 ``np.reshape(..., newshape=...)``, removed in numpy 2.4 (our arrays have their own
@@ -95,8 +95,6 @@ class SquealPinOnDisc(Fmi3Slave):
         )
         refs: dict[str, int] = {}
         for spec in VARIABLES:
-            if spec.name == "young_modulus_pa":
-                continue  # the FMI 3.0 young_modulus_pa is the whole field, registered below
             variable = self._variable(spec)
             self.register_variable(variable, nested=False)
             refs[spec.name] = variable.value_reference
@@ -117,8 +115,8 @@ class SquealPinOnDisc(Fmi3Slave):
         self.register_variable(
             Float64(
                 columns.name,
-                causality=Fmi3Causality.output,
-                variability=Fmi3Variability.continuous,
+                causality=Fmi3Causality.calculatedParameter,
+                variability=Fmi3Variability.fixed,
                 initial=Fmi3Initial.calculated,
                 description=columns.description,
                 dimensions=[Dimension(valueReference=str(refs["nx"]))],

@@ -1,8 +1,10 @@
 """The variables of the squeal FMUs: one table shared by both FMI versions and the docs.
 
-Each :class:`VariableSpec` names a variable, its causality, type, unit and a description
-that states the unit. The slaves register exactly these (plus, for FMI 3.0, the array
-variables of :data:`FMI3_ARRAYS`); ``docs/fmu.md`` shows the same table.
+Each :class:`VariableSpec` names a variable, its causality, type, unit, limits and a
+description that states the unit. The slaves register exactly these (plus, for FMI 3.0, the
+array variables of :data:`FMI3_ARRAYS`), ``fmu.build`` writes units, :data:`UNIT_DEFINITIONS`,
+limits and the :data:`DEFAULT_EXPERIMENT` into both model descriptions, the native C FMU
+(``fmu/native``) generates its model description from this table, and ``docs/fmu.md`` shows it.
 """
 
 from __future__ import annotations
@@ -11,17 +13,19 @@ from dataclasses import dataclass
 from typing import Literal
 
 __all__ = [
+    "DEFAULT_EXPERIMENT",
     "FMI3_ARRAYS",
     "INPUTS",
     "MODEL_PARAMETERS",
     "OUTPUTS",
     "PARAMETERS",
+    "UNIT_DEFINITIONS",
     "VARIABLES",
     "VariableSpec",
     "markdown_table",
 ]
 
-Causality = Literal["parameter", "structuralParameter", "input", "output"]
+Causality = Literal["parameter", "structuralParameter", "calculatedParameter", "input", "output"]
 Kind = Literal["Real", "Integer", "Boolean", "String"]
 
 
@@ -42,6 +46,9 @@ class VariableSpec:
         SI unit, ``""`` when dimensionless.
     description
         What the variable is, with its unit.
+    minimum, maximum
+        Inclusive limits written as the FMI ``min``/``max`` attributes, ``None`` for none. A
+        quantity that must be strictly positive has ``minimum = 0``; initialisation rejects 0.
     """
 
     name: str
@@ -49,31 +56,85 @@ class VariableSpec:
     kind: Kind
     unit: str
     description: str
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 #: Descriptions and units of the model parameters (spec section 7), in declaration order.
+_POSITIVE = 0.0  # minimum of a quantity that must be > 0 (the value 0 itself fails initialisation)
+_MAX_SPRINGS = 100_000
+
 MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
-    VariableSpec(name, "parameter", kind, unit, description)  # type: ignore[arg-type]
-    for name, kind, unit, description in (
-        ("disc_mass_kg", "Real", "kg", "modal mass of the disc M_d (kg)"),
-        ("disc_stiffness_n_per_m", "Real", "N/m", "modal stiffness of the disc K_d (N/m)"),
-        ("pad_mass_kg", "Real", "kg", "mass of pad and housing M_p (kg)"),
-        ("pad_inertia_kg_m2", "Real", "kg.m2", "rotary inertia J of the pad about G (kg m^2)"),
-        ("support_stiffness_1_n_per_m", "Real", "N/m", "support stiffness K_1 at x = c - d/2 (N/m)"),
-        ("support_stiffness_2_n_per_m", "Real", "N/m", "support stiffness K_2 at x = c + d/2 (N/m)"),
-        ("support_spacing_m", "Real", "m", "spacing d of the two supports (m)"),
-        ("pad_length_m", "Real", "m", "length L of the friction surface along the sliding direction (m)"),
-        ("pad_width_m", "Real", "m", "width B of the friction surface (m)"),
-        ("pad_thickness_m", "Real", "m", "height t of the contact springs (m)"),
-        ("young_modulus_pa", "Real", "Pa", "mean Young modulus E0 of the pad material (Pa)"),
-        ("nx", "Integer", "", "number of contact springs along x (sliding direction), dimensionless"),
-        ("nz", "Integer", "", "number of contact springs along z (across the pad), dimensionless"),
-        ("friction_arm_m", "Real", "m", "height h of the pad reference point G above the friction interface (m)"),
-        ("pad_offset_m", "Real", "m", "position c of the pad centre relative to G along x (m)"),
+    VariableSpec(name, "parameter", kind, unit, description, minimum, maximum)  # type: ignore[arg-type]
+    for name, kind, unit, description, minimum, maximum in (
+        ("disc_mass_kg", "Real", "kg", "modal mass of the disc M_d, > 0 (kg)", _POSITIVE, None),
+        ("disc_stiffness_n_per_m", "Real", "N/m", "modal stiffness of the disc K_d, > 0 (N/m)", _POSITIVE, None),
+        ("pad_mass_kg", "Real", "kg", "mass of pad and housing M_p, > 0 (kg)", _POSITIVE, None),
+        ("pad_inertia_kg_m2", "Real", "kg.m2", "rotary inertia J of the pad about G, > 0 (kg m^2)", _POSITIVE, None),
+        (
+            "support_stiffness_1_n_per_m",
+            "Real",
+            "N/m",
+            "support stiffness K_1 at x = c - d/2, >= 0; K_1 + K_2 > 0 (N/m)",
+            0.0,
+            None,
+        ),
+        (
+            "support_stiffness_2_n_per_m",
+            "Real",
+            "N/m",
+            "support stiffness K_2 at x = c + d/2, >= 0; K_1 + K_2 > 0 (N/m)",
+            0.0,
+            None,
+        ),
+        ("support_spacing_m", "Real", "m", "spacing d of the two supports, > 0 (m)", _POSITIVE, None),
+        (
+            "pad_length_m",
+            "Real",
+            "m",
+            "length L of the friction surface along the sliding direction, > 0 (m)",
+            _POSITIVE,
+            None,
+        ),
+        ("pad_width_m", "Real", "m", "width B of the friction surface, > 0 (m)", _POSITIVE, None),
+        ("pad_thickness_m", "Real", "m", "height t of the contact springs, > 0 (m)", _POSITIVE, None),
+        ("young_modulus_pa", "Real", "Pa", "mean Young modulus E0 of the pad material, > 0 (Pa)", _POSITIVE, None),
+        ("nx", "Integer", "", "number of contact springs along x (sliding direction), 2..100000", 2, _MAX_SPRINGS),
+        ("nz", "Integer", "", "number of contact springs along z (across the pad), 2..100000", 2, _MAX_SPRINGS),
+        (
+            "friction_arm_m",
+            "Real",
+            "m",
+            "height h of the pad reference point G above the friction interface, >= 0 (m)",
+            0.0,
+            None,
+        ),
+        ("pad_offset_m", "Real", "m", "position c of the pad centre relative to G along x (m)", None, None),
         # -- damping (spec section 10) --
-        ("disc_damping_ratio", "Real", "", "viscous damping ratio zeta_d of the disc, in [0, 1) (dimensionless)"),
-        ("pad_damping_ratio", "Real", "", "viscous damping ratio zeta_p of pad translation, in [0, 1) (dimensionless)"),
-        ("tilt_damping_ratio", "Real", "", "viscous damping ratio zeta_phi of the pad tilt, in [0, 1) (dimensionless)"),
+        (
+            "disc_damping_ratio",
+            "Real",
+            "",
+            "viscous damping ratio zeta_d of the disc, in [0, 1) (dimensionless)",
+            0.0,
+            1.0,
+        ),
+        (
+            "pad_damping_ratio",
+            "Real",
+            "",
+            "viscous damping ratio zeta_p of pad translation, in [0, 1) (dimensionless)",
+            0.0,
+            1.0,
+        ),
+        (
+            "tilt_damping_ratio",
+            "Real",
+            "",
+            "viscous damping ratio zeta_phi of the pad tilt, in [0, 1) (dimensionless)",
+            0.0,
+            1.0,
+        ),
     )
 )
 
@@ -100,22 +161,27 @@ PARAMETERS: tuple[VariableSpec, ...] = (
         "parameter",
         "Real",
         "Pa",
-        "standard deviation of a generated random patch field of the Young modulus (Pa); 0 for none",
+        "standard deviation of a generated random patch field of the Young modulus, >= 0 (Pa); 0 for none",
+        0.0,
     ),
-    VariableSpec("field_patch_m", "parameter", "Real", "m", "patch edge of the generated random field (m)"),
+    VariableSpec(
+        "field_patch_m", "parameter", "Real", "m", "patch edge of the generated random field, > 0 (m)", _POSITIVE
+    ),
     VariableSpec(
         "field_seed",
         "parameter",
         "Integer",
         "",
         "seed of the generated random field (>= 0), as in squeal analyse --seed",
+        0,
     ),
     VariableSpec(
         "instability_tolerance",
         "parameter",
         "Real",
         "",
-        "a mode is unstable when its growth rate exceeds this factor times |s| (dimensionless)",
+        "a mode is unstable when its growth rate exceeds this factor times |s|, >= 0 (dimensionless)",
+        0.0,
     ),
     VariableSpec(
         "initial_disc_displacement_m",
@@ -124,10 +190,19 @@ PARAMETERS: tuple[VariableSpec, ...] = (
         "m",
         "disc displacement about the static equilibrium at the start of the time response (m)",
     ),
+    VariableSpec(
+        "response_limit_m",
+        "parameter",
+        "Real",
+        "m",
+        "saturation limit of the time response: when |y_d| or |y_p| would exceed it, the response is scaled "
+        "down to it and response_saturated is set, > 0 (m)",
+        _POSITIVE,
+    ),
 )
 
 INPUTS: tuple[VariableSpec, ...] = (
-    VariableSpec("mu", "input", "Real", "", "friction coefficient, >= 0 (dimensionless)"),
+    VariableSpec("mu", "input", "Real", "", "friction coefficient, >= 0 (dimensionless)", 0.0),
     VariableSpec(
         "support_displacement_m",
         "input",
@@ -192,37 +267,75 @@ OUTPUTS: tuple[VariableSpec, ...] = (
         "rad",
         "time response: pad rotation phi about the static equilibrium (rad)",
     ),
+    VariableSpec(
+        "response_saturated",
+        "output",
+        "Boolean",
+        "",
+        "true once the time response has been scaled down to response_limit_m (its amplitude is then no "
+        "longer the linear growth; the growth rate outputs still are)",
+    ),
 )
 
 #: Every scalar variable of both FMUs, in value-reference order.
 VARIABLES: tuple[VariableSpec, ...] = (*PARAMETERS, *INPUTS, *OUTPUTS)
 
-#: Array variables of the FMI 3.0 FMU only: its ``young_modulus_pa`` is the whole cell field
-#: (instead of the scalar ``E0``) and its ``nx``/``nz`` become structural parameters.
+#: Array variables of the FMI 3.0 FMU only; their dimensions are ``nz``/``nx``, which become
+#: structural parameters (UInt64) there.
 FMI3_ARRAYS: tuple[VariableSpec, ...] = (
     VariableSpec(
-        "young_modulus_pa",
+        "cell_young_modulus_pa",
         "parameter",
         "Real",
         "Pa",
-        "cell Young moduli E_ij, array (nz, nx), row i along z, column 0 at the leading edge (Pa); "
-        "replaces the scalar E0 of FMI 2.0 (E0 is the preset's, or the mean of a field set here)",
+        "cell Young moduli E_ij of the pad, array (nz, nx), row i along z, column 0 at the leading edge, > 0 (Pa); "
+        "when set it is the field and young_modulus_pa (E0) reads as its mean",
+        _POSITIVE,
     ),
     VariableSpec(
         "column_stiffness_n_per_m",
-        "output",
+        "calculatedParameter",
         "Real",
         "N/m",
         "column stiffness k_j = sum_i E_ij dx dz / t of the field in use, array (nx) (N/m)",
     ),
 )
 
+#: Units of the variables as FMI ``UnitDefinitions``: SI base-unit exponents (``kg``, ``m``, ``s``, ``rad``).
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "rad": {"rad": 1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "Hz": {"s": -1},
+    "1/s": {"s": -1},
+}
+
+#: The model descriptions' ``DefaultExperiment``: at the defaults (``mu = 0.3``, inside the lock-in
+#: window, growth about 450 1/s) the 1e-6 m start grows about 8000-fold in 0.02 s, far below
+#: ``response_limit_m``; 1e-5 s steps give about 23 samples per period of the 4.4 kHz mode.
+DEFAULT_EXPERIMENT: dict[str, float] = {"startTime": 0.0, "stopTime": 0.02, "stepSize": 1e-5}
+
 
 def markdown_table() -> str:
     """The variable table of ``docs/fmu.md`` (both FMUs; FMI 3.0 arrays marked)."""
-    lines = ["| name | causality | type | unit | description |", "|---|---|---|---|---|"]
+    lines = ["| name | causality | type | unit | min | max | description |", "|---|---|---|---|---|---|---|"]
+
+    def limit(value: float | None) -> str:
+        return "-" if value is None else f"{value:g}"
+
     for v in VARIABLES:
-        lines.append(f"| `{v.name}` | {v.causality} | {v.kind} | {v.unit or '-'} | {v.description} |")
+        lines.append(
+            f"| `{v.name}` | {v.causality} | {v.kind} | {v.unit or '-'} | {limit(v.minimum)} | {limit(v.maximum)} "
+            f"| {v.description} |"
+        )
     for v in FMI3_ARRAYS:
-        lines.append(f"| `{v.name}` (FMI 3.0) | {v.causality} | Float64 array | {v.unit} | {v.description} |")
+        lines.append(
+            f"| `{v.name}` (FMI 3.0) | {v.causality} | Float64 array | {v.unit} | {limit(v.minimum)} "
+            f"| {limit(v.maximum)} | {v.description} |"
+        )
     return "\n".join(lines)

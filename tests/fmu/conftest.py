@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 from collections.abc import Iterator
 from ctypes import byref
@@ -27,12 +28,25 @@ from fmpy.logging import addLoggerProxy
 
 from fmu.build import build_fmus
 
+from .c_harness import HarnessError, compile_harness
+
 
 @pytest.fixture(scope="session")
 def fmu_paths(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
     """``{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}``, built by ``build_fmus`` into a temporary folder."""
     fmi2, fmi3 = build_fmus(tmp_path_factory.mktemp("fmus"))
     return {2: fmi2, 3: fmi3}
+
+
+@pytest.fixture(scope="session")
+def c_harness(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The C importer of ``tests/fmu/c_harness`` compiled with gcc (required in CI)."""
+    try:
+        return compile_harness(tmp_path_factory.mktemp("c_harness"))
+    except HarnessError as exc:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(f"no C harness: {exc}")
 
 
 @pytest.fixture(scope="session")

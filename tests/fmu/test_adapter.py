@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,6 +95,8 @@ def test_variable_table_covers_the_model_parameters() -> None:
     table = markdown_table()
     for v in (*VARIABLES, *FMI3_ARRAYS):
         assert f"`{v.name}`" in table
+    docs = Path(__file__).resolve().parents[2] / "docs" / "fmu.md"
+    assert table in docs.read_text(encoding="utf-8"), "docs/fmu.md: paste fmu.variables.markdown_table()"
 
 
 def test_cli_build_error_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]

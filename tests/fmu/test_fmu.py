@@ -76,21 +76,18 @@ def test_every_variable_is_exposed_with_its_description(fmu_paths: dict[int, Pat
     assert md.fmiVersion == f"{v}.0"
     by_name = {mv.name: mv for mv in md.modelVariables}
     for spec in VARIABLES:
-        if v == 3 and spec.name == "young_modulus_pa":
-            assert by_name[spec.name].dimensions, "FMI 3.0 young_modulus_pa is the (nz, nx) field"
-            continue
         mv = by_name[spec.name]
         assert mv.causality == ("structuralParameter" if v == 3 and spec.name in ("nx", "nz") else spec.causality)
         assert mv.description == spec.description
     for name in PAPER.names():
-        if name != "support_displacement_m" and not (v == 3 and name == "young_modulus_pa"):
+        if name != "support_displacement_m":
             assert float(by_name[name].start) == pytest.approx(getattr(PAPER, name)), name
     assert by_name["support_displacement_m"].causality == "input"
 
 
 def test_fmi3_field_start_is_whole_and_arrays_round_trip(fmu_paths: dict[int, Path], unzipped: dict[int, Path]) -> None:
     md = read_model_description(str(fmu_paths[3]))
-    field = next(mv for mv in md.modelVariables if mv.name == "young_modulus_pa")
+    field = next(mv for mv in md.modelVariables if mv.name == "cell_young_modulus_pa")
     start = np.array(field.start.split(), dtype=float)
     assert start.size == PAPER.nz * PAPER.nx  # pythonfmu3 alone would cut this to one character
     assert np.all(start == PAPER.young_modulus_pa)
@@ -99,12 +96,13 @@ def test_fmi3_field_start_is_whole_and_arrays_round_trip(fmu_paths: dict[int, Pa
     d = Driver(3, unzipped[3], name="arrays")
     try:
         d.setup()
-        d.set("young_modulus_pa", E.ravel())
-        got = np.array(d.get("young_modulus_pa", n=E.size))
+        d.set("cell_young_modulus_pa", E.ravel())
+        got = np.array(d.get("cell_young_modulus_pa", n=E.size))
         np.testing.assert_array_equal(got, E.ravel())
         d.set("mu", 0.3)
         d.fmu.exitInitializationMode()
-        np.testing.assert_array_equal(np.array(d.get("young_modulus_pa", n=E.size)), E.ravel())
+        np.testing.assert_array_equal(np.array(d.get("cell_young_modulus_pa", n=E.size)), E.ravel())
+        assert d.get("young_modulus_pa") == pytest.approx(E.mean(), rel=1e-12)  # E0 reads as the field's mean
         columns = np.array(d.get("column_stiffness_n_per_m", n=PAPER.nx))
         np.testing.assert_allclose(columns, column_stiffness(PAPER, E), rtol=1e-12)
         params = PAPER.replace(young_modulus_pa=float(E.mean()))
@@ -258,9 +256,9 @@ def test_wrong_field_shape(version: int, unzipped: dict[int, Path], tmp_path: Pa
             assert_step_fails(d, "field has shape (3, 4), expected (nz, nx) = (20, 30)")
         else:
             d.setup(nx=30, nz=20)
-            d.set("young_modulus_pa", np.full(100, 3e9))
+            d.set("cell_young_modulus_pa", np.full(100, 3e9))
             d.fmu.exitInitializationMode()
-            assert_step_fails(d, "young_modulus_pa has 100 values, expected nz * nx = 20 * 30 = 600")
+            assert_step_fails(d, "cell_young_modulus_pa has 100 values, expected nz * nx = 20 * 30 = 600")
     finally:
         d.close()
 
