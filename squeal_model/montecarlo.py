@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import non_negative_real
+from ._streams import RNG_BLOCK, block_generator
 from .contact import solve_equilibrium_batch
 from .errors import CancelledError, InvalidParameterError
 from .fields import PatchSampler, validate_random_field
@@ -34,8 +35,6 @@ __all__ = [
     "wilson_interval",
 ]
 
-#: Samples per random stream (a constant of the algorithm, not a tuning knob).
-RNG_BLOCK = 256
 _MAX_SAMPLES = 100_000_000
 
 
@@ -86,17 +85,13 @@ class SampleBatch:
     growth_rate_per_s: np.ndarray
 
 
-def _block_generator(seed: int, block: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(block,)))
-
-
 def _column_draws(sampler: PatchSampler, seed: int, start: int, stop: int) -> np.ndarray:
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
     normals = np.empty((stop - start, sampler.n_normal))
     truncated = np.empty((stop - start, sampler.n_truncated))
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
         b0 = block * RNG_BLOCK
-        z, t = sampler.draw_normals(_block_generator(seed, block), RNG_BLOCK)
+        z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
         normals[b0 + lo - start : b0 + hi - start] = z[lo:hi]
         truncated[b0 + lo - start : b0 + hi - start] = t[lo:hi]

@@ -1,0 +1,433 @@
+"""Correlated random stiffness fields on the cell centres (spec section 11).
+
+``E_ij = T(g_ij)``: ``g`` is a stationary standard Gaussian field on the cell
+centres with correlation ``rho(r)`` (``r`` the distance between centres) and
+``T`` maps it to the marginal law (a Gaussian copula):
+
+- kernels ``exponential`` ``rho = exp(-r / l)`` and ``squared-exponential``
+  ``rho = exp(-(r / l)^2)``;
+- marginals ``truncnormal`` ``E0 + sigma F^-1(Phi(g))`` (``F`` the standard normal
+  truncated to +-3, the paper's law) and ``lognormal`` ``exp(m + s g)`` with mean
+  ``E0`` and standard deviation ``sigma``.
+
+The cells get exactly the kernel's covariance. One of four exact methods is
+chosen per grid and ``l`` (:class:`Embedding` says which, and bounds the
+largest error of any covariance entry, which comes from round-off only):
+
+``independent``
+    ``rho`` at the smallest lag between two cells is below ``1e-16``: the
+    covariance matrix is the identity to double precision (``l -> 0``).
+``circulant``
+    Circulant embedding: the grid's covariance is the top-left block of a
+    block-circulant matrix on a periodic grid of ``mz x mx`` points whose
+    eigenvalues (one FFT of its first row) are all non-negative; one complex
+    FFT of white noise weighted by their square roots gives two independent
+    fields (its real and imaginary parts). The periodic grid starts at the
+    minimal ``2 (n - 1)`` points per axis and grows while an eigenvalue is
+    negative.
+``cutoff-circulant``
+    For long exponential correlations no periodic grid of moderate size works.
+    Then the embedded function is ``rho(r) - c`` up to the largest distance
+    ``D`` between two cells, continued beyond ``D`` by ``b (R - r)^2 / r`` to zero
+    at ``R`` (value and slope continuous at ``D``; Gneiting et al. 2006,
+    "cut-off embedding"), on a periodic grid of at least ``2 R`` per axis. The
+    constant ``c >= 0`` is added back as one shared normal per sample (a
+    covariance ``c`` between every two cells), so the cells' covariance is
+    ``rho`` exactly. Several ``R`` are tried; the first whose eigenvalues are
+    non-negative is used.
+``kronecker``
+    The squared exponential is separable, ``rho = rho_x(dx) rho_z(dz)``; the
+    covariance is ``C_z (x) C_x`` and ``g = A_z W A_x^T`` with ``A A^T = C`` from each
+    factor's symmetric eigen-decomposition (eigenvalues below ``1e-15`` of the
+    largest, round-off of a numerically singular factor, are dropped and their
+    effect is within the stated bound). Used when the minimal circulant
+    embedding is not valid (long correlation); the rank is then small.
+
+Random numbers follow the studies' scheme (``squeal_model._streams``): the
+samples of block ``b`` draw consecutively from block ``b``'s generator, one
+*unit* (one sample, or a pair of samples for the circulant methods) after
+another, so a sample's field does not depend on how a study is chunked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.fft as sfft
+from scipy.special import ndtr, ndtri
+
+from ._streams import RNG_BLOCK, block_generator
+from .errors import InvalidParameterError
+from .fields import TRUNCATION
+from .params import ModelParams
+
+__all__ = [
+    "KERNELS",
+    "MARGINALS",
+    "CorrelatedSampler",
+    "Embedding",
+    "correlation",
+    "validate_correlated",
+]
+
+KERNELS = ("exponential", "squared-exponential")
+MARGINALS = ("truncnormal", "lognormal")
+
+#: Correlations at or below this between any two cells are treated as zero (double precision).
+_INDEPENDENT_RHO = 1e-16
+#: Negative embedding eigenvalues down to this fraction of the largest are round-off (clipped).
+_ROUNDOFF = 1e-13
+#: Factor eigenvalues below this fraction of the largest are round-off (dropped, kronecker).
+_KRON_DROP = 1e-15
+#: Largest covariance-entry error accepted from clipping (round-off only).
+_MAX_ERROR = 1e-9
+#: Periodic-grid growth factors (times the minimal ``2 (n - 1)``) tried for the plain embedding.
+_GROWTH = (1.0, 1.5, 2.0)
+#: Cut-off radii ``R / D`` tried for the cut-off embedding.
+_CUTOFF_RADII = (1.2, 1.5, 2.0, 3.0)
+#: Largest periodic grid (points) of an embedding.
+_MAX_EMBEDDING = 16_000_000
+#: Numbers drawn per sub-batch (bounds memory: 8 bytes each).
+_SUB_BATCH_NUMBERS = 4_000_000
+_PHI_LO = float(ndtr(-TRUNCATION))
+_PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
+_MIN_L = 1e-9
+_MAX_L = 1e3
+
+
+def correlation(kernel: str, r_m: np.ndarray, correlation_m: float) -> np.ndarray:
+    """``rho(r)`` of a kernel at distances ``r_m`` (m) for correlation length ``correlation_m`` (m)."""
+    r = np.asarray(r_m, dtype=float) / correlation_m
+    if kernel == "exponential":
+        return np.exp(-r)
+    if kernel == "squared-exponential":
+        return np.exp(-(r * r))
+    raise InvalidParameterError("kernel", f"unknown kernel {kernel!r}; known: {', '.join(KERNELS)}")
+
+
+def validate_correlated(
+    params: ModelParams, sigma_pa: float, kernel: str, correlation_m: float, marginal: str
+) -> tuple[float, float]:
+    """Check a correlated field's settings; return ``(sigma_pa, correlation_m)`` as floats."""
+    if kernel not in KERNELS:
+        raise InvalidParameterError("kernel", f"unknown kernel {kernel!r}; known: {', '.join(KERNELS)}")
+    if marginal not in MARGINALS:
+        raise InvalidParameterError("marginal", f"unknown marginal {marginal!r}; known: {', '.join(MARGINALS)}")
+    for name, value in (("sigma_pa", sigma_pa), ("correlation_m", correlation_m)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InvalidParameterError(name, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InvalidParameterError(name, f"must be finite, got {value}")
+    sigma, length = float(sigma_pa), float(correlation_m)
+    if sigma < 0:
+        raise InvalidParameterError("sigma_pa", f"standard deviation must be >= 0, got {sigma:g} Pa")
+    if marginal == "truncnormal" and params.young_modulus_pa - TRUNCATION * sigma < 0:
+        raise InvalidParameterError(
+            "sigma_pa",
+            f"E0 - 3 sigma = {(params.young_modulus_pa - 3 * sigma) / 1e6:g} MPa is negative "
+            f"(E0 = {params.young_modulus_pa / 1e6:g} MPa, sigma = {sigma / 1e6:g} MPa); "
+            f"use sigma <= E0 / 3 = {params.young_modulus_pa / 3e6:g} MPa or the lognormal marginal",
+        )
+    if not _MIN_L <= length <= _MAX_L:
+        raise InvalidParameterError(
+            "correlation_m", f"correlation length must be between {_MIN_L:g} m and {_MAX_L:g} m, got {length:g} m"
+        )
+    return sigma, length
+
+
+@dataclass(frozen=True, slots=True)
+class Embedding:
+    """How the Gaussian field of a grid and correlation length is drawn.
+
+    Attributes
+    ----------
+    method
+        ``"independent"``, ``"circulant"``, ``"cutoff-circulant"`` or ``"kronecker"``.
+    shape
+        Periodic grid ``(mz, mx)`` of a circulant method, factor ranks ``(rz, rx)``
+        of ``kronecker``, the cell grid ``(nz, nx)`` of ``independent``.
+    min_eigenvalue_ratio
+        Smallest over largest eigenvalue of the embedding (or factors) before clipping.
+    covariance_error
+        Bound on the largest error of any cell-pair covariance (from clipped
+        round-off eigenvalues; ``rho`` itself for ``independent``).
+    shift
+        The constant ``c`` of ``cutoff-circulant`` (0 otherwise).
+    numbers_per_sample
+        Standard normals drawn per sample.
+    """
+
+    method: str
+    shape: tuple[int, int]
+    min_eigenvalue_ratio: float
+    covariance_error: float
+    shift: float
+    numbers_per_sample: int
+
+
+def _lags(n: int, m: int, step: float) -> np.ndarray:
+    """Minimum-image distances of ``m`` periodic points spaced ``step`` (m)."""
+    i = np.arange(m)
+    return np.minimum(i, m - i) * step
+
+
+def _periodic_eigenvalues(first_row: np.ndarray) -> np.ndarray:
+    return np.asarray(sfft.fft2(first_row, workers=1).real)
+
+
+@dataclass(frozen=True, slots=True)
+class _Circulant:
+    scale: np.ndarray  # sqrt(lambda / M), (mz, mx)
+    shift: float
+    nz: int
+    nx: int
+
+    samples_per_unit = 2
+
+    @property
+    def numbers_per_unit(self) -> int:
+        return 2 * self.scale.size + (2 if self.shift > 0 else 0)
+
+    def fields(self, w: np.ndarray) -> np.ndarray:
+        u, (mz, mx) = w.shape[0], self.scale.shape
+        m = mz * mx
+        xi = np.empty((u, mz, mx), dtype=complex)
+        xi.real = w[:, :m].reshape(u, mz, mx)
+        xi.imag = w[:, m : 2 * m].reshape(u, mz, mx)
+        xi *= self.scale
+        # two 1-D passes: only the first nz rows are needed from the second
+        y = sfft.fft(xi, axis=1, workers=1)[:, : self.nz, :]
+        y = sfft.fft(y, axis=2, workers=1)[:, :, : self.nx]
+        out = np.empty((u, 2, self.nz, self.nx))
+        out[:, 0] = y.real
+        out[:, 1] = y.imag
+        if self.shift > 0:
+            out += math.sqrt(self.shift) * w[:, 2 * m :, None, None]
+        return out.reshape(2 * u, self.nz, self.nx)
+
+
+@dataclass(frozen=True, slots=True)
+class _Kronecker:
+    az: np.ndarray  # (nz, rz)
+    ax_t: np.ndarray  # (rx, nx)
+
+    samples_per_unit = 1
+
+    @property
+    def numbers_per_unit(self) -> int:
+        return self.az.shape[1] * self.ax_t.shape[0]
+
+    def fields(self, w: np.ndarray) -> np.ndarray:
+        W = w.reshape(w.shape[0], self.az.shape[1], self.ax_t.shape[0])
+        # stacked matmul: one BLAS call per sample, so a sample's rounding does not depend on the batch
+        return np.matmul(np.matmul(self.az, W), self.ax_t)
+
+
+@dataclass(frozen=True, slots=True)
+class _Independent:
+    nz: int
+    nx: int
+
+    samples_per_unit = 1
+
+    @property
+    def numbers_per_unit(self) -> int:
+        return self.nz * self.nx
+
+    def fields(self, w: np.ndarray) -> np.ndarray:
+        return w.reshape(w.shape[0], self.nz, self.nx)
+
+
+_Plan = _Circulant | _Kronecker | _Independent
+
+
+def _circulant_plan(
+    rho: Callable[[np.ndarray], np.ndarray], nz: int, nx: int, dz: float, dx: float, mz: int, mx: int
+) -> tuple[np.ndarray, float, float]:
+    """Eigenvalues of the embedding of ``rho`` on an ``mz x mx`` periodic grid; ratio and error bound."""
+    r = np.hypot(_lags(nz, mz, dz)[:, None], _lags(nx, mx, dx)[None, :])
+    lam = _periodic_eigenvalues(rho(r))
+    ratio = float(lam.min() / lam.max())
+    error = float(-lam[lam < 0].sum() / lam.size)
+    return lam, ratio, error
+
+
+def _accept(lam: np.ndarray, ratio: float, error: float) -> bool:
+    return ratio >= -_ROUNDOFF and error <= _MAX_ERROR
+
+
+def _symmetric_factor(c: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``A`` with ``A A^T = c`` up to dropped round-off eigenvalues; min ratio and dropped size."""
+    w, v = np.linalg.eigh(c)
+    top = float(w.max())
+    keep = w > _KRON_DROP * top
+    dropped = float(np.abs(w[~keep]).max()) if (~keep).any() else 0.0
+    return v[:, keep] * np.sqrt(w[keep]), float(w.min() / top), dropped
+
+
+def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embedding]:
+    nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
+
+    def rho(r: np.ndarray) -> np.ndarray:
+        return correlation(kernel, r, length)
+
+    nearest = float(rho(np.array(min(dx, dz)))[()])
+    if nearest <= _INDEPENDENT_RHO:
+        return _Independent(nz, nx), Embedding("independent", (nz, nx), 1.0, nearest, 0.0, nz * nx)
+
+    def circulant(lam: np.ndarray, ratio: float, error: float, shift: float, method: str) -> tuple[_Plan, Embedding]:
+        scale = np.sqrt(np.clip(lam, 0.0, None) / lam.size)
+        plan = _Circulant(scale, shift, nz, nx)
+        numbers = plan.numbers_per_unit // 2
+        return plan, Embedding(method, lam.shape, ratio, error, shift, numbers)
+
+    base_z, base_x = 2 * (nz - 1), 2 * (nx - 1)
+    growth = _GROWTH if kernel == "exponential" else _GROWTH[:1]
+    for f in growth:
+        mz, mx = sfft.next_fast_len(math.ceil(f * base_z)), sfft.next_fast_len(math.ceil(f * base_x))
+        lam, ratio, error = _circulant_plan(rho, nz, nx, dz, dx, mz, mx)
+        if _accept(lam, ratio, error):
+            return circulant(lam, ratio, error, 0.0, "circulant")
+
+    if kernel == "squared-exponential":
+        az, rz, ez = _symmetric_factor(rho(np.abs(np.subtract.outer(np.arange(nz), np.arange(nz))) * dz))
+        ax, rx, ex = _symmetric_factor(rho(np.abs(np.subtract.outer(np.arange(nx), np.arange(nx))) * dx))
+        # ||Cz (x) Cx - Az Az^T (x) Ax Ax^T|| <= ez ||Cx|| + ex ||Cz|| + ez ex
+        error = ez * nx + ex * nz + ez * ex
+        plan_k = _Kronecker(az, ax.T.copy())
+        shape = (az.shape[1], ax.shape[1])
+        return plan_k, Embedding("kronecker", shape, min(rz, rx), error, 0.0, shape[0] * shape[1])
+
+    # exponential, long correlation: cut-off embedding with a shared constant
+    D = math.hypot((nx - 1) * dx, (nz - 1) * dz)
+    rho_d = math.exp(-D / length)
+    for factor in _CUTOFF_RADII:
+        R = factor * D
+        kappa = 2.0 / (R - D) + 1.0 / D
+        shift = rho_d * (1.0 - 1.0 / (length * kappa))
+        if shift < 0:
+            continue
+        b = (rho_d - shift) * D / (R - D) ** 2
+        mz = sfft.next_fast_len(max(base_z, math.ceil(2 * R / dz)))
+        mx = sfft.next_fast_len(max(base_x, math.ceil(2 * R / dx)))
+        if mz * mx > _MAX_EMBEDDING:
+            break
+
+        def psi(r: np.ndarray, R: float = R, b: float = b, shift: float = shift) -> np.ndarray:
+            tail = b * (R - r) ** 2 / np.maximum(r, D)
+            return np.where(r <= D, rho(r) - shift, np.where(r < R, tail, 0.0))
+
+        lam, ratio, error = _circulant_plan(psi, nz, nx, dz, dx, mz, mx)
+        if _accept(lam, ratio, error):
+            return circulant(lam, ratio, error, shift, "cutoff-circulant")
+    raise InvalidParameterError(
+        "correlation_m",
+        f"no exact embedding found for the {kernel} kernel with l = {length:g} m on a {nz} x {nx} grid",
+    )
+
+
+class CorrelatedSampler:
+    """Draws correlated random fields for a fixed grid, kernel, length and marginal.
+
+    Parameters
+    ----------
+    params
+        Model parameters (pad size, grid, ``E0``).
+    sigma_pa
+        Standard deviation of the cell modulus (Pa).
+    kernel
+        ``"exponential"`` or ``"squared-exponential"``.
+    correlation_m
+        Correlation length ``l`` (m).
+    marginal
+        ``"truncnormal"`` (default) or ``"lognormal"``.
+    """
+
+    def __init__(
+        self,
+        params: ModelParams,
+        sigma_pa: float,
+        kernel: str,
+        correlation_m: float,
+        marginal: str = "truncnormal",
+    ) -> None:
+        sigma, length = validate_correlated(params, sigma_pa, kernel, correlation_m, marginal)
+        self.params = params
+        self.sigma_pa = sigma
+        self.kernel = kernel
+        self.correlation_m = length
+        self.marginal = marginal
+        self._plan, self.embedding = _plan(params, kernel, length)
+        e0 = params.young_modulus_pa
+        s2 = math.log1p((sigma / e0) ** 2)
+        self._log_s = math.sqrt(s2)
+        self._log_m = math.log(e0) - s2 / 2
+
+    # -- Gaussian field ---------------------------------------------------------------------
+    def gaussian(self, seed: int, start: int, stop: int) -> np.ndarray:
+        """Standard Gaussian fields ``g`` of samples ``start <= i < stop`` of stream ``seed``, ``(m, nz, nx)``."""
+        p = self.params
+        out = np.empty((stop - start, p.nz, p.nx))
+        for b0, lo, g in self._blocks(seed, start, stop):
+            out[b0 + lo - start : b0 + lo - start + g.shape[0]] = g
+        return out
+
+    def _blocks(self, seed: int, start: int, stop: int):  # type: ignore[no-untyped-def]
+        """Yield ``(block start, first sample offset, fields)`` sub-batches covering ``start..stop``."""
+        plan = self._plan
+        spu, npu = plan.samples_per_unit, plan.numbers_per_unit
+        per_draw = max(1, _SUB_BATCH_NUMBERS // npu)
+        for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
+            b0 = block * RNG_BLOCK
+            lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
+            u_lo, u_hi = lo // spu, -(-hi // spu)
+            rng = block_generator(seed, block)
+            skip = u_lo
+            while skip:  # advance the stream past the units before this range
+                k = min(skip, per_draw)
+                rng.standard_normal((k, npu))
+                skip -= k
+            for u0 in range(u_lo, u_hi, per_draw):
+                u1 = min(u_hi, u0 + per_draw)
+                g = plan.fields(rng.standard_normal((u1 - u0, npu)))
+                s0, s1 = u0 * spu, u1 * spu
+                a, b = max(s0, lo), min(s1, hi)
+                yield b0, a, g[a - s0 : b - s0]
+
+    # -- marginal ---------------------------------------------------------------------------
+    def modulus(self, g: np.ndarray) -> np.ndarray:
+        """Cell moduli ``E = T(g)`` (Pa) of Gaussian fields ``g`` (overwrites ``g``)."""
+        if self.marginal == "lognormal":
+            g *= self._log_s
+            g += self._log_m
+            return np.exp(g, out=g)
+        # F^-1(Phi(g)) = sign(g) |ndtri(lo + span Phi(-|g|))|, accurate in both tails
+        sign = np.signbit(g)
+        np.abs(g, out=g)
+        np.negative(g, out=g)
+        ndtr(g, out=g)
+        g *= _PHI_SPAN
+        g += _PHI_LO
+        ndtri(g, out=g)
+        np.negative(g, out=g, where=~sign)
+        g *= self.sigma_pa
+        g += self.params.young_modulus_pa
+        return g
+
+    # -- samples ----------------------------------------------------------------------------
+    def cells(self, seed: int, start: int, stop: int) -> np.ndarray:
+        """Cell moduli ``(m, nz, nx)`` (Pa) of samples ``start <= i < stop``."""
+        return self.modulus(self.gaussian(seed, start, stop))
+
+    def columns(self, seed: int, start: int, stop: int) -> np.ndarray:
+        """Column stiffness ``(m, nx)`` (N/m) of samples ``start <= i < stop`` (the fields of :meth:`cells`)."""
+        p = self.params
+        out = np.empty((stop - start, p.nx))
+        factor = p.dx_m * p.dz_m / p.pad_thickness_m
+        for b0, lo, g in self._blocks(seed, start, stop):
+            i = b0 + lo - start
+            out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor
+        return out

@@ -1,0 +1,203 @@
+"""Correlated random fields (spec section 11): exact covariance, marginals, limits, streams."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from squeal_model import InvalidParameterError, ModelParams, make_params
+from squeal_model.correlated import KERNELS, CorrelatedSampler, correlation
+
+LENGTHS_M = tuple(10.0**e for e in np.arange(-6.0, 0.5, 0.5))  # 1 um ... 1 m
+
+
+def _implied_covariance(sampler: CorrelatedSampler) -> np.ndarray:
+    """The exact covariance of the cells' Gaussian field: the sampler's linear map applied to each basis vector."""
+    plan = sampler._plan
+    basis = np.eye(plan.numbers_per_unit)
+    fields = plan.fields(basis)  # (units * samples_per_unit, nz, nx)
+    spu = plan.samples_per_unit
+    p = sampler.params
+    first = fields[0::spu].reshape(-1, p.nz * p.nx)  # the first sample of each unit
+    cov = first.T @ first
+    if spu == 2:  # the second sample of a unit (imaginary part) must have the same law, independently
+        second = fields[1::spu].reshape(-1, p.nz * p.nx)
+        np.testing.assert_allclose(second.T @ second, cov, atol=1e-9)
+        np.testing.assert_allclose(first.T @ second, 0.0, atol=1e-9)
+    return cov
+
+
+def _target_covariance(params: ModelParams, kernel: str, length: float) -> np.ndarray:
+    z = (np.arange(params.nz) + 0.5) * params.dz_m
+    x = (np.arange(params.nx) + 0.5) * params.dx_m
+    Z, X = np.meshgrid(z, x, indexing="ij")
+    pts = np.stack([Z.ravel(), X.ravel()], axis=1)
+    r = np.sqrt(((pts[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
+    return correlation(kernel, r, length)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("length", (*LENGTHS_M, 30.0, 1000.0))
+def test_covariance_is_exact_for_every_length(kernel: str, length: float) -> None:
+    """On a coarse grid the sampler's linear map reproduces rho between every two cells (every method)."""
+    params = make_params("paper", {"nx": 12, "nz": 8})
+    sampler = CorrelatedSampler(params, 100e6, kernel, length)
+    cov = _implied_covariance(sampler)
+    np.testing.assert_allclose(cov, _target_covariance(params, kernel, length), atol=1e-9, rtol=0)
+    assert sampler.embedding.covariance_error <= 1e-9
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_paper_grid_embedding_valid_for_every_length(paper: ModelParams, kernel: str) -> None:
+    """On the 300 x 200 grid an exact method exists from 1 um to beyond the pad, and each is checked."""
+    methods = set()
+    for length in (*LENGTHS_M, 30.0):
+        e = CorrelatedSampler(paper, 500e6, kernel, length).embedding
+        methods.add(e.method)
+        assert e.covariance_error <= 1e-9, (length, e)
+        if e.method in ("circulant", "cutoff-circulant"):
+            assert e.min_eigenvalue_ratio >= -1e-13, (length, e)
+    # the minimal embedding alone is not valid for every length: the fallbacks are exercised
+    expected = {"independent", "circulant", "cutoff-circulant" if kernel == "exponential" else "kronecker"}
+    assert methods == expected
+
+
+def test_minimal_embedding_fails_at_long_exponential_correlation(paper: ModelParams) -> None:
+    """The reason for the fallback: the minimal periodic grid has negative eigenvalues for l = 30 mm."""
+    from squeal_model.correlated import _circulant_plan
+
+    def rho(r: np.ndarray) -> np.ndarray:
+        return correlation("exponential", r, 0.03)
+
+    _, ratio, _ = _circulant_plan(rho, paper.nz, paper.nx, paper.dz_m, paper.dx_m, 2 * 199, 2 * 299)
+    assert ratio < -1e-4
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length", "method"),
+    [
+        ("exponential", 2e-3, "circulant"),
+        ("exponential", 0.05, "cutoff-circulant"),
+        ("squared-exponential", 2e-3, "circulant"),
+        ("squared-exponential", 0.02, "kronecker"),
+    ],
+)
+def test_empirical_correlation_matches_rho(small: ModelParams, kernel: str, length: float, method: str) -> None:
+    """Sample correlations at lags along x, along z and diagonally agree with rho within sampling error."""
+    sampler = CorrelatedSampler(small, 300e6, kernel, length)
+    assert sampler.embedding.method == method
+    n = 4000
+    g = sampler.gaussian(7, 0, n)
+    assert abs(g.mean()) < 5 / math.sqrt(n)
+    i0, j0 = 5, 8
+    for di, dj in [(0, 1), (0, 2), (0, 5), (1, 0), (3, 0), (1, 1), (2, 3), (4, 4)]:
+        a, b = g[:, i0, j0], g[:, i0 + di, j0 + dj]
+        r = math.hypot(di * small.dz_m, dj * small.dx_m)
+        rho = float(correlation(kernel, np.array(r), length))
+        est = float(np.corrcoef(a, b)[0, 1])
+        # standard error of a sample correlation: (1 - rho^2) / sqrt(n); 4.5 of them
+        assert abs(est - rho) < 4.5 * (1 - rho**2) / math.sqrt(n) + 1e-3, (di, dj, est, rho)
+
+
+@pytest.mark.parametrize("marginal", ["truncnormal", "lognormal"])
+@pytest.mark.parametrize("length", [1e-6, 2e-3, 0.05])
+def test_marginal_ks(small: ModelParams, marginal: str, length: float) -> None:
+    """One cell across independent samples follows the marginal law (Kolmogorov-Smirnov)."""
+    sigma, e0 = 800e6, small.young_modulus_pa
+    E = CorrelatedSampler(small, sigma, "exponential", length, marginal).cells(3, 0, 3000)
+    values = E[:, 2, 3]
+    if marginal == "truncnormal":
+        law = stats.truncnorm(-3, 3, loc=e0, scale=sigma)
+        assert values.min() >= e0 - 3 * sigma and values.max() <= e0 + 3 * sigma
+    else:
+        s2 = math.log1p((sigma / e0) ** 2)
+        law = stats.lognorm(math.sqrt(s2), scale=math.exp(math.log(e0) - s2 / 2))
+        assert values.min() > 0
+        assert abs(law.mean() - e0) < 1e-6 * e0 and abs(law.std() - sigma) < 1e-6 * sigma
+    assert stats.kstest(values, law.cdf).pvalue > 1e-3
+
+
+def test_ks_rejects_the_wrong_marginal(small: ModelParams) -> None:
+    """The KS check can fail: lognormal draws are not the truncated normal."""
+    sigma, e0 = 800e6, small.young_modulus_pa
+    values = CorrelatedSampler(small, sigma, "exponential", 1e-6, "lognormal").cells(3, 0, 30).ravel()
+    assert stats.kstest(values, stats.truncnorm(-3, 3, loc=e0, scale=sigma).cdf).pvalue < 1e-6
+    law = stats.lognorm(math.sqrt(math.log1p((sigma / e0) ** 2)), scale=e0 / math.sqrt(1 + (sigma / e0) ** 2))
+    assert stats.kstest(values, law.cdf).pvalue > 1e-3
+
+
+def test_short_correlation_is_independent_cells(small: ModelParams) -> None:
+    """l -> 0: independent cells (method and statistics), and l just above the cut agrees."""
+    tiny = CorrelatedSampler(small, 500e6, "exponential", 1e-6)
+    assert tiny.embedding.method == "independent"
+    near = CorrelatedSampler(small, 500e6, "exponential", small.dx_m / 30)
+    assert near.embedding.method == "circulant"
+    for sampler in (tiny, near):
+        g = sampler.gaussian(11, 0, 3000)
+        for a, b in [((4, 4), (4, 5)), ((4, 4), (5, 4)), ((4, 4), (5, 5))]:
+            assert abs(np.corrcoef(g[:, a[0], a[1]], g[:, b[0], b[1]])[0, 1]) < 4.5 / math.sqrt(3000)
+        # column sums of independent cells: variance nz (within sampling error)
+        var = g.sum(axis=1).var(axis=0).mean()
+        assert abs(var / small.nz - 1) < 0.05
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_long_correlation_is_a_homogeneous_random_pad(small: ModelParams, kernel: str) -> None:
+    """Large l: each sample is (almost) one modulus over the whole pad, drawn from the marginal."""
+    E = CorrelatedSampler(small, 500e6, kernel, 1000.0).cells(5, 0, 2000)
+    spread = E.std(axis=(1, 2))
+    # within a sample the field varies like sqrt(r / l) (exponential) or r / l: tiny at l = 1 km
+    assert spread.max() < 0.02 * 500e6
+    law = stats.truncnorm(-3, 3, loc=small.young_modulus_pa, scale=500e6)
+    assert stats.kstest(E[:, 0, 0], law.cdf).pvalue > 1e-3
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length"),
+    [("exponential", 1e-6), ("exponential", 2e-3), ("exponential", 0.05), ("squared-exponential", 0.02)],
+)
+def test_streams_do_not_depend_on_chunking(small: ModelParams, kernel: str, length: float) -> None:
+    """Sample i is the same whichever range computes it (odd starts split circulant pairs)."""
+    sampler = CorrelatedSampler(small, 500e6, kernel, length)
+    whole = sampler.columns(9, 0, 600)
+    parts = np.concatenate([sampler.columns(9, a, b) for a, b in [(0, 1), (1, 101), (101, 257), (257, 600)]])
+    np.testing.assert_array_equal(parts, whole)
+    cells = sampler.cells(9, 255, 259)
+    np.testing.assert_allclose(
+        cells.sum(axis=1) * small.dx_m * small.dz_m / small.pad_thickness_m, whole[255:259], rtol=1e-12
+    )
+    assert not np.array_equal(sampler.columns(10, 0, 5), whole[:5])
+
+
+def test_sigma_zero_is_homogeneous(small: ModelParams) -> None:
+    for marginal in ("truncnormal", "lognormal"):
+        E = CorrelatedSampler(small, 0.0, "exponential", 1e-3, marginal).cells(1, 0, 3)
+        np.testing.assert_allclose(E, small.young_modulus_pa, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"kernel": "gaussian"}, "kernel"),
+        ({"marginal": "normal"}, "marginal"),
+        ({"correlation_m": -1e-3}, "correlation_m"),
+        ({"correlation_m": 0.0}, "correlation_m"),
+        ({"correlation_m": float("nan")}, "correlation_m"),
+        ({"sigma_pa": 1100e6}, "sigma_pa"),
+        ({"sigma_pa": -1.0}, "sigma_pa"),
+    ],
+)
+def test_invalid_settings_name_the_problem(small: ModelParams, kwargs: dict[str, object], name: str) -> None:
+    settings: dict[str, object] = {"sigma_pa": 500e6, "kernel": "exponential", "correlation_m": 1e-3}
+    settings.update(kwargs)
+    with pytest.raises(InvalidParameterError) as err:
+        CorrelatedSampler(small, **settings)  # type: ignore[arg-type]
+    assert err.value.name == name
+
+
+def test_lognormal_allows_large_sigma(small: ModelParams) -> None:
+    E = CorrelatedSampler(small, 2000e6, "exponential", 1e-3, "lognormal").cells(1, 0, 2)
+    assert (E > 0).all()
