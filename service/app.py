@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from .api import analyses, health, studies
+from .api import analyses, health, sensitivity, studies
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import ApiError, RequestInvalidError
 from .jobs import store
@@ -173,6 +173,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     app.include_router(health.router)
     app.include_router(studies.router)
     app.include_router(analyses.router)
+    app.include_router(sensitivity.router)
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:

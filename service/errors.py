@@ -19,6 +19,7 @@ _CORE_LOCATIONS = {
     "mu_start": ("body", "mu_start"),
     "mu_stop": ("body", "mu_stop"),
     "mu_step": ("body", "mu_step"),
+    "pair": ("body", "pair"),
 }
 
 

@@ -17,6 +17,8 @@ __all__ = [
     "PointPublic",
     "Progress",
     "RandomField",
+    "SensitivityCreate",
+    "SensitivityPublic",
     "StudiesPublic",
     "StudyCreate",
     "StudyPublic",
@@ -215,6 +217,30 @@ class SweepPublic(BaseModel):
 
     points: list[AnalysisPublic]
     lock_in: list[LockInPublic]
+
+
+# -- sensitivity (spec section 13) --
+ModeName = Literal["disc", "pad_translation", "pad_tilt"]
+
+
+class SensitivityCreate(_ModelRequest):
+    """The sensitivity of the lock-in pair to the column moduli (``squeal sensitivity --json``)."""
+
+    mu: Mu
+    pair: tuple[ModeName, ModeName] | None = Field(
+        default=None, description="the pair's two modes; default: the pair that coalesces in the homogeneous sweep"
+    )
+
+
+class SensitivityPublic(BaseModel):
+    """The ``squeal sensitivity --json`` object."""
+
+    mu: float
+    quantity: Literal["growth_rate", "frequency_gap"]
+    pair: list[str]
+    value: float = Field(description="growth rate (1/s) when locked in, else frequency gap f_upper - f_lower (Hz)")
+    column_sensitivity_per_pa: list[float] = Field(description="dQ/dE_j per column (per Pa), zero where inactive")
+    active: list[bool]
 
 
 class ErrorPublic(BaseModel):

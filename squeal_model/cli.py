@@ -23,6 +23,7 @@ from .io import read_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE
 from .montecarlo import StudyPoint, run_study
 from .params import ModelParams, make_params, preset_names
+from .sensitivity import Sensitivity, sensitivity
 
 __all__ = ["main"]
 
@@ -110,6 +111,19 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=_positive_int, default=1024, help="samples per vectorised batch")
     p.add_argument("--histogram-bins", type=_positive_int, help="add frequency histograms to the JSON")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    # -- sensitivity (spec section 13) --
+    p = sub.add_parser("sensitivity", help="derivative of the lock-in pair's growth rate or gap per column modulus")
+    _add_model_args(p)
+    p.add_argument("--mu", type=_finite, required=True, help="friction coefficient")
+    _add_field_args(p)
+    p.add_argument(
+        "--pair",
+        metavar="A,B",
+        help="the two modes, by DOF name: disc, pad_translation, pad_tilt "
+        "(default: the pair that coalesces in the homogeneous mu sweep)",
+    )
+    p.add_argument("--out", type=Path, metavar="DIR", help="also write sensitivity.png and sensitivity.csv to DIR")
 
     p = sub.add_parser("reproduce", help="make every figure of the paper, its data and a report of the targets")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
@@ -263,6 +277,74 @@ def _cmd_study(args: argparse.Namespace) -> None:
         )
 
 
+def _cmd_sensitivity(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    field = _field(args, params)
+    result = sensitivity(params, mu=args.mu, modulus_pa=field, pair=args.pair, tolerance=args.tolerance)
+    if args.out is not None:
+        _write_sensitivity(args.out, params, result, analyse(params, mu=args.mu, modulus_pa=field).equilibrium)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+        return
+    a, b = result.pair
+    if result.quantity == "growth_rate":
+        print(f"mu = {result.mu:g}: {a} + {b} locked in, growth rate Q = {result.value:.4f} 1/s")
+        unit = "1/s"
+    else:
+        print(f"mu = {result.mu:g}: {a} + {b} not locked in, frequency gap Q = {result.value:.4f} Hz")
+        unit = "Hz"
+    dq = result.column_sensitivity_per_pa * 1e6
+    active = np.flatnonzero(result.active)
+    x_mm = params.column_x_m * 1e3
+    print(f"  active columns {active.size} of {params.nx} (x = {x_mm[active[0]]:.2f} to {x_mm[active[-1]]:.2f} mm)")
+    print(f"  dQ/dE per column ({unit} per MPa of every cell of the column):")
+    thirds = np.array_split(np.arange(params.nx), 3)
+    for name, cols in zip(("leading third", "middle third", "trailing third"), thirds, strict=True):
+        print(f"    {name:15s} sum {dq[cols].sum():+.4e}  ({x_mm[cols[0]]:.2f} to {x_mm[cols[-1]]:.2f} mm)")
+    top = np.argsort(-np.abs(dq))[:3]
+    for j in top:
+        print(f"    column {j:5d} at x = {x_mm[j]:7.2f} mm: {dq[j]:+.4e}")
+    if result.separation < 1e-3:
+        print(f"  note: the pair is within {result.separation:.1e} of coalescence, where dQ/dE is singular")
+
+
+def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equilibrium: Any) -> None:
+    """Write ``sensitivity.csv`` and ``sensitivity.png`` (the profile over x above the pressure map) to ``out``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _UsageError(f"--out {str(out)!r}: cannot create the directory ({exc.strerror})") from None
+    x_mm = params.column_x_m * 1e3
+    unit = "1/s" if result.quantity == "growth_rate" else "Hz"
+    rows = ["column,x_m,active,dq_de_per_pa"] + [
+        f"{j},{x:.9g},{int(a)},{v:.12g}"
+        for j, (x, a, v) in enumerate(
+            zip(params.column_x_m, result.active, result.column_sensitivity_per_pa, strict=True)
+        )
+    ]
+    (out / "sensitivity.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    fig = Figure(figsize=(7.0, 5.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(1.2, 1.0))
+    top.axhline(0.0, color="0.6", linewidth=0.8)
+    top.plot(x_mm, result.column_sensitivity_per_pa * 1e6, color="C3")
+    what = "growth rate" if result.quantity == "growth_rate" else "frequency gap"
+    top.set_ylabel(f"dQ/dE_j ({unit} per MPa)")
+    top.set_title(
+        f"{' + '.join(result.pair)} at mu = {result.mu:g}: Q = {what} = {result.value:.4g} {unit}", fontsize=10
+    )
+    dx = params.dx_m * 1e3
+    extent = (x_mm[0] - dx / 2, x_mm[-1] + dx / 2, 0.0, params.pad_width_m * 1e3)
+    image = bottom.imshow(equilibrium.pressure_pa / 1e6, origin="lower", aspect="auto", extent=extent, cmap="viridis")
+    fig.colorbar(image, ax=bottom, label="pressure (MPa)", location="bottom", shrink=0.6)
+    bottom.set_xlabel("x (mm), leading edge left")
+    bottom.set_ylabel("z (mm)")
+    fig.savefig(out / "sensitivity.png", dpi=120)
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> None:
     from .reproduce import reproduce
 
@@ -301,6 +383,7 @@ _COMMANDS = {
     "analyse": _cmd_analyse,
     "sweep": _cmd_sweep,
     "study": _cmd_study,
+    "sensitivity": _cmd_sensitivity,
     "reproduce": _cmd_reproduce,
     "calibrate": _cmd_calibrate,
     "fmu": _cmd_fmu,

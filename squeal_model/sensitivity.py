@@ -25,12 +25,12 @@ from .fields import column_stiffness, homogeneous_field, validate_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES, ModesBatch, complex_modes_batch, state_matrices
 from .params import ModelParams
 
-__all__ = ["Sensitivity", "coalescing_pair", "sensitivity", "validate_pair"]
+__all__ = ["PAIR_SWEEP_MU", "Sensitivity", "coalescing_pair", "sensitivity", "validate_pair"]
 
 Quantity = Literal["growth_rate", "frequency_gap"]
 
 #: Friction coefficients of the homogeneous sweep that finds the default pair.
-_PAIR_SWEEP_MU = np.round(np.arange(0, 101) * 0.01, 12)
+PAIR_SWEEP_MU = np.round(np.arange(0, 101) * 0.01, 12)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +122,7 @@ def coalescing_pair(params: ModelParams, *, tolerance: float = DEFAULT_INSTABILI
     first unstable one (at ``mu = 1`` when no point is unstable), named by the DOFs other
     than the dominant DOF of the third mode.
     """
-    mus = _PAIR_SWEEP_MU
+    mus = PAIR_SWEEP_MU
     eq = solve_equilibrium_batch(params, _homogeneous_columns(params, mus.size), mus)
     modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, vectors=True)
     assert modes.participation is not None

@@ -17,7 +17,7 @@ from squeal_model.io import parse_field
 from ..errors import RequestInvalidError, from_core
 from ..jobs import specs
 from ..jobs.runners import Runner
-from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SweepCreate, SweepPublic
+from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SensitivityCreate, SweepCreate, SweepPublic
 from ..settings import Settings
 from .deps import CurrentKey, ManagerDep, SettingsDep
 
@@ -30,7 +30,9 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _prepare(body: AnalysisCreate | SweepCreate, settings: Settings, uploaded: np.ndarray | None = None) -> Any:
+def _prepare(
+    body: AnalysisCreate | SweepCreate | SensitivityCreate, settings: Settings, uploaded: np.ndarray | None = None
+) -> Any:
     """Parameters and field of a request, validated in the service (before any task is submitted)."""
     params = specs.model_params(body.preset, body.params, settings)
     if uploaded is not None:

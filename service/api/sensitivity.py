@@ -1,0 +1,42 @@
+"""Route of ``/v1/sensitivity``: the lock-in pair's sensitivity to the column moduli (spec section 13), synchronous."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+from starlette.concurrency import run_in_threadpool
+
+from squeal_model import sensitivity
+from squeal_model.sensitivity import PAIR_SWEEP_MU
+
+from ..errors import RequestInvalidError
+from ..schemas import SensitivityCreate, SensitivityPublic
+from .analyses import _ERRORS, _prepare, _run
+from .deps import CurrentKey, ManagerDep, SettingsDep
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/v1", tags=["analyses"])
+
+
+@router.post("/sensitivity", response_model=SensitivityPublic, summary="Sensitivity of lock-in", responses=_ERRORS)
+async def create_sensitivity(
+    body: SensitivityCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+) -> dict[str, Any]:
+    """``dQ/dE_j`` of the lock-in pair for every column (the ``squeal sensitivity --json`` object).
+
+    ``Q`` is the pair's growth rate when it is locked in, otherwise its frequency gap. The field is
+    homogeneous (``field`` null) or random as in ``POST /v1/analyses``. Without ``pair`` the pair is
+    found by a homogeneous sweep of 101 friction coefficients, which counts against the sweeps' limit.
+    """
+    if body.pair is None and settings.max_sweep_points < PAIR_SWEEP_MU.size:
+        raise RequestInvalidError(
+            ("body", "pair"),
+            f"finding the default pair sweeps {PAIR_SWEEP_MU.size} friction coefficients; the limit is "
+            f"{settings.max_sweep_points} (SQUEAL_MAX_SWEEP_POINTS): give the pair",
+        )
+    params, modulus = await run_in_threadpool(_prepare, body, settings)
+    return await _run(
+        manager.runner, sensitivity, params, mu=body.mu, modulus_pa=modulus, pair=body.pair, tolerance=body.tolerance
+    )
