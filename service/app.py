@@ -23,6 +23,7 @@ from .jobs.reads import StudyReads
 from .jobs.runners import open_runner
 from .metrics import ServiceMetrics
 from .settings import Settings
+from .web import router as web_router
 
 __all__ = ["create_app"]
 
@@ -174,6 +175,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     app.include_router(studies.router)
     app.include_router(analyses.router)
     app.include_router(sensitivity.router)
+    app.include_router(web_router)
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:

@@ -1,0 +1,99 @@
+"""The browser page of the service: ``GET /`` serves a single-page app that talks to ``/v1``.
+
+Every asset comes from this package or from a pinned package installed with the service
+(``plotly`` ships ``plotly.min.js``); the page loads nothing from elsewhere (its
+Content-Security-Policy allows only the service's own origin). The page keeps the API key in
+the tab's ``sessionStorage`` and sends it as ``Authorization: Bearer`` on every API call.
+
+One route is the page's own: ``POST /ui/api/analysis`` is ``POST /v1/analyses`` plus the contact
+pressure map of the equilibrium, which the public analysis object does not carry.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import html
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from starlette.concurrency import run_in_threadpool
+
+from squeal_model import ModelParams, SquealError, analyse, preset_names
+
+from ..api import analyses
+from ..api.deps import CurrentKey, ManagerDep, SettingsDep
+from ..errors import ApiError, RequestInvalidError, from_core
+from ..schemas import AnalysisCreate
+
+__all__ = ["router"]
+
+router = APIRouter(include_in_schema=False)
+
+_STATIC = Path(__file__).parent / "static"
+_PLOTLY = Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
+_ASSETS: dict[str, tuple[Path, str]] = {
+    "app.js": (_STATIC / "app.js", "text/javascript"),
+    "style.css": (_STATIC / "style.css", "text/css"),
+    "plotly.min.js": (_PLOTLY, "text/javascript"),
+}
+_CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
+    "connect-src 'self'; font-src 'self' data:; object-src 'none'; base-uri 'none'; frame-ancestors 'none'; "
+    "form-action 'self'"
+)
+_PAGE_HEADERS = {"Content-Security-Policy": _CSP, "X-Content-Type-Options": "nosniff", "Cache-Control": "no-cache"}
+
+
+@router.get("/", response_class=HTMLResponse)
+async def page() -> Response:
+    """The web page (one HTML document; the views are client-side)."""
+    text = (_STATIC / "index.html").read_text(encoding="utf-8")
+    options = "".join(f"<option>{html.escape(name)}</option>" for name in preset_names())
+    return HTMLResponse(text.replace("<!--PRESETS-->", options), headers=_PAGE_HEADERS)
+
+
+@router.get("/ui")
+async def page_alias() -> RedirectResponse:
+    """``/ui`` is the same page."""
+    return RedirectResponse("/", status_code=307)
+
+
+@router.get("/ui/static/{name}")
+async def asset(name: str) -> FileResponse:
+    """A file of the page: its script, its style sheet, or the plotting library."""
+    found = _ASSETS.get(name)
+    if found is None:
+        raise ApiError(404, f"no asset {name!r}")
+    path, media_type = found
+    return FileResponse(path, media_type=media_type, headers={**_PAGE_HEADERS, "Cache-Control": "no-cache"})
+
+
+def _analysis_with_pressure(params: ModelParams, mu: float, modulus: np.ndarray | None, tolerance: float) -> Any:
+    """The analysis object and its pressure map (MPa, rows z, columns x); runs on a worker."""
+    result = analyse(params, mu=mu, modulus_pa=modulus, tolerance=tolerance)
+    pressure = result.equilibrium.pressure_pa / 1e6
+    return result.to_dict(), {
+        "x_mm": (params.column_x_m * 1e3).round(6).tolist(),
+        "z_mm": ((np.arange(params.nz) + 0.5) * params.dz_m * 1e3).round(6).tolist(),
+        "pressure_mpa": np.round(pressure, 6).tolist(),
+    }
+
+
+@router.post("/ui/api/analysis")
+async def analysis_with_map(
+    body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+) -> dict[str, Any]:
+    """``POST /v1/analyses`` and the contact pressure map of its equilibrium (the page's analysis view)."""
+    params, modulus = await run_in_threadpool(analyses._prepare, body, settings)
+    try:
+        future = manager.runner.submit(_analysis_with_pressure, params, body.mu, modulus, body.tolerance)
+        result, pressure = await asyncio.wrap_future(future)
+    except SquealError as exc:
+        raise from_core(exc) from None
+    if not (analyses._all_finite(result) and np.isfinite(pressure["pressure_mpa"]).all()):
+        raise RequestInvalidError(("body", "params"), "the model gives non-finite results for these parameters")
+    return {"analysis": result, "pressure": pressure}
