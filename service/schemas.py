@@ -40,7 +40,9 @@ _PARAMS_DOC = 'overrides of the preset, spec section 7 names in SI units (e.g. {
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # strict: no coercion of request values ("1024" is not an integer, true is not a number); a JSON
+    # integer is still accepted where a float is expected.
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 def _unique_sorted(values: list[float]) -> list[float]:

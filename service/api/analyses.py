@@ -62,6 +62,8 @@ async def _run(runner: Runner, fn: Any, *args: Any, **kwargs: Any) -> dict[str, 
         result = await asyncio.wrap_future(runner.submit(fn, *args, **kwargs))
     except SquealError as exc:
         raise from_core(exc) from None
+    except specs.NUMERIC_ERRORS as exc:
+        raise specs.numerics_error(exc) from None
     d: dict[str, Any] = result.to_dict()
     if not _all_finite(d):
         raise RequestInvalidError(("body", "params"), "the model gives non-finite results for these parameters")

@@ -29,6 +29,7 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorPublic, "description": "missing or unknown API key"},
     404: {"model": ErrorPublic, "description": "no such study for this key"},
 }
+_MAX_CURSOR = 2**31 - 1  # study sequence numbers are 32-bit integers on every database
 StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
@@ -80,7 +81,7 @@ async def create_study(
     settings: SettingsDep,
     manager: ManagerDep,
     reads: ReadsDep,
-    idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
+    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=255)] = None,
 ) -> StudyPublic:
     """Queue a Monte-Carlo study; every grid point uses the study's seed.
 
@@ -119,7 +120,7 @@ async def list_studies(
     """The caller's studies, newest first."""
     before: int | None = None
     if cursor is not None:
-        if not cursor.isdigit() or int(cursor) < 1:
+        if not cursor.isdigit() or not 1 <= int(cursor) <= _MAX_CURSOR:
             raise RequestInvalidError(("query", "cursor"), f"invalid cursor {cursor!r}; pass a `next_cursor` value")
         before = int(cursor)
     rows, nxt = await run_in_threadpool(

@@ -26,6 +26,7 @@ import functools
 import logging
 import os
 import tempfile
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -56,20 +57,28 @@ def error_message(exc: BaseException) -> str:
 
 
 class _Rate:
-    """Samples per second over a sliding window."""
+    """Samples per second over a sliding window.
+
+    :meth:`add` runs on the event loop and :meth:`per_second` on the thread rendering ``/metrics``:
+    a lock guards the window.
+    """
 
     def __init__(self, window_s: float = 10.0) -> None:
         self._window = window_s
         self._events: deque[tuple[float, int]] = deque()
+        self._lock = threading.Lock()
 
     def add(self, n: int) -> None:
-        self._events.append((time.monotonic(), n))
+        with self._lock:
+            self._events.append((time.monotonic(), n))
 
     def per_second(self) -> float:
         now = time.monotonic()
-        while self._events and self._events[0][0] < now - self._window:
-            self._events.popleft()
-        return sum(n for _, n in self._events) / self._window
+        with self._lock:
+            while self._events and self._events[0][0] < now - self._window:
+                self._events.popleft()
+            total = sum(n for _, n in self._events)
+        return total / self._window
 
 
 class _Slots:

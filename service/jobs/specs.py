@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+
+import numpy as np
 
 from squeal_model import ModelParams, SquealError, StudyPoint, make_params
+from squeal_model.analysis import analyse_many
 
 from ..errors import RequestInvalidError, from_core
 from ..schemas import StudyCreate
 from ..settings import Settings
 from .store import StudySpec
 
-__all__ = ["model_params", "request_hash", "study_spec"]
+__all__ = ["NUMERIC_ERRORS", "model_params", "numerics_error", "probe_numerics", "request_hash", "study_spec"]
 
 
 def model_params(preset: str, overrides: dict[str, float | int], settings: Settings) -> ModelParams:
@@ -29,6 +33,38 @@ def model_params(preset: str, overrides: dict[str, float | int], settings: Setti
             "(SQUEAL_MAX_CELLS)",
         )
     return params
+
+
+NUMERIC_ERRORS = (np.linalg.LinAlgError, ArithmeticError, RuntimeWarning)
+"""Errors of the numerics (not raised on purpose by the core) that bad parameter values cause
+(``RuntimeWarning`` where warnings are errors)."""
+
+
+def numerics_error(exc: BaseException) -> RequestInvalidError:
+    """The ``422`` for parameters on which the numerics break down."""
+    return RequestInvalidError(
+        ("body", "params"),
+        f"the model cannot be solved with these parameters ({type(exc).__name__}: {exc}); "
+        "check their magnitudes (SI units)",
+    )
+
+
+def probe_numerics(params: ModelParams, mus: list[float], tolerance: float) -> None:
+    """Solve the homogeneous model at each of ``mus``; ``422`` when the numerics break down.
+
+    Overflow, division by zero and invalid operations count as a breakdown (``numpy`` errors,
+    not warnings), as do non-finite frequencies or growth rates.
+    """
+    try:
+        with np.errstate(over="raise", divide="raise", invalid="raise"):
+            results = analyse_many(params, mus, tolerance=tolerance)
+    except SquealError as exc:
+        raise from_core(exc) from None
+    except NUMERIC_ERRORS as exc:
+        raise numerics_error(exc) from None
+    for mode in (m for r in results for m in r.modes):
+        if not (math.isfinite(mode.frequency_hz) and math.isfinite(mode.growth_rate_per_s)):
+            raise numerics_error(ArithmeticError("non-finite modes"))
 
 
 def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
@@ -63,6 +99,8 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
                     ).validate(params)
     except SquealError as exc:
         raise from_core(exc) from None
+    # The homogeneous model at every friction coefficient: cheap next to the study.
+    probe_numerics(params, list(grid.mu), body.tolerance)
     return StudySpec(
         preset=body.preset,
         params=dict(body.params),

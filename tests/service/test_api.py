@@ -147,13 +147,16 @@ async def test_a_finished_study_cannot_be_cancelled(api: Api) -> None:
         assert r.json() == {"detail": f"study {sid} has already succeeded; nothing to cancel"}
 
 
-async def test_a_study_without_equilibrium_fails_with_the_core_message(api: Api) -> None:
+async def test_a_study_without_equilibrium_is_refused_at_submission_with_the_core_message(api: Api) -> None:
     body = {**tiny(), "params": {**SMALL, "support_displacement_m": -1e-3}}
     async with api.client() as c:
-        sid = (await c.post("/v1/studies", json=body)).json()["id"]
-        study = await wait_status(c, sid, ("failed",))
-        assert study["error"].startswith("sample 0: no consistent contact at mu = 0.3")
-        assert (await c.get(f"/v1/studies/{sid}/result")).json() == {"points": []}
+        r = await c.post("/v1/studies", json=body)
+        assert r.status_code == 422, r.text
+        [error] = r.json()["detail"]
+        assert error["loc"] == ["body"]
+        no_contact = "the model has no answer for this request: sample 0: no consistent contact at mu = 0.3"
+        assert error["msg"].startswith(no_contact)
+        assert (await c.get("/v1/studies")).json()["data"] == []
 
 
 async def test_pagination_newest_first_and_status_filter(api: Api) -> None:

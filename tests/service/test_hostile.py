@@ -1,0 +1,174 @@
+"""Hostile input on the ASGI transport: every bad request is a 4xx naming the problem, never a 500."""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+import threading
+from typing import Any
+
+import pytest
+
+from service.jobs.manager import _Rate
+
+from .conftest import SMALL, Api
+
+pytestmark = pytest.mark.service
+
+STUDY: dict[str, Any] = {
+    "params": SMALL,
+    "grid": {"mu": [0.3], "sigma_mpa": [100.0], "patch_mm": [3.0]},
+    "samples": 2,
+    "seed": 0,
+}
+JSON = {"Content-Type": "application/json"}
+
+
+def _locs(body: dict[str, Any]) -> list[list[Any]]:
+    assert isinstance(body["detail"], list), body
+    return [e["loc"] for e in body["detail"]]
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999"])
+async def test_non_finite_numbers_are_422_naming_the_field(api: Api, literal: str) -> None:
+    async with api.client() as c:
+        cases = [
+            ("/v1/analyses", f'{{"mu": {literal}}}', ["body", "mu"]),
+            ("/v1/analyses", f'{{"mu": 0.3, "tolerance": {literal}}}', ["body", "tolerance"]),
+            ("/v1/analyses", f'{{"params": {{"disc_mass_kg": {literal}}}}}', ["body", "params", "disc_mass_kg"]),
+            ("/v1/sweeps", f'{{"mu_start": 0, "mu_stop": {literal}, "mu_step": 0.1}}', ["body", "mu_stop"]),
+            (
+                "/v1/studies",
+                f'{{"grid": {{"mu": [{literal}], "sigma_mpa": [1], "patch_mm": [1]}}, "samples": 1, "seed": 0}}',
+                ["body", "grid", "mu", 0],
+            ),
+        ]
+        for path, content, loc in cases:
+            r = await c.post(path, content=content, headers=JSON)
+            assert r.status_code == 422, (path, content, r.text)
+            assert any(got[: len(loc)] == loc for got in _locs(r.json())), (loc, r.json())
+            assert "finite" in r.text or "number" in r.text, r.text
+
+
+@pytest.mark.parametrize(
+    ("change", "loc"),
+    [
+        ({"samples": "1024"}, ["body", "samples"]),
+        ({"samples": True}, ["body", "samples"]),
+        ({"samples": 2.0}, ["body", "samples"]),
+        ({"seed": "7"}, ["body", "seed"]),
+        ({"seed": False}, ["body", "seed"]),
+        ({"grid": {"mu": [False], "sigma_mpa": [100.0], "patch_mm": [3.0]}}, ["body", "grid", "mu", 0]),
+        ({"grid": {"mu": ["0.3"], "sigma_mpa": [100.0], "patch_mm": [3.0]}}, ["body", "grid", "mu", 0]),
+        ({"tolerance": True}, ["body", "tolerance"]),
+        ({"params": {"nx": True}}, ["body", "params", "nx"]),
+        ({"params": {"nx": "30"}}, ["body", "params", "nx"]),
+        ({"preset": 1}, ["body", "preset"]),
+    ],
+)
+async def test_strict_types_no_coercion(api: Api, change: dict[str, Any], loc: list[Any]) -> None:
+    async with api.client() as c:
+        r = await c.post("/v1/studies", json={**STUDY, **change})
+        assert r.status_code == 422, r.text
+        assert any(got[: len(loc)] == loc for got in _locs(r.json())), r.json()
+
+
+async def test_booleans_are_not_numbers_on_the_sync_endpoints(api: Api) -> None:
+    async with api.client() as c:
+        for path, body, loc in [
+            ("/v1/analyses", {"mu": True}, ["body", "mu"]),
+            ("/v1/analyses", {"field": {"sigma_mpa": True, "patch_mm": 3.0}}, ["body", "field", "sigma_mpa"]),
+            ("/v1/analyses", {"field": {"sigma_mpa": 100.0, "patch_mm": 3.0, "seed": "1"}}, ["body", "field", "seed"]),
+            ("/v1/sweeps", {"mu_start": False, "mu_stop": 0.5, "mu_step": 0.1}, ["body", "mu_start"]),
+        ]:
+            r = await c.post(path, json=body)
+            assert r.status_code == 422, (path, body, r.text)
+            assert any(got[: len(loc)] == loc for got in _locs(r.json())), r.json()
+
+
+async def test_integral_floats_stay_numbers(api: Api) -> None:
+    """Strictness rejects strings and booleans, not JSON integers where a float is expected."""
+    async with api.client() as c:
+        r = await c.post("/v1/analyses", json={"mu": 0, "params": SMALL})
+        assert r.status_code == 200, r.text
+
+
+async def test_empty_idempotency_key_is_422(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post("/v1/studies", json=STUDY, headers={"Idempotency-Key": ""})
+        assert r.status_code == 422, r.text
+        assert ["header", "idempotency-key"] in [[str(x).lower() for x in loc] for loc in _locs(r.json())]
+
+
+@pytest.mark.parametrize("cursor", ["9223372036854775808", "2147483648", "99999999999999999999"])
+async def test_out_of_range_cursor_is_422(api: Api, cursor: str) -> None:
+    async with api.client() as c:
+        r = await c.get("/v1/studies", params={"cursor": cursor})
+        assert r.status_code == 422, r.text
+        assert _locs(r.json()) == [["query", "cursor"]]
+        assert "cursor" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/v1/analyses", {"mu": 0.3, "params": {**SMALL, "disc_mass_kg": 1e-300}}),
+        ("/v1/sweeps", {"mu_start": 0.1, "mu_stop": 0.3, "mu_step": 0.1, "params": {**SMALL, "disc_mass_kg": 1e-300}}),
+        ("/v1/studies", {**STUDY, "params": {**SMALL, "disc_mass_kg": 1e-300}}),
+    ],
+)
+async def test_values_that_break_the_numerics_are_422_at_submission(api: Api, path: str, body: dict[str, Any]) -> None:
+    async with api.client() as c:
+        r = await c.post(path, json=body)
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert detail[0]["loc"][0] == "body", detail
+        assert detail[0]["msg"], detail
+
+
+def test_sample_rate_window_is_thread_safe() -> None:
+    """``/metrics`` reads the rate on a thread while the event loop adds to it."""
+    rate = _Rate(window_s=60.0)
+    errors: list[BaseException] = []
+    stop = threading.Event()
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+
+    def add() -> None:
+        while not stop.is_set():
+            rate.add(1)
+
+    def read() -> None:
+        try:
+            for _ in range(3000):
+                rate.per_second()
+        except BaseException as exc:
+            errors.append(exc)
+
+    try:
+        writer = threading.Thread(target=add)
+        writer.start()
+        for _ in range(5):  # preload so that reads iterate a long window
+            rate.add(1)
+        reader = threading.Thread(target=read)
+        reader.start()
+        reader.join()
+        stop.set()
+        writer.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert errors == []
+
+
+async def test_metrics_under_concurrent_load_never_500(api: Api) -> None:
+    async with api.client() as c:
+        manager = api.app.state.manager
+
+        async def feed() -> None:
+            for _ in range(20000):
+                manager.rate.add(1)
+                if _ % 200 == 0:
+                    await asyncio.sleep(0)
+
+        results = await asyncio.gather(feed(), *(c.get("/metrics") for _ in range(30)))
+        assert all(r.status_code == 200 for r in results[1:]), [r.status_code for r in results[1:]]
