@@ -135,6 +135,18 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
             0.0,
             1.0,
         ),
+        # -- pad geometry (spec section 12) --
+        ("chamfer_leading_m", "Real", "m", "chamfer length at the leading edge, no springs there, >= 0 (m)", 0.0, None),
+        (
+            "chamfer_trailing_m",
+            "Real",
+            "m",
+            "chamfer length at the trailing edge, no springs there, >= 0 (m)",
+            0.0,
+            None,
+        ),
+        ("slot_width_m", "Real", "m", "width of a slot across the pad, no springs there, >= 0 (m)", 0.0, None),
+        ("slot_position_m", "Real", "m", "x of the slot centre relative to the pad centre (m)", None, None),
     )
 )
 

@@ -54,19 +54,22 @@ def analyse_many(
     modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, vectors=True)
     assert modes.participation is not None
     x = params.column_x_m
+    springs = params.spring_columns
+    contact = eq.contact_columns(params)
     out = []
     for i in range(n):
         q = eq.q[i]
         delta = q[0] - q[1] - x * q[2]
         open_ = np.ones(params.nx, dtype=bool)
         open_[eq.start[i] : eq.stop[i]] = False
+        open_ |= ~springs  # chamfers and slots carry no pressure (spec section 12)
         pressure = E * np.where(open_, 0.0, delta)[None, :] / params.pad_thickness_m
         equilibrium = Equilibrium(
             q=q.copy(),
             active_start=int(eq.start[i]),
             active_stop=int(eq.stop[i]),
             normal_force_n=float(eq.normal_force_n[i]),
-            contact_length_m=float((eq.stop[i] - eq.start[i]) * params.dx_m),
+            contact_length_m=float(contact[i] * params.dx_m),
             compression_m=delta,
             pressure_pa=pressure,
             stiffness=eq.stiffness[i].copy(),

@@ -57,8 +57,15 @@ class EquilibriumBatch:
 
     @property
     def active_columns(self) -> np.ndarray:
-        """``(n,)`` number of columns in contact."""
+        """``(n,)`` number of columns in the active run (springless columns included, see contact_columns)."""
         return self.stop - self.start
+
+    def contact_columns(self, params: ModelParams) -> np.ndarray:
+        """``(n,)`` number of columns in contact that carry springs (spec section 12)."""
+        if not params.has_removed_columns:
+            return self.active_columns
+        counts = np.concatenate([[0], np.cumsum(params.spring_columns)])
+        return counts[self.stop] - counts[self.start]
 
 
 def _support_terms(params: ModelParams) -> tuple[float, float, float]:
@@ -252,6 +259,8 @@ def solve_equilibrium_batch(
     if nx != params.nx:
         raise ValueError(f"column_stiffness has {nx} columns, params.nx is {params.nx}")
     mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), (n,)).copy()
+    if params.has_removed_columns:  # chamfers and slots (spec section 12): no springs there
+        k = k * params.spring_columns
     x = params.column_x_m
     X = np.stack([np.ones_like(x), x, x * x], axis=1)
     f = load_vector(params)

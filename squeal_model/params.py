@@ -34,6 +34,8 @@ _NON_NEGATIVE = ("support_stiffness_1_n_per_m", "support_stiffness_2_n_per_m", "
 _FINITE = ("support_displacement_m", "pad_offset_m")
 # -- damping (spec section 10): viscous damping ratios, default 0 (the paper's undamped model) --
 _DAMPING_RATIOS = ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio")
+# -- pad geometry (spec section 12): chamfers and a slot remove columns of springs, default none --
+_GEOMETRY_LENGTHS = ("chamfer_leading_m", "chamfer_trailing_m", "slot_width_m")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -72,6 +74,12 @@ class ModelParams:
         Viscous damping ratios ``zeta_d``, ``zeta_p``, ``zeta_phi`` of the disc, the pad's
         translation and its tilt (spec section 10), each in ``[0, 1)``; 0 (the default) is the
         paper's undamped model.
+    chamfer_leading_m, chamfer_trailing_m
+        Chamfer lengths at the leading (``-x``) and trailing (``+x``) edges (m, spec
+        section 12): columns whose centre lies closer than this to the edge carry no spring.
+    slot_width_m, slot_position_m
+        Width of a slot across the pad and its centre's ``x`` relative to the pad centre (m):
+        columns with ``|x_j - c - slot_position_m| < slot_width_m / 2`` carry no spring.
     """
 
     disc_mass_kg: float
@@ -94,6 +102,11 @@ class ModelParams:
     disc_damping_ratio: float = 0.0
     pad_damping_ratio: float = 0.0
     tilt_damping_ratio: float = 0.0
+    # -- pad geometry (spec section 12) --
+    chamfer_leading_m: float = 0.0
+    chamfer_trailing_m: float = 0.0
+    slot_width_m: float = 0.0
+    slot_position_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -118,7 +131,16 @@ class ModelParams:
                 raise InvalidParameterError(f.name, f"must not be negative, got {value:g}")
             if f.name in _DAMPING_RATIOS and not 0.0 <= value < 1.0:
                 raise InvalidParameterError(f.name, f"must be a damping ratio in [0, 1), got {value:g}")
+            if f.name in _GEOMETRY_LENGTHS and value < 0.0:
+                raise InvalidParameterError(f.name, f"length must not be negative, got {value:g} m")
             object.__setattr__(self, f.name, value)
+        if not self.spring_columns.any():
+            raise InvalidParameterError(
+                "chamfer_leading_m" if self.chamfer_leading_m > 0 else "slot_width_m",
+                f"chamfers {self.chamfer_leading_m:g} m + {self.chamfer_trailing_m:g} m and slot "
+                f"{self.slot_width_m:g} m at {self.slot_position_m:g} m remove every column of the "
+                f"{self.pad_length_m:g} m pad; at least one column must keep its springs",
+            )
         if self.support_stiffness_1_n_per_m + self.support_stiffness_2_n_per_m <= 0.0:
             raise InvalidParameterError(
                 "support_stiffness_1_n_per_m",
@@ -152,6 +174,23 @@ class ModelParams:
     def homogeneous_column_stiffness_n_per_m(self) -> float:
         """Column stiffness ``k_j = E0 dx B / t`` of a homogeneous pad (N/m)."""
         return self.young_modulus_pa * self.dx_m * self.pad_width_m / self.pad_thickness_m
+
+    @property
+    def spring_columns(self) -> np.ndarray:
+        """``(nx,)`` whether each column carries springs (not removed by a chamfer or the slot, spec 12)."""
+        s = (np.arange(self.nx) + 0.5) * self.dx_m  # column centre from the leading edge
+        length = self.pad_length_m
+        removed = s < self.chamfer_leading_m
+        removed |= length - s < self.chamfer_trailing_m
+        removed |= np.abs(s - length / 2 - self.slot_position_m) < self.slot_width_m / 2
+        return ~removed
+
+    @property
+    def has_removed_columns(self) -> bool:
+        """Whether a chamfer or the slot removes any column (spec section 12)."""
+        return bool(self.chamfer_leading_m or self.chamfer_trailing_m or self.slot_width_m) and not bool(
+            self.spring_columns.all()
+        )
 
     @property
     def damped(self) -> bool:
@@ -212,12 +251,15 @@ _CALIBRATED: dict[str, float] = {
 
 # The paper's model has no damping (spec section 10: every ratio defaults to 0).
 _UNDAMPED: dict[str, float] = dict.fromkeys(_DAMPING_RATIOS, 0.0)
+# The paper's pad is a plain block (spec section 12: no chamfer, no slot).
+_PLAIN_PAD: dict[str, float] = dict.fromkeys((*_GEOMETRY_LENGTHS, "slot_position_m"), 0.0)
 
 PRESETS: Mapping[str, Mapping[str, Any]] = {
-    "paper": {**_PAPER_PRINTED, **_CALIBRATED, **_UNDAMPED},
+    "paper": {**_PAPER_PRINTED, **_CALIBRATED, **_UNDAMPED, **_PLAIN_PAD},
     "paper-as-printed": {
         **_PAPER_PRINTED,
         **_UNDAMPED,
+        **_PLAIN_PAD,
         "friction_arm_m": _CALIBRATED["friction_arm_m"],
         "pad_offset_m": _CALIBRATED["pad_offset_m"],
     },

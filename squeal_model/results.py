@@ -31,7 +31,7 @@ class Equilibrium:
     normal_force_n
         Total contact force (N).
     contact_length_m
-        ``(active_stop - active_start) dx`` (m).
+        Columns in contact that carry springs (chamfers and slots excluded, spec section 12) times ``dx`` (m).
     compression_m
         ``(nx,)`` spring compression ``delta_j`` (m), negative where open.
     pressure_pa

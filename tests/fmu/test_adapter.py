@@ -132,6 +132,24 @@ def test_damping_parameters_reach_the_outputs_and_the_time_response() -> None:
     assert np.abs(got[0]) < 0.5 * 3e-6  # 0.02 s of 1 % damping at 4.4 kHz decays the disc
 
 
+def test_geometry_parameters_reach_the_outputs() -> None:
+    """Spec section 12 through the FMU: a chamfer and a slot change the equilibrium as in the core."""
+    geometry = {"chamfer_leading_m": 2e-3, "slot_width_m": 3e-3, "slot_position_m": 4e-3}
+    unit = _unit(mu=0.3, **geometry)
+    a = analyse(make_params("paper", {"nx": 30, "nz": 20, **geometry}), mu=0.3)
+    plain = analyse(make_params("paper", {"nx": 30, "nz": 20}), mu=0.3)
+    assert unit.get("contact_length_m") == a.equilibrium.contact_length_m < plain.equilibrium.contact_length_m
+    assert unit.get("max_pressure_pa") == a.equilibrium.max_pressure_pa
+
+
+@pytest.mark.parametrize("name", ["chamfer_leading_m", "chamfer_trailing_m", "slot_width_m"])
+def test_bad_geometry_is_an_error_naming_it(name: str) -> None:
+    unit = SquealUnit()
+    unit.set(name, -1e-3)
+    with pytest.raises(InvalidParameterError, match=name):
+        unit.initialise()
+
+
 @pytest.mark.parametrize("value", [-0.1, 1.0, float("nan")])
 def test_bad_damping_ratio_is_an_error_naming_it(value: float) -> None:
     unit = SquealUnit()

@@ -45,7 +45,8 @@ CALIBRATED = ("disc_stiffness_n_per_m", "pad_inertia_kg_m2", "friction_arm_m", "
 
 def test_names_are_those_of_spec_section_7() -> None:
     damping = {"disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio"}  # section 10, default 0
-    assert set(ALL) == set(PRINTED) | {"friction_arm_m", "pad_offset_m"} | damping
+    geometry = {"chamfer_leading_m", "chamfer_trailing_m", "slot_width_m", "slot_position_m"}  # section 12
+    assert set(ALL) == set(PRINTED) | {"friction_arm_m", "pad_offset_m"} | damping | geometry
 
 
 @pytest.mark.parametrize("name", POSITIVE)
