@@ -159,7 +159,8 @@ class SquealUnit:
         if self._field is not None and self._initialised:
             return self._field.ravel().tolist()
         if self._field_array is not None:
-            return self._field_array.tolist()
+            values: list[float] = self._field_array.tolist()
+            return values
         nz, nx = self.field_shape()
         return [float(self.get("young_modulus_pa"))] * (nz * nx)
 
@@ -172,7 +173,8 @@ class SquealUnit:
         if not self._initialised or self._params is None:
             return [0.0] * self.field_shape()[1]
         E = homogeneous_field(self._params) if self._field is None else self._field
-        return column_stiffness(self._params, E).tolist()
+        stiffness: list[float] = column_stiffness(self._params, E).tolist()
+        return stiffness
 
     # -- life cycle ---------------------------------------------------------------------
     def _configuration(self) -> tuple[Any, ...]:

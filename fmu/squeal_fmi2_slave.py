@@ -103,7 +103,7 @@ class SquealPinOnDisc(Fmi2Slave):
 
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """The model description, with the ``InitialUnknowns`` that pythonfmu leaves out (FMI 2.0 section 2.2.8)."""
-        root = super().to_xml(model_options or {})
+        root: Element = super().to_xml(model_options or {})
         structure = root.find("ModelStructure")
         assert structure is not None
         unknowns = SubElement(structure, "InitialUnknowns")

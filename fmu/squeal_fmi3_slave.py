@@ -62,7 +62,7 @@ class _WholeStartFloat64(Float64):
     def get_start_str(self, value: Any, formatter: Any) -> str:
         if len(self.dimensions) > 0:
             return " ".join(formatter(v) for v in value)
-        return formatter(value)
+        return str(formatter(value))
 
 
 def _describe(exc: Exception) -> str:

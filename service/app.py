@@ -197,8 +197,8 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
         log.exception("unexpected error on %s %s", request.method, request.url.path)
         return JSONResponse({"detail": f"internal error ({type(exc).__name__}); see the service log"}, 500)
 
-    app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)  # type: ignore[arg-type]
-    app.add_middleware(_Latency, metrics=metrics)  # type: ignore[arg-type]
+    app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(_Latency, metrics=metrics)
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.key_cache = {}

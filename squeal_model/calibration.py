@@ -298,11 +298,14 @@ def calibrate(
         r = vector(z, False)
         return r
 
-    least_squares(stage1, z0, x_scale="jac", diff_step=1e-3, max_nfev=max_evaluations)
+    def stage2(z: np.ndarray) -> float:
+        return float(np.sum(vector(z, True) ** 2))
+
+    least_squares(stage1, z0, x_scale="jac", diff_step=np.full(z0.size, 1e-3), max_nfev=max_evaluations)
     if monte_carlo:
         best = (math.inf, best[1])
         minimize(
-            lambda z: float(np.sum(vector(z, True) ** 2)),
+            stage2,
             best[1],
             method="Powell",
             options={"maxfev": max_evaluations, "xtol": 1e-3, "ftol": 1e-4},

@@ -58,7 +58,8 @@ class EquilibriumBatch:
     @property
     def active_columns(self) -> np.ndarray:
         """``(n,)`` number of columns in the active run (springless columns included, see contact_columns)."""
-        return self.stop - self.start
+        count: np.ndarray = self.stop - self.start
+        return count
 
     def contact_columns(self, params: ModelParams) -> np.ndarray:
         """``(n,)`` number of columns in contact that carry springs (spec section 12)."""
@@ -129,7 +130,8 @@ def _det3(K: np.ndarray) -> np.ndarray:
         + a[:, 2] * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
     )
     norms = np.sqrt((K * K).sum(axis=2)).prod(axis=1)
-    return det / np.where(norms > 0, norms, 1.0)
+    relative: np.ndarray = det / np.where(norms > 0, norms, 1.0)
+    return relative
 
 
 def _solve(K: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,12 +192,14 @@ def _consistent(q: np.ndarray, x: np.ndarray, start: np.ndarray, stop: np.ndarra
     after = np.clip(stop, 0, nx - 1)
 
     def delta(j: np.ndarray) -> np.ndarray:
-        return q[:, 0] - q[:, 1] - x[j] * q[:, 2]
+        compression: np.ndarray = q[:, 0] - q[:, 1] - x[j] * q[:, 2]
+        return compression
 
     ok = nonempty & (delta(first) > 0) & (delta(last) > 0)
     ok &= (start == 0) | ~(delta(before) > 0)
     ok &= (stop == nx) | ~(delta(after) > 0)
-    return ok & np.isfinite(q).all(axis=1)
+    consistent: np.ndarray = ok & np.isfinite(q).all(axis=1)
+    return consistent
 
 
 def _enumerate_runs(

@@ -99,7 +99,8 @@ def validate_field(modulus_pa: np.ndarray, params: ModelParams) -> np.ndarray:
 def column_stiffness(params: ModelParams, modulus_pa: np.ndarray) -> np.ndarray:
     """Column stiffness ``k_j = sum_i E_ij dx dz / t`` (N/m) of a ``(..., nz, nx)`` field."""
     E = np.asarray(modulus_pa, dtype=float)
-    return E.sum(axis=-2) * (params.dx_m * params.dz_m / params.pad_thickness_m)
+    k: np.ndarray = E.sum(axis=-2) * (params.dx_m * params.dz_m / params.pad_thickness_m)
+    return k
 
 
 def validate_random_field(params: ModelParams, sigma_pa: float, patch_m: float) -> tuple[float, float]:
@@ -150,7 +151,8 @@ class _AxisLayout:
     @property
     def count(self) -> np.ndarray:
         """Effective count ``(sum w)^2 / sum w^2`` of each group."""
-        return self.sum_w**2 / self.sum_w2
+        count: np.ndarray = self.sum_w**2 / self.sum_w2
+        return count
 
 
 def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
@@ -293,7 +295,8 @@ class PatchSampler:
         if self._ind_w.size:
             contrib = np.add.reduceat(truncated * self._ind_w_sigma, self._ind_starts, axis=1)
             G[:, self._ind_groups] += contrib
-        return G.reshape(n, *self._shape)
+        sums: np.ndarray = G.reshape(n, *self._shape)
+        return sums
 
     def draw_normals(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Draw the random numbers of ``n`` samples from ``rng``.
@@ -314,7 +317,8 @@ class PatchSampler:
     def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``)."""
         g = G.sum(axis=2) if G.shape[2] > 1 else G[:, :, 0]  # z is one group
-        return (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
+        k: np.ndarray = (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
+        return k
 
     def cells_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Cell moduli ``(n, nz, nx)`` (Pa) from group sums (``cells="cells"``)."""
@@ -375,4 +379,5 @@ def sample_cell_modulus(
 ) -> np.ndarray:
     """Draw one full ``(nz, nx)`` cell modulus field (Pa) of a random patch field."""
     sampler = PatchSampler(params, sigma_pa, patch_m, cells="cells", min_aggregate_count=min_aggregate_count)
-    return sampler.sample(rng, 1)[0]
+    field: np.ndarray = sampler.sample(rng, 1)[0]
+    return field

@@ -92,7 +92,8 @@ def damping_diagonal(params: ModelParams) -> np.ndarray:
     m = mass_diagonal(params)
     stiffness = np.array([params.disc_stiffness_n_per_m, ks + s0h, ksxx + s2h])
     zeta = np.array([params.disc_damping_ratio, params.pad_damping_ratio, params.tilt_damping_ratio])
-    return 2.0 * zeta * np.sqrt(stiffness * m)
+    damping: np.ndarray = 2.0 * zeta * np.sqrt(stiffness * m)
+    return damping
 
 
 def state_matrices(params: ModelParams, stiffness: np.ndarray) -> np.ndarray:

@@ -491,7 +491,11 @@ def reproduce(
     with tqdm(
         total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
     ) as bar:
-        cache.compute(keys, progress=lambda done, total: bar.update(done - bar.n))
+
+        def advance(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+        cache.compute(keys, progress=advance)
     timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -208,7 +208,8 @@ def sensitivity(
         yr, zr = y[:, r], z[:, r]
         left = g @ (np.conj(yr[3:]) / m)  # y_2^H M^-1 g_j
         right = w @ zr[:3]
-        return -dk_de * left * right / np.vdot(yr, zr)
+        derivative: np.ndarray = -dk_de * left * right / np.vdot(yr, zr)
+        return derivative
 
     locked = bool(modes.unstable[0, lo] or modes.unstable[0, hi])
     if locked:

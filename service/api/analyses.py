@@ -70,7 +70,9 @@ async def _run(runner: Runner, fn: Any, *args: Any, **kwargs: Any) -> dict[str, 
     return d
 
 
-async def _analyse(body: AnalysisCreate, settings: Settings, runner: Runner, field: np.ndarray | None) -> Any:
+async def _analyse(
+    body: AnalysisCreate, settings: Settings, runner: Runner, field: np.ndarray | None
+) -> dict[str, Any]:
     params, modulus = await run_in_threadpool(_prepare, body, settings, field)
     return await _run(runner, analyse, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance)
 
