@@ -218,12 +218,13 @@ class _Kronecker:
 
     @property
     def numbers_per_unit(self) -> int:
-        return self.az.shape[1] * self.ax_t.shape[0]
+        return int(self.az.shape[1] * self.ax_t.shape[0])
 
     def fields(self, w: np.ndarray) -> np.ndarray:
         W = w.reshape(w.shape[0], self.az.shape[1], self.ax_t.shape[0])
         # stacked matmul: one BLAS call per sample, so a sample's rounding does not depend on the batch
-        return np.matmul(np.matmul(self.az, W), self.ax_t)
+        fields: np.ndarray = np.matmul(np.matmul(self.az, W), self.ax_t)
+        return fields
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,7 +404,8 @@ class CorrelatedSampler:
         if self.marginal == "lognormal":
             g *= self._log_s
             g += self._log_m
-            return np.exp(g, out=g)
+            moduli: np.ndarray = np.exp(g, out=g)
+            return moduli
         # F^-1(Phi(g)) = sign(g) |ndtri(lo + span Phi(-|g|))|, accurate in both tails
         sign = np.signbit(g)
         np.abs(g, out=g)
