@@ -66,7 +66,8 @@ class EquilibriumBatch:
         if not params.has_removed_columns:
             return self.active_columns
         counts = np.concatenate([[0], np.cumsum(params.spring_columns)])
-        return counts[self.stop] - counts[self.start]
+        contact: np.ndarray = counts[self.stop] - counts[self.start]
+        return contact
 
 
 def _support_terms(params: ModelParams) -> tuple[float, float, float]:
