@@ -19,6 +19,7 @@ import numpy as np
 from ._checks import non_negative_real
 from ._streams import RNG_BLOCK, block_generator
 from .contact import solve_equilibrium_batch
+from .correlated import CorrelatedSampler, validate_correlated
 from .errors import CancelledError, InvalidParameterError
 from .fields import PatchSampler, validate_random_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, complex_modes_batch, validate_tolerance
@@ -36,42 +37,84 @@ __all__ = [
 ]
 
 _MAX_SAMPLES = 100_000_000
+#: Samples per progress report and cancellation check of correlated fields (slower to draw).
+_CORRELATED_CHUNK = 64
+
+Sampler = PatchSampler | CorrelatedSampler
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class StudyPoint:
     """One Monte-Carlo study point.
 
+    The random field is either the paper's patch field (``patch_m``, spec section 5)
+    or a correlated field (``kernel`` and ``correlation_m``, spec section 11).
+
     Attributes
     ----------
     mu
         Friction coefficient.
     sigma_pa
-        Standard deviation of the patch modulus (Pa).
+        Standard deviation of the patch (or cell) modulus (Pa).
     patch_m
-        Patch edge (m).
+        Patch edge (m) of a patch field; ``None`` for a correlated field.
     n_samples
         Number of random fields.
     seed
         Seed of the study's ``SeedSequence``.
+    kernel
+        ``"exponential"`` or ``"squared-exponential"`` for a correlated field, else ``None``.
+    correlation_m
+        Correlation length ``l`` (m) of a correlated field.
+    marginal
+        ``"truncnormal"`` (the paper's law; the only one of patch fields) or ``"lognormal"``.
     """
 
     mu: float
     sigma_pa: float
-    patch_m: float
+    patch_m: float | None = None
     n_samples: int
     seed: int
+    kernel: str | None = None
+    correlation_m: float | None = None
+    marginal: str = "truncnormal"
+
+    @property
+    def correlated(self) -> bool:
+        """Whether the point's fields are correlated fields (spec section 11)."""
+        return self.kernel is not None
 
     def validate(self, params: ModelParams) -> None:
         """Check the point against the model parameters (raises InvalidParameterError)."""
         non_negative_real("mu", self.mu, what="friction coefficient")
-        validate_random_field(params, self.sigma_pa, self.patch_m)
+        if self.kernel is None:
+            if self.correlation_m is not None:
+                raise InvalidParameterError("kernel", "a correlation length needs a kernel (exponential, ...)")
+            if self.patch_m is None:
+                raise InvalidParameterError("patch_m", "give a patch size, or a kernel and a correlation length")
+            if self.marginal != "truncnormal":
+                raise InvalidParameterError("marginal", "patch fields have the truncated normal law only")
+            validate_random_field(params, self.sigma_pa, self.patch_m)
+        else:
+            if self.patch_m is not None:
+                raise InvalidParameterError("patch_m", "give a patch size or a correlated field, not both")
+            if self.correlation_m is None:
+                raise InvalidParameterError("correlation_m", f"the {self.kernel} kernel needs a correlation length")
+            validate_correlated(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
         if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, (int, np.integer)):
             raise InvalidParameterError("n_samples", f"must be an integer, got {self.n_samples!r}")
         if not 1 <= self.n_samples <= _MAX_SAMPLES:
             raise InvalidParameterError("n_samples", f"must be between 1 and {_MAX_SAMPLES}, got {self.n_samples}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise InvalidParameterError("seed", f"must be a non-negative integer, got {self.seed!r}")
+
+    def sampler(self, params: ModelParams) -> Sampler:
+        """The field sampler of this point (call :meth:`validate` first)."""
+        if self.kernel is None:
+            assert self.patch_m is not None
+            return PatchSampler(params, self.sigma_pa, self.patch_m)
+        assert self.correlation_m is not None
+        return CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,8 +128,10 @@ class SampleBatch:
     growth_rate_per_s: np.ndarray
 
 
-def _column_draws(sampler: PatchSampler, seed: int, start: int, stop: int) -> np.ndarray:
+def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndarray:
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
+    if isinstance(sampler, CorrelatedSampler):
+        return sampler.columns(seed, start, stop)
     normals = np.empty((stop - start, sampler.n_normal))
     truncated = np.empty((stop - start, sampler.n_truncated))
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
@@ -106,7 +151,7 @@ def sample_range(
     *,
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
     batch_size: int = 1024,
-    sampler: PatchSampler | None = None,
+    sampler: Sampler | None = None,
 ) -> SampleBatch:
     """Compute samples ``start <= i < stop`` of a study point (a picklable worker task).
 
@@ -115,7 +160,7 @@ def sample_range(
     SampleBatch
         Unstable flags ``(m,)`` and frequencies and growth rates ``(m, 3)``, sorted by frequency.
     """
-    sampler = sampler or PatchSampler(params, point.sigma_pa, point.patch_m)
+    sampler = sampler or point.sampler(params)
     unstable, freq, growth = [], [], []
     for b0 in range(start, stop, batch_size):
         b1 = min(stop, b0 + batch_size)
@@ -223,8 +268,9 @@ def run_study(
             raise CancelledError(f"study cancelled after {done} of {n} samples")
 
     if workers == 1:
-        sampler = PatchSampler(params, point.sigma_pa, point.patch_m)
-        for a, b in _chunks(n, batch_size):
+        sampler = point.sampler(params)
+        step = min(batch_size, _CORRELATED_CHUNK) if point.correlated else batch_size
+        for a, b in _chunks(n, step):
             check()
             batches.append(
                 sample_range(params, point, a, b, tolerance=tolerance, batch_size=batch_size, sampler=sampler)
@@ -235,6 +281,8 @@ def run_study(
         return summarise(batches, histogram_bins=histogram_bins)
 
     chunk = max(1, min(batch_size, math.ceil(n / workers)))
+    if point.correlated:
+        chunk = min(chunk, 4 * _CORRELATED_CHUNK)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         pending: set[Future[SampleBatch]] = {
             pool.submit(sample_range, params, point, a, b, tolerance=tolerance, batch_size=batch_size)
