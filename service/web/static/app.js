@@ -713,8 +713,8 @@ function renderAnalysis(data) {
     hovertemplate: "x %{x} mm, z %{y} mm<br>%{z:.4g} MPa<extra></extra>",
   }], {
     margin: { t: 20, r: 10, b: 50, l: 60 },
-    xaxis: { title: { text: "x from the pad centre (mm; leading edge left)" } },
-    yaxis: { title: { text: "z (mm)" }, scaleanchor: "x" },
+    xaxis: { title: { text: "x from the pad centre (mm; leading edge left)" }, constrain: "domain" },
+    yaxis: { title: { text: "z (mm)" }, scaleanchor: "x", constrain: "domain" },
   }, PLOT_CONFIG);
 }
 
