@@ -534,10 +534,10 @@ def test_labels_keyboard_contrast_and_a_narrow_window(site: Site, page: WebDrive
     assert all(r >= 4.5 for r in ratios.values()), ratios
 
     page.set_window_size(390, 900)
-    for view in ("studies", "new", "analysis", "sweep"):
+    for view in ("new", "analysis", "sweep", "studies"):
         page.get(f"{site.url}/#/{view}")
         wait_visible(page, f"#view-{view}")
         time.sleep(0.2)
         overflow = page.execute_script("return document.documentElement.scrollWidth - window.innerWidth")
         assert overflow <= 0, (view, overflow)
-    shot(page, site, "web-narrow-new-study")
+    shot(page, site, "web-narrow-studies")

@@ -411,7 +411,7 @@ async function showStudies() {
     const row = el("tr", { "data-id": s.id },
       el("td", {}, el("a", { href: `#/studies/${s.id}`, text: s.id })),
       el("td", { class: "wide-only", text: s.created_at.replace("T", " ").slice(0, 19) }),
-      el("td", { class: "wide-only", text: `${s.points.total} points × ${s.samples} samples` }),
+      el("td", { class: "wide-only", text: `${s.points.total} point${s.points.total === 1 ? "" : "s"} × ${s.samples} samples` }),
       el("td", {}, el("span", { class: `badge ${s.status}`, text: s.status })),
       el("td", {}, progressCell(s)),
       el("td", {}, el("button", {
