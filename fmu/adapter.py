@@ -49,7 +49,7 @@ from squeal_model.io import read_field
 from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 
 from ._blas import single_threaded_blas
-from .variables import OUTPUTS
+from .variables import INPUTS, OUTPUTS
 
 __all__ = ["FmuStateError", "ResponseOverflowError", "SquealUnit"]
 
@@ -66,6 +66,7 @@ _DEFAULTS: dict[str, Any] = {
     "response_limit_m": 1.0,
     "mu": 0.3,
 }
+_INPUT_NAMES = frozenset(v.name for v in INPUTS)
 _ZERO_OUTPUTS: dict[str, float | bool] = {v.name: (False if v.kind == "Boolean" else 0.0) for v in OUTPUTS}
 
 
@@ -147,6 +148,11 @@ class SquealUnit:
             raise FmuStateError(f"{name} is an output and cannot be set")
         if name not in self._values and name not in _MODEL_NAMES:
             raise KeyError(name)
+        if self._initialised and name not in _INPUT_NAMES:
+            raise FmuStateError(
+                f"{name} is a parameter (variability fixed) and cannot change after exitInitializationMode; "
+                "reset the instance to change it"
+            )
         self._values[name] = value
         self._explicit.add(name)
 
@@ -166,6 +172,11 @@ class SquealUnit:
 
     def set_field_array(self, values: Any) -> None:
         """FMI 3.0 ``cell_young_modulus_pa``: store a flat field (Pa); checked by :meth:`initialise`."""
+        if self._initialised:
+            raise FmuStateError(
+                "cell_young_modulus_pa is a parameter (variability fixed) and cannot change after "
+                "exitInitializationMode; reset the instance to change it"
+            )
         self._field_array = np.array(values, dtype=float).ravel()
 
     def get_column_stiffness(self) -> list[float]:
@@ -340,13 +351,15 @@ class SquealUnit:
             key = (*self._key, float(step_size))
             phi = self._expm.get(key)
             if phi is None:
-                phi = expm(self._A * step_size)
+                with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+                    phi = expm(self._A * step_size)
                 self._expm[key] = phi
                 if len(self._expm) > _EXPM_CACHE_SIZE:
                     self._expm.popitem(last=False)
             else:
                 self._expm.move_to_end(key)
-            x = phi @ self._x
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = phi @ self._x
         if not np.all(np.isfinite(x)):
             growth = self._outputs["max_growth_rate_per_s"]
             self._outputs = outputs  # the step failed: the last good outputs remain

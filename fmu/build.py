@@ -1,8 +1,19 @@
 """Build the FMI 2.0 and FMI 3.0 co-simulation FMUs (``squeal fmu build --out DIR``).
 
 Each FMU carries its slave script, the pythonfmu runtime, and copies of the packages
-``squeal_model`` and ``fmu`` (without this build module) in its ``resources`` folder,
+``squeal_model`` and ``fmu`` (without the build modules) in its ``resources`` folder,
 so an importer needs only a Python with numpy and scipy.
+
+After pythonfmu/pythonfmu3 have written an FMU, the build
+
+- replaces the Linux wrapper binary by one compiled from the packages' own sources with the
+  changes of :mod:`fmu.wrapper` (stock binary and a :class:`FmuWrapperWarning` when that is not
+  possible), and records which one is inside in ``resources/squeal_wrapper.txt`` (the slaves
+  raise errors as FMI statuses only with squeal's wrapper);
+- completes the model description from :mod:`fmu.variables`: ``unit`` and ``min``/``max`` on
+  the variables, ``UnitDefinitions``, ``DefaultExperiment``, output ``dependencies=""`` (the
+  outputs change only in ``doStep``: no direct feed-through), and in FMI 3.0
+  ``canHandleVariableCommunicationStepSize="true"`` (pythonfmu3 writes ``false``).
 """
 
 from __future__ import annotations
@@ -10,23 +21,117 @@ from __future__ import annotations
 import shutil
 import sys
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import squeal_model
 from squeal_model import SquealError
 
-__all__ = ["FMI2_NAME", "FMI3_NAME", "FmuBuildError", "build_fmus"]
+from .slave_support import WRAPPER_MARKER
+
+__all__ = ["FMI2_NAME", "FMI3_NAME", "WRAPPER_MARKER", "FmuBuildError", "FmuWrapperWarning", "build_fmus"]
 
 FMI2_NAME = "SquealPinOnDisc.fmu"
 FMI3_NAME = "SquealPinOnDisc-fmi3.fmu"
 
 _HERE = Path(__file__).resolve().parent
-_RUNTIME_FILES = ("__init__.py", "_blas.py", "adapter.py", "variables.py", "py.typed")
+_RUNTIME_FILES = ("__init__.py", "_blas.py", "adapter.py", "slave_support.py", "variables.py", "py.typed")
 _SLAVES = {2: "squeal_fmi2_slave.py", 3: "squeal_fmi3_slave.py"}
+_PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 
 
 class FmuBuildError(SquealError, RuntimeError):
     """An FMU could not be built (missing builder, unwritable output folder, builder failure)."""
+
+
+class FmuWrapperWarning(UserWarning):
+    """The FMU keeps pythonfmu's stock wrapper binary (see :mod:`fmu.wrapper` for what that means)."""
+
+
+def _limit(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else repr(float(value))
+
+
+def _complete_model_description(xml: bytes, version: int) -> bytes:
+    """Units, limits, unit definitions, default experiment and output dependencies (see the module docstring)."""
+    from .variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, UNIT_DEFINITIONS, VARIABLES
+
+    specs = {v.name: v for v in (*VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
+    root = ElementTree.fromstring(xml)
+    for old in (*root.findall("UnitDefinitions"), *root.findall("DefaultExperiment")):
+        root.remove(old)
+    used: set[str] = set()
+    if version == 2:
+        elements = [(sv.attrib["name"], next(iter(sv))) for sv in root.iter("ScalarVariable")]
+    else:
+        elements = [(e.attrib["name"], e) for e in root.find("ModelVariables") or []]
+    for name, element in elements:
+        spec = specs.get(name)
+        unit = "s" if name == "time" else (spec.unit if spec is not None else "")
+        if unit and element.tag in ("Real", "Float64"):
+            element.set("unit", unit)
+            used.add(unit)
+        if spec is not None and spec.minimum is not None:
+            element.set("min", _limit(spec.minimum))
+        if spec is not None and spec.maximum is not None:
+            element.set("max", _limit(spec.maximum))
+    units = ElementTree.Element("UnitDefinitions")
+    for unit in sorted(used):
+        ElementTree.SubElement(
+            ElementTree.SubElement(units, "Unit", name=unit),
+            "BaseUnit",
+            {base: str(exponent) for base, exponent in UNIT_DEFINITIONS[unit].items()},
+        )
+    experiment = ElementTree.Element("DefaultExperiment", {k: repr(v) for k, v in DEFAULT_EXPERIMENT.items()})
+    children = list(root)
+    after_cs = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
+    root.insert(after_cs, units)
+    children = list(root)
+    before_vars = next(i for i, c in enumerate(children) if c.tag == "ModelVariables")
+    root.insert(before_vars, experiment)
+    structure = root.find("ModelStructure")
+    assert structure is not None
+    outputs = structure.find("Outputs") if version == 2 else structure
+    for unknown in outputs.findall("Unknown" if version == 2 else "Output") if outputs is not None else []:
+        unknown.set("dependencies", "")  # outputs change only in doStep: no direct feed-through
+    if version == 3:
+        cs = root.find("CoSimulation")
+        assert cs is not None
+        cs.set("canHandleVariableCommunicationStepSize", "true")
+    ElementTree.indent(root, space="\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="utf-8")
+
+
+def _finish(fmu: Path, version: int, work: Path) -> None:
+    """Rewrite the FMU with squeal's wrapper (or the stock one and a warning) and the completed model description."""
+    from .wrapper import build_wrapper
+
+    wrapper = build_wrapper(version, work)
+    if wrapper.library is None:
+        warnings.warn(
+            f"{fmu.name} keeps pythonfmu's stock wrapper ({wrapper.reason}): errors become fmiFatal and the process "
+            "may crash at exit (see docs/fmu.md)",
+            FmuWrapperWarning,
+            stacklevel=3,
+        )
+    marker = "squeal" if wrapper.library is not None else f"stock: {wrapper.reason}"
+    rebuilt = work / f"rebuilt-{version}.fmu"
+    with zipfile.ZipFile(fmu) as old, zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED) as new:
+        identifier = None
+        for info in old.infolist():
+            data = old.read(info)
+            if info.filename == "modelDescription.xml":
+                data = _complete_model_description(data, version)
+            elif info.filename.startswith(f"binaries/{_PLATFORM[version]}/") and wrapper.library is not None:
+                identifier = info.filename
+                data = wrapper.library.read_bytes()
+            new.writestr(info, data)
+        new.writestr(f"resources/{WRAPPER_MARKER}", marker + "\n")
+    if wrapper.library is not None and identifier is None:
+        raise FmuBuildError(f"{fmu.name} has no binaries/{_PLATFORM[version]}/ library to replace")
+    shutil.move(str(rebuilt), fmu)
 
 
 def _stage_packages(root: Path) -> list[Path]:
@@ -139,4 +244,6 @@ def build_fmus(out_dir: Path) -> list[Path]:
         packages = _stage_packages(work / "packages")
         fmi2 = _build_fmi2(_stage_script(work, 2), packages, out_dir / FMI2_NAME)
         fmi3 = _build_fmi3(_stage_script(work, 3), packages, out_dir / FMI3_NAME, work)
+        _finish(fmi2, 2, work)
+        _finish(fmi3, 3, work)
     return [fmi2, fmi3]

@@ -1,50 +1,35 @@
 """FMI 2.0 co-simulation slave of the squeal pin-on-disc model (pythonfmu; built by ``fmu.build``).
 
 A thin adapter: the variables of :mod:`fmu.variables` are registered with getters and
-setters onto one :class:`fmu.adapter.SquealUnit`, which calls :mod:`squeal_model`.
-Errors of the model become an FMI status and a log message:
+setters onto one :class:`fmu.adapter.SquealUnit`, which calls :mod:`squeal_model`. The
+module imports without numpy and scipy; a missing module fails ``fmi2Instantiate`` with a
+message naming the Python searched (:mod:`fmu.slave_support`).
 
-- bad parameters are logged (status ``fmi2Error``) by ``fmi2ExitInitializationMode``, and
-  every ``fmi2DoStep`` then fails with the same reason. Raising instead would make pythonfmu
-  report ``fmi2Fatal``, after which its wrapper crashes the importer in ``fmi2FreeInstance``;
-- a step whose inputs have no analysis (``mu < 0``, total lift-off...) logs the reason
-  with status ``fmi2Error`` and ends with ``fmi2Discard``, the only non-fatal failure
-  status pythonfmu lets ``doStep`` return.
+Statuses (docs/fmu.md, "Status codes"), with squeal's wrapper build (:mod:`fmu.wrapper`),
+which returns ``fmi2Error`` for an exception raised here:
+
+- a bad parameter: ``fmi2ExitInitializationMode`` returns ``fmi2Error``; every ``fmi2DoStep``
+  then returns ``fmi2Error`` with the same reason;
+- a parameter set after initialisation: ``fmi2Error``, the value unchanged;
+- a step whose inputs have no analysis (``mu < 0``, total lift-off) or whose growth overflows:
+  ``fmi2Discard`` with the reason logged, outputs kept, not terminated.
+
+With the stock wrapper (the build warns) every raised exception would be ``fmi2Fatal`` and
+crash ``fmi2FreeInstance``, so the slave then only logs those errors.
 """
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-def _missing_module_message(exc: ImportError) -> str:
-    """Say which module is missing and what the FMU needs from the importing Python."""
-    package = (exc.name or "a module").split(".")[0]
-    return (
-        f"SquealPinOnDisc FMU: cannot import {package!r} ({exc}). The FMU runs in the "
-        f"importer's Python ({sys.executable}, Python {sys.version.split()[0]}), which needs numpy and scipy "
-        "(python -m pip install numpy scipy); squeal_model and fmu travel in the FMU's resources folder."
-    )
-
-
-try:
-    from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
-    from pythonfmu.enums import Fmi2Initial, Fmi2Status
-
-    from fmu.adapter import SquealUnit
-    from fmu.variables import VARIABLES, VariableSpec
-    from squeal_model import SquealError
-except ImportError as _exc:
-    raise ImportError(_missing_module_message(_exc)) from _exc
+from fmu.slave_support import FmuCallError, StepFailure, classify, describe, has_squeal_wrapper, load_unit
+from fmu.variables import VARIABLES, VariableSpec
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
-
-
-def _describe(exc: Exception) -> str:
-    """The model's own message for its errors; the type too for anything unexpected."""
-    return str(exc) if isinstance(exc, SquealError) else f"internal error {type(exc).__name__}: {exc}"
 
 
 class SquealPinOnDisc(Fmi2Slave):
@@ -59,9 +44,16 @@ class SquealPinOnDisc(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.unit = SquealUnit(fmi3=False)
+        self.unit = load_unit(fmi3=False)  # ImportError (fatal: no instance) naming what is missing
+        self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         for spec in VARIABLES:
             self.register_variable(self._variable(spec), nested=False)
+
+    def _fail(self, message: str) -> None:
+        """Report an error: as fmi2Error (squeal's wrapper), or only in the log (stock wrapper)."""
+        if self.raises_errors:
+            raise FmuCallError(f"{self.instance_name}: {message}")
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
 
     def _variable(self, spec: VariableSpec) -> Any:
         unit = self.unit
@@ -70,7 +62,10 @@ class SquealPinOnDisc(Fmi2Slave):
             return unit.get(name)
 
         def setter(value: Any, name: str = spec.name) -> None:
-            unit.set(name, value)
+            try:
+                unit.set(name, value)
+            except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+                self._fail(f"cannot set {name}: {describe(exc)}")
 
         if spec.causality == "output":
             variability = Fmi2Variability.discrete if spec.kind == "Boolean" else Fmi2Variability.continuous
@@ -113,24 +108,22 @@ class SquealPinOnDisc(Fmi2Slave):
         return root
 
     def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs.
-
-        A bad parameter is logged with status error here and fails every ``doStep``: raising would
-        make pythonfmu report fmiFatal, after which its wrapper crashes in ``fmiFreeInstance``.
-        """
+        """Build the model from the parameters and analyse the initial inputs; fmi2Error for a bad parameter."""
         try:
             self.unit.initialise()
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self.log(f"{self.instance_name}: initialisation failed: {_describe(exc)}", Fmi2Status.error)
+            self._fail(f"initialisation failed: {describe(exc)}")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """One communication step; ``False`` (fmi2Discard) with a logged reason when it fails."""
+        """One communication step; ``False`` (fmi2Discard, reason logged) or fmi2Error when it fails."""
         try:
             self.unit.step(current_time, step_size)
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self.log(
-                f"{self.instance_name}: doStep at t = {current_time:g} s failed: {_describe(exc)}", Fmi2Status.error
-            )
+            kind, message = classify(exc)
+            message = f"doStep at t = {current_time:g} s failed: {message}"
+            if kind == StepFailure.ERROR and self.raises_errors:
+                self._fail(message)
+            self.log(f"{self.instance_name}: {message}", Fmi2Status.discard)
             return False
         return True
 

@@ -10,48 +10,35 @@ Two pythonfmu3 0.3 traps are avoided here: its default array setter calls
 setters), and it cuts an array's start attribute longer than 1000 characters to one
 character (our field variable writes its whole start).
 
-Errors: bad parameters are logged (status error) by ``fmi3ExitInitializationMode`` and
-every ``fmi3DoStep`` then returns ``fmi3Error`` with the same reason (raising would make
-pythonfmu3 report ``fmi3Fatal``); a failed step returns ``fmi3Error`` with the reason logged.
+Statuses as in the FMI 2.0 slave (docs/fmu.md, "Status codes"): with squeal's wrapper build
+(:mod:`fmu.wrapper`) a bad parameter makes ``fmi3ExitInitializationMode`` return ``fmi3Error``,
+a parameter set after initialisation or a ``Get*``/``Set*`` value count that does not match
+returns ``fmi3Error``, and a step whose inputs have no analysis returns ``fmi3Discard``
+(outputs kept, ``terminateSimulation`` false). The module imports without numpy and scipy.
 """
 
 from __future__ import annotations
 
-import sys
+from collections.abc import Sequence
 from typing import Any
 
+from pythonfmu3 import (
+    Boolean,
+    Dimension,
+    Float64,
+    Fmi3Causality,
+    Fmi3Initial,
+    Fmi3Slave,
+    Fmi3Status,
+    Fmi3StepResult,
+    Fmi3Variability,
+    Int32,
+    String,
+    UInt64,
+)
 
-def _missing_module_message(exc: ImportError) -> str:
-    """Say which module is missing and what the FMU needs from the importing Python."""
-    package = (exc.name or "a module").split(".")[0]
-    return (
-        f"SquealPinOnDisc FMU: cannot import {package!r} ({exc}). The FMU runs in the "
-        f"importer's Python ({sys.executable}, Python {sys.version.split()[0]}), which needs numpy and scipy "
-        "(python -m pip install numpy scipy); squeal_model and fmu travel in the FMU's resources folder."
-    )
-
-
-try:
-    from pythonfmu3 import (
-        Boolean,
-        Dimension,
-        Float64,
-        Fmi3Causality,
-        Fmi3Initial,
-        Fmi3Slave,
-        Fmi3Status,
-        Fmi3StepResult,
-        Fmi3Variability,
-        Int32,
-        String,
-        UInt64,
-    )
-
-    from fmu.adapter import SquealUnit
-    from fmu.variables import FMI3_ARRAYS, VARIABLES, VariableSpec
-    from squeal_model import SquealError
-except ImportError as _exc:
-    raise ImportError(_missing_module_message(_exc)) from _exc
+from fmu.slave_support import FmuCallError, StepFailure, classify, describe, has_squeal_wrapper, load_unit
+from fmu.variables import FMI3_ARRAYS, VARIABLES, VariableSpec
 
 _STRUCTURAL = ("nx", "nz")
 
@@ -65,11 +52,6 @@ class _WholeStartFloat64(Float64):
         return str(formatter(value))
 
 
-def _describe(exc: Exception) -> str:
-    """The model's own message for its errors; the type too for anything unexpected."""
-    return str(exc) if isinstance(exc, SquealError) else f"internal error {type(exc).__name__}: {exc}"
-
-
 class SquealPinOnDisc(Fmi3Slave):
     """Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014): complex modes, lock-in, time response."""
 
@@ -81,7 +63,8 @@ class SquealPinOnDisc(Fmi3Slave):
             "Dufrénoy 2014): complex modes, mode lock-in and the linearised time response for mu and u inputs"
         )
         self.version = "0.1.0"
-        self.unit = SquealUnit(fmi3=True)
+        self.unit = load_unit(fmi3=True)  # ImportError (fatal: no instance) naming what is missing
+        self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         self.time = 0.0
         self.register_variable(
             Float64(
@@ -108,7 +91,7 @@ class SquealPinOnDisc(Fmi3Slave):
                 description=field.description,
                 dimensions=[Dimension(valueReference=str(refs["nz"])), Dimension(valueReference=str(refs["nx"]))],
                 getter=self.unit.get_field_array,
-                setter=self.unit.set_field_array,
+                setter=self._setter(field.name, self.unit.set_field_array),
             ),
             nested=False,
         )
@@ -125,20 +108,36 @@ class SquealPinOnDisc(Fmi3Slave):
             nested=False,
         )
 
+    def _fail(self, message: str) -> None:
+        """Report an error: as fmi3Error (squeal's wrapper), or only in the log (stock wrapper)."""
+        if self.raises_errors:
+            raise FmuCallError(f"{self.instance_name}: {message}")
+        self.log(f"{self.instance_name}: {message}", Fmi3Status.error)
+
+    def _setter(self, name: str, store: Any) -> Any:
+        def setter(value: Any) -> None:
+            try:
+                store(value)
+            except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+                self._fail(f"cannot set {name}: {describe(exc)}")
+
+        return setter
+
     def _variable(self, spec: VariableSpec) -> Any:
         unit = self.unit
 
         def getter(name: str = spec.name) -> Any:
             return unit.get(name)
 
-        def setter(value: Any, name: str = spec.name) -> None:
-            unit.set(name, value)
-
         def int_getter(name: str = spec.name) -> int:
             return int(unit.get(name))
 
-        def int_setter(value: Any, name: str = spec.name) -> None:
+        setter = self._setter(spec.name, lambda value, name=spec.name: unit.set(name, value))
+
+        def store_int(value: Any, name: str = spec.name) -> None:
             unit.set(name, int(getattr(value, "value", value)))
+
+        int_setter = self._setter(spec.name, store_int)
 
         if spec.name in _STRUCTURAL:
             return UInt64(
@@ -180,26 +179,58 @@ class SquealPinOnDisc(Fmi3Slave):
             setter=setter,
         )
 
-    def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs.
+    def _count_matches(self, vrs: Sequence[int], values: Sequence[Any]) -> bool:
+        """Whether ``values`` has one value per element of the variables ``vrs`` (fmi3Error otherwise)."""
+        expected = sum(getattr(self.vars[vr], "size", lambda _: 1)(self.vars) for vr in vrs)
+        if len(values) != expected:
+            self._fail(f"the variables {list(vrs)} hold {expected} values, but nValues = {len(values)}")
+            return False  # stock wrapper: logged, nothing stored
+        return True
 
-        A bad parameter is logged with status error here and fails every ``doStep``: raising would
-        make pythonfmu report fmiFatal, after which its wrapper crashes in ``fmiFreeInstance``.
-        """
+    def set_float64(self, vrs: list[int], values: list[float]) -> None:
+        """Check the value count, then store (pythonfmu3)."""
+        if self._count_matches(vrs, values):
+            super().set_float64(vrs, values)
+
+    def set_int32(self, vrs: list[int], values: list[int]) -> None:
+        """Check the value count, then store (pythonfmu3)."""
+        if self._count_matches(vrs, values):
+            super().set_int32(vrs, values)
+
+    def set_uint64(self, vrs: list[int], values: list[int]) -> None:
+        """Check the value count, then store (pythonfmu3)."""
+        if self._count_matches(vrs, values):
+            super().set_uint64(vrs, values)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """Check the value count, then store (pythonfmu3)."""
+        if self._count_matches(vrs, values):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """Check the value count, then store (pythonfmu3)."""
+        if self._count_matches(vrs, values):
+            super().set_string(vrs, values)
+
+    def exit_initialization_mode(self) -> None:
+        """Build the model from the parameters and analyse the initial inputs; fmi3Error for a bad parameter."""
         try:
             self.unit.initialise()
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self.log(f"{self.instance_name}: initialisation failed: {_describe(exc)}", Fmi3Status.error)
+            self._fail(f"initialisation failed: {describe(exc)}")
 
     def do_step(self, current_time: float, step_size: float) -> Fmi3StepResult:
-        """One communication step; fmi3Error with a logged reason when it fails."""
+        """One communication step; fmi3Discard (reason logged) or fmi3Error when it fails."""
         try:
             self.unit.step(current_time, step_size)
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self.log(
-                f"{self.instance_name}: doStep at t = {current_time:g} s failed: {_describe(exc)}", Fmi3Status.error
-            )
-            return Fmi3StepResult(status=Fmi3Status.error)
+            kind, message = classify(exc)
+            message = f"doStep at t = {current_time:g} s failed: {message}"
+            if kind == StepFailure.ERROR:
+                self._fail(message)
+                return Fmi3StepResult(status=Fmi3Status.error)
+            self.log(f"{self.instance_name}: {message}", Fmi3Status.discard)
+            return Fmi3StepResult(status=Fmi3Status.discard)
         return Fmi3StepResult()
 
     def _get_fmu_state(self) -> dict[str, Any]:

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmu.variables import OUTPUTS, VARIABLES
+from fmu.variables import DEFAULT_EXPERIMENT, OUTPUTS, VARIABLES
 from squeal_model import (
     analyse,
     column_stiffness,
@@ -200,50 +201,50 @@ def test_field_file_and_support_displacement_input(driver: Driver, tmp_path: Pat
     assert_matches({n: driver.get(n) for n in [*REAL_OUTPUTS, "unstable"]}, want, "after input change")
 
 
-# -- bad input ------------------------------------------------------------------------------------
+# -- bad input (docs/fmu.md, "Status codes") ----------------------------------------------------
 BAD_PARAMETERS = [
     ({"disc_stiffness_n_per_m": -1.0}, "disc_stiffness_n_per_m: must be positive"),
     ({"mu": -0.1}, "mu: friction coefficient must be finite and >= 0"),
     ({"field_file": "/nonexistent/field.npy"}, "field file '/nonexistent/field.npy' does not exist"),
     ({"preset": "nope"}, "preset: unknown preset 'nope'"),
     ({"support_displacement_m": -1e-3}, "lifts off the disc completely"),
+    ({"response_limit_m": 0.0}, "response_limit_m: must be finite and > 0"),
 ]
+ERROR, DISCARD = 3, 2
+
+
+def assert_initialisation_fails(driver: Driver, message: str, **values: Any) -> None:
+    """exitInitializationMode returns Error with the reason logged; every doStep then returns Error."""
+    driver.setup(**values)
+    with pytest.raises(FMICallException) as info:
+        driver.fmu.exitInitializationMode()
+    assert info.value.status == ERROR
+    assert any(s == ERROR and "initialisation failed: " in m and message in m for s, m in driver.messages), (
+        driver.messages
+    )
+    with pytest.raises(FMICallException) as info:
+        driver.step(0.0, 1e-4)
+    assert info.value.status == ERROR
+    status, last = driver.messages[-1]
+    assert status == ERROR and "the instance did not initialise: " in last and message in last, last
 
 
 @pytest.mark.parametrize(("values", "message"), BAD_PARAMETERS, ids=[m.split(":")[0][:20] for _, m in BAD_PARAMETERS])
-def test_bad_parameters_fail_with_a_message(driver: Driver, values: dict, message: str) -> None:
-    driver.start(**values)  # logs the error; raising would be fmiFatal, and pythonfmu then crashes in freeInstance
-    assert any(
-        s == 3 and m.startswith("instance: initialisation failed: ") and message in m for s, m in driver.messages
-    )
-    assert_step_fails(driver, "the instance did not initialise: ", message)
-
-
-def assert_step_fails(driver: Driver, *parts: str) -> None:
-    with pytest.raises(FMICallException) as info:
-        driver.step(0.0, 1e-4)
-    assert info.value.status == (2 if driver.version == 2 else 3)  # fmi2Discard / fmi3Error
-    status, message = driver.messages[-1]
-    assert status == 3 and all(p in message for p in parts), message
+def test_bad_parameters_make_exit_initialization_return_error(driver: Driver, values: dict, message: str) -> None:
+    assert_initialisation_fails(driver, message, **values)
 
 
 @pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
-def test_simulate_fmu_with_bad_parameter_stops_instead_of_crashing(fmu_paths: dict[int, Path], v: int) -> None:
+def test_simulate_fmu_with_bad_parameter_stops_at_initialisation(fmu_paths: dict[int, Path], v: int) -> None:
     values = {"nx": 30, "nz": 20, "pad_mass_kg": -0.07}
-    if v == 3:
-        with pytest.raises(FMICallException, match="fmi3DoStep failed with status 3"):
-            simulate_fmu(str(fmu_paths[v]), start_values=values, stop_time=1e-3, output=["normal_force_n"])
-        return
-    # fmpy ends an FMI 2.0 simulation at the last good time when doStep is discarded
-    result = simulate_fmu(str(fmu_paths[v]), start_values=values, stop_time=1e-3, output_interval=1e-4)
-    assert result["time"][-1] == 0.0
+    with pytest.raises(FMICallException, match=f"fmi{v}ExitInitializationMode failed with status 3"):
+        simulate_fmu(str(fmu_paths[v]), start_values=values, stop_time=1e-3, output=["normal_force_n"])
 
 
-def test_malformed_and_wrong_size_field_files(driver: Driver, tmp_path: Path) -> None:
+def test_malformed_field_file(driver: Driver, tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("1,2,x\n")
-    driver.start(field_file=str(bad))
-    assert_step_fails(driver, "CSV row 1 has a value that is not a number")
+    assert_initialisation_fails(driver, "CSV row 1 has a value that is not a number", field_file=str(bad))
 
 
 def test_wrong_field_shape(version: int, unzipped: dict[int, Path], tmp_path: Path) -> None:
@@ -252,13 +253,14 @@ def test_wrong_field_shape(version: int, unzipped: dict[int, Path], tmp_path: Pa
         if version == 2:
             path = tmp_path / "small.csv"
             np.savetxt(path, np.full((3, 4), 3e9), delimiter=",")
-            d.start(nx=30, nz=20, field_file=str(path))
-            assert_step_fails(d, "field has shape (3, 4), expected (nz, nx) = (20, 30)")
+            message = "field has shape (3, 4), expected (nz, nx) = (20, 30)"
+            assert_initialisation_fails(d, message, nx=30, nz=20, field_file=str(path))
         else:
             d.setup(nx=30, nz=20)
-            d.set("cell_young_modulus_pa", np.full(100, 3e9))
-            d.fmu.exitInitializationMode()
-            assert_step_fails(d, "cell_young_modulus_pa has 100 values, expected nz * nx = 20 * 30 = 600")
+            with pytest.raises(FMICallException) as info:
+                d.set("cell_young_modulus_pa", np.full(100, 3e9))
+            assert info.value.status == ERROR  # the count does not match the (nz, nx) array
+            assert "hold 600 values, but nValues = 100" in d.log_text()
     finally:
         d.close()
 
@@ -267,18 +269,64 @@ def test_wrong_field_shape(version: int, unzipped: dict[int, Path], tmp_path: Pa
     ("name", "value", "message"),
     [("mu", -0.2, "mu: friction coefficient must be finite and >= 0"), ("support_displacement_m", -1e-3, "lifts off")],
 )
-def test_failing_step_returns_error_status_with_reason(driver: Driver, name: str, value: float, message: str) -> None:
+def test_step_without_equilibrium_is_discarded_and_can_be_repeated(
+    driver: Driver, name: str, value: float, message: str
+) -> None:
     driver.start(nx=30, nz=20)
     driver.step(0.0, 1e-4)
-    before = {n: driver.get(n) for n in REAL_OUTPUTS}
+    names = [*REAL_OUTPUTS, *RESPONSE]
+    before = {n: driver.get(n) for n in names}
     driver.set(name, value)
     with pytest.raises(FMICallException) as info:
         driver.step(1e-4, 1e-4)
-    assert info.value.status == (2 if driver.version == 2 else 3)  # fmi2Discard / fmi3Error
-    assert message in driver.log_text()
-    assert {n: driver.get(n) for n in REAL_OUTPUTS} == before  # the last good outputs remain
+    assert info.value.status == DISCARD
+    assert any(s == DISCARD and message in m for s, m in driver.messages)
+    assert {n: driver.get(n) for n in names} == before  # the last good outputs and response remain
+    if driver.version == 2:
+        assert not driver.fmu.getBooleanStatus(fmi2Terminated)  # the instance may go on
+        assert driver.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(1e-4)
     driver.set(name, 0.3 if name == "mu" else PAPER.support_displacement_m)
-    driver.step(1e-4, 1e-4)  # and the instance recovers once the input is valid again
+    driver.step(1e-4, 1e-4)  # the same step again, with valid inputs
+    assert driver.get("disc_displacement_m") != before["disc_displacement_m"]
+
+
+def test_fixed_parameter_set_after_initialisation_is_an_error(driver: Driver) -> None:
+    driver.start(nx=30, nz=20)
+    for name, value in (("pad_mass_kg", 0.5), ("nx", 40)):
+        with pytest.raises(FMICallException) as info:
+            driver.set(name, value)
+        assert info.value.status == ERROR
+        assert f"cannot set {name}: {name} is a parameter (variability fixed)" in driver.log_text()
+    assert driver.get("pad_mass_kg") == PAPER.pad_mass_kg and driver.get("nx") == 30  # unchanged
+    driver.set("mu", 0.25)  # inputs may change
+    driver.step(0.0, 1e-4)
+    assert driver.get("normal_force_n") == pytest.approx(
+        expected_outputs(make_params("paper", {"nx": 30, "nz": 20}), 0.25)["normal_force_n"], rel=1e-12
+    )
+
+
+@pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
+def test_lock_in_response_saturates_instead_of_overflowing(fmu_paths: dict[int, Path], v: int) -> None:
+    # at the default mu = 0.3 (inside lock-in) 1 s of response would reach ~1e140 m and then NaN
+    names = ["disc_displacement_m", "pad_displacement_m", "pad_rotation_rad", "response_saturated"]
+    result = simulate_fmu(str(fmu_paths[v]), stop_time=1.0, output_interval=1e-3, output=names)
+    for name in names[:3]:
+        assert np.all(np.isfinite(result[name])), name
+    assert np.max(np.abs(result["disc_displacement_m"])) <= 1.0  # response_limit_m
+    saturated = result["response_saturated"].astype(bool)
+    assert not saturated[0] and saturated[-1]
+    first = int(np.argmax(saturated))  # growth from 1e-6 m at ~447 1/s: not within the default experiment
+    assert DEFAULT_EXPERIMENT["stopTime"] < result["time"][first] < 0.1
+
+
+def test_a_step_whose_growth_overflows_is_discarded(driver: Driver) -> None:
+    driver.start(nx=30, nz=20)  # mu = 0.3: growth about 447 1/s
+    with pytest.raises(FMICallException) as info:
+        driver.step(0.0, 5.0)  # exp(447 * 5) overflows a double
+    assert info.value.status == DISCARD
+    assert "the time response overflows within one step of 5 s" in driver.log_text()
+    assert driver.get("disc_displacement_m") == 1e-6
+    driver.step(0.0, 1e-4)
 
 
 # -- instances, reset, state ----------------------------------------------------------------------
