@@ -30,10 +30,12 @@ __all__ = [
     "consistent_runs",
     "equilibrium",
     "load_vector",
+    "mass_matrix",
     "modes",
     "overlap_matrix",
     "patch_field",
     "residual",
+    "root_error_bound",
     "spring_stiffness",
     "stiffness_matrix",
     "stiffness_matrix_loops",
@@ -229,9 +231,14 @@ class RefModes:
     condition: float  # condition number of the unit eigenvector matrix (large next to a coalescence)
 
 
+def mass_matrix(p: ModelParams) -> np.ndarray:
+    """``M = diag(M_d, M_p, J)``."""
+    return np.diag([p.disc_mass_kg, p.pad_mass_kg, p.pad_inertia_kg_m2])
+
+
 def modes(p: ModelParams, K: np.ndarray, tolerance: float = 1e-6) -> RefModes:
     """Modes of ``K v = lambda M v`` by ``scipy.linalg.eig``, ``s^2 = -lambda``."""
-    M = np.diag([p.disc_mass_kg, p.pad_mass_kg, p.pad_inertia_kg_m2])
+    M = mass_matrix(p)
     lam, v = scipy.linalg.eig(K, M)
     rows = []
     for kk in range(3):
@@ -343,6 +350,47 @@ def canonical_order(frequency: np.ndarray, growth: np.ndarray, rtol: float = 1e-
     return np.array(out)
 
 
+#: Backward-error factor of LAPACK's QR (``eig``) and QZ (``ggev``) algorithms: the computed eigenvalues
+#: are exact for a matrix (pencil) perturbed by at most about ``n^2 eps`` times its norm, ``n = 3``
+#: (Golub & Van Loan, Matrix Computations, sections 7.5.6 and 7.7.5: "a small multiple of u").
+BACKWARD_ERROR_FACTOR = 9.0
+
+
+def root_error_bound(p: ModelParams, K_core: np.ndarray, K_ref: np.ndarray) -> np.ndarray:
+    """First-order bound on ``|s_core - s_ref|`` (rad/s) of each mode, in the order of ``modes(p, K_ref)``.
+
+    The reference solves the pencil ``(K, M)`` by QZ, the core ``M^-1 K`` by QR. A backward-stable
+    solver returns the eigenvalues of a matrix perturbed by ``E``; to first order eigenvalue ``k``
+    then moves by ``|y^H E x| / |y^H M x|`` (right and left eigenvectors ``x``, ``y``), so
+
+    - reference: ``|d lambda| <= c eps (||K|| + |lambda| ||M||) ||y|| ||x|| / |y^H M x|``,
+    - core: ``|d lambda| <= c eps ||M^-1 K|| ||M y|| ||x|| / |y^H M x|`` (``M y`` is the left
+      eigenvector of ``M^-1 K``), plus the difference of the two assembled matrices,
+      ``||K_core - K_ref|| ||y|| ||x|| / |y^H M x|``,
+
+    with ``c = BACKWARD_ERROR_FACTOR``; ``s^2 = -lambda`` gives ``|d s| = |d lambda| / (2 |s|)``.
+    The bound grows with the spread of the eigenvalues (``||K|| / |lambda|``) and with their
+    conditioning (``||y|| ||x|| / |y^H M x|``, large next to a coalescence); it is not a constant.
+    """
+    M = mass_matrix(p)
+    lam, left, right = scipy.linalg.eig(K_ref, M, left=True, right=True)
+    eps = float(np.finfo(float).eps)
+    norm_k, norm_m = np.linalg.norm(K_ref, 2), np.linalg.norm(M, 2)
+    norm_a = np.linalg.norm(np.linalg.solve(M, K_ref), 2)
+    norm_dk = np.linalg.norm(np.asarray(K_core) - K_ref, 2)
+    bound = np.empty(3)
+    for k in range(3):
+        y, x = left[:, k], right[:, k]
+        denominator = abs(np.vdot(y, M @ x))
+        pencil = np.linalg.norm(y) * np.linalg.norm(x) / denominator
+        standard = np.linalg.norm(M @ y) * np.linalg.norm(x) / denominator
+        dlam = BACKWARD_ERROR_FACTOR * eps * ((norm_k + abs(lam[k]) * norm_m) * pencil + norm_a * standard)
+        dlam += norm_dk * pencil
+        bound[k] = dlam / (2 * abs(np.sqrt(complex(-lam[k]))))
+    ordered = modes(p, K_ref).eigenvalues
+    return np.array([bound[np.argmin(np.abs(lam - value))] for value in ordered])
+
+
 def assert_modes_match(
     frequency: np.ndarray,
     growth: np.ndarray,
@@ -353,18 +401,26 @@ def assert_modes_match(
     unstable: np.ndarray | None = None,
     rtol: float = 1e-9,
     ptol: float | None = None,
+    root_tolerance: np.ndarray | None = None,
 ) -> None:
     """Assert that one sample's modes (core arrays, shape ``(3,)``) match the reference.
 
     ``ptol`` is the absolute tolerance of the participations (default ``rtol``).
+    ``root_tolerance`` (rad/s, one per mode in the order of ``ref``, e.g. from
+    :func:`root_error_bound`) replaces ``rtol`` for frequencies and growth rates.
     """
     mine = canonical_order(np.asarray(frequency), np.asarray(growth))
     theirs = canonical_order(ref.frequency_hz, ref.growth_rate_per_s)
     f, a = np.asarray(frequency)[mine], np.asarray(growth)[mine]
     rf, ra = ref.frequency_hz[theirs], ref.growth_rate_per_s[theirs]
     modulus = np.hypot(2 * math.pi * rf, ra)
-    np.testing.assert_allclose(f, rf, rtol=rtol, atol=rtol * float(rf.max()), err_msg="frequency")
-    np.testing.assert_allclose(a, ra, rtol=0, atol=rtol * float(modulus.max()), err_msg="growth rate")
+    if root_tolerance is None:
+        np.testing.assert_allclose(f, rf, rtol=rtol, atol=rtol * float(rf.max()), err_msg="frequency")
+        np.testing.assert_allclose(a, ra, rtol=0, atol=rtol * float(modulus.max()), err_msg="growth rate")
+    else:
+        tol = np.asarray(root_tolerance)[theirs]
+        np.testing.assert_array_less(np.abs(f - rf), tol / (2 * math.pi), err_msg="frequency (Hz) vs its bound")
+        np.testing.assert_array_less(np.abs(a - ra), tol, err_msg="growth rate (1/s) vs its bound")
     if damping is not None:
         np.testing.assert_allclose(np.asarray(damping)[mine], ref.damping_ratio[theirs], rtol=0, atol=rtol)
     if unstable is not None:

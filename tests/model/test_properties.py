@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from squeal_model import ModelParams, NoContactError, analyse, make_params, sample_cell_modulus
 
 from . import reference as ref
 from .conftest import gradient_field
-
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _log_uniform(lo: float, hi: float) -> st.SearchStrategy[float]:
@@ -67,8 +66,34 @@ def _scales(p: ModelParams) -> np.ndarray:
     return np.array([load, load, load * p.pad_length_m])
 
 
-@SETTINGS
+#: Found by Hypothesis (shrunk): eigenvalues spanning 5.7 decades (101 Hz, 2.4 kHz, 7.4 kHz), where the
+#: reference's QZ solution of the badly scaled pencil (K, M) puts the lowest frequency 7.8e-8 off the
+#: exact value (the core is within 1e-14 of it).
+WIDE_SPREAD = make_params(
+    "paper",
+    {
+        "disc_mass_kg": 2.718281828459045,
+        "disc_stiffness_n_per_m": 5910522063.023291,
+        "pad_mass_kg": 0.01831563888873418,
+        "pad_inertia_kg_m2": 6.14421235332821e-06,
+        "support_stiffness_1_n_per_m": 22026.465794806718,
+        "support_stiffness_2_n_per_m": 22026.465794806718,
+        "support_spacing_m": 0.01831563888873418,
+        "support_displacement_m": 0.0009118819655545162,
+        "pad_length_m": 0.01831563888873418,
+        "pad_width_m": 0.01831563888873418,
+        "pad_thickness_m": 0.006737946999085467,
+        "young_modulus_pa": 178482300.96318725,
+        "nx": 2,
+        "nz": 2,
+        "friction_arm_m": 0.0234375,
+        "pad_offset_m": 0.0,
+    },
+)
+
+
 @given(p=PARAMS, kind=FIELD_KIND, seed=st.integers(0, 2**32 - 1), mu=st.floats(0.0, 1.0))
+@example(p=WIDE_SPREAD, kind="homogeneous", seed=0, mu=0.5)
 def test_equilibrium_is_exact_consistent_and_agrees_with_the_reference(
     p: ModelParams, kind: str, seed: int, mu: float
 ) -> None:
@@ -95,7 +120,7 @@ def test_equilibrium_is_exact_consistent_and_agrees_with_the_reference(
         eq.q[2], r.equilibrium.q[2], rtol=1e-9, atol=1e-9 * abs(r.equilibrium.q[1]) / p.pad_length_m
     )
     np.testing.assert_allclose(eq.normal_force_n, r.equilibrium.normal_force, rtol=1e-9)
-    # eigenvalues are ill-conditioned next to a coalescence; compare where the gap allows 1e-9
+    # next to a coalescence the eigenvalues are too ill-conditioned for a first-order error bound
     lam = np.sort_complex(r.modes.eigenvalues)
     gap = min(abs(lam[i] - lam[j]) for i in range(3) for j in range(i + 1, 3))
     assume(gap > 1e-5 * abs(lam).max() or abs(lam.imag).max() > 1e-5 * abs(lam).max())
@@ -104,12 +129,48 @@ def test_equilibrium_is_exact_consistent_and_agrees_with_the_reference(
         np.array([m.growth_rate_per_s for m in a.modes]),
         r.modes,
         participation=np.array([list(m.participation.values()) for m in a.modes]),
-        rtol=1e-9,
         ptol=1e-9 * max(1.0, r.modes.condition),  # eigenvectors are as sensitive as their basis
+        # both solvers' rounding, through each eigenvalue's condition number and the spread
+        root_tolerance=ref.root_error_bound(p, eq.stiffness, r.equilibrium.stiffness),
     )
 
 
-@SETTINGS
+def _exact_eigenvalue(p: ModelParams, K: np.ndarray, near: float) -> float:
+    """The real eigenvalue of the float matrix ``M^-1 K`` next to ``near``, by rational arithmetic.
+
+    Bisection on the exact characteristic polynomial of the matrix as stored (entries and
+    masses read as exact rationals), to well below float resolution.
+    """
+    m = [Fraction(p.disc_mass_kg), Fraction(p.pad_mass_kg), Fraction(p.pad_inertia_kg_m2)]
+    A = [[Fraction(float(K[i, j])) / m[i] for j in range(3)] for i in range(3)]
+    trace = A[0][0] + A[1][1] + A[2][2]
+    minors = sum(A[i][i] * A[j][j] - A[i][j] * A[j][i] for i in range(3) for j in range(i + 1, 3))
+    det = (
+        A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
+        - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
+        + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0])
+    )
+
+    def poly(x: Fraction) -> Fraction:
+        return x**3 - trace * x**2 + minors * x - det
+
+    lo, hi = Fraction(near) * Fraction(999, 1000), Fraction(near) * Fraction(1001, 1000)
+    assert (poly(lo) > 0) != (poly(hi) > 0), "no eigenvalue within 0.1 % of the guess"
+    for _ in range(70):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if (poly(mid) > 0) == (poly(lo) > 0) else (lo, mid)
+    return float(lo)
+
+
+def test_core_frequencies_are_exact_where_the_eigenvalues_spread_widely() -> None:
+    # the tolerance above is the reference's: the core's lowest mode is right to round-off
+    a = analyse(WIDE_SPREAD, mu=0.5)
+    for m in a.modes:
+        omega = 2 * math.pi * m.frequency_hz
+        exact = _exact_eigenvalue(WIDE_SPREAD, a.equilibrium.stiffness, omega**2)
+        assert abs(omega - math.sqrt(exact)) <= 1e-13 * omega
+
+
 @given(p=PARAMS, kind=FIELD_KIND, seed=st.integers(0, 2**32 - 1))
 def test_without_friction_the_system_is_symmetric_and_stable(p: ModelParams, kind: str, seed: int) -> None:
     E = _field(p, kind, seed)
@@ -122,7 +183,6 @@ def test_without_friction_the_system_is_symmetric_and_stable(p: ModelParams, kin
         np.testing.assert_allclose(sum(m.participation.values()), 1.0, rtol=1e-12)
 
 
-@SETTINGS
 @given(p=PARAMS, seed=st.integers(0, 2**32 - 1), mu=st.floats(0.0, 1.0))
 def test_modes_are_sorted_and_growth_comes_in_pairs(p: ModelParams, seed: int, mu: float) -> None:
     E = _field(p, "patch", seed)
@@ -140,3 +200,9 @@ def test_modes_are_sorted_and_growth_comes_in_pairs(p: ModelParams, seed: int, m
         i, j = np.flatnonzero(big)
         np.testing.assert_allclose(f[i], f[j], rtol=1e-9)
         np.testing.assert_allclose(g[i], -g[j], rtol=1e-6)
+
+
+def test_local_and_ci_runs_use_the_same_derandomised_profile() -> None:
+    # tests/conftest.py loads it unconditionally; Hypothesis would otherwise pick "ci" under CI=true
+    current = settings.default
+    assert current.derandomize and current.database is None and current.max_examples == 60
