@@ -101,7 +101,8 @@ def _complete_model_description(xml: bytes, version: int) -> bytes:
         assert cs is not None
         cs.set("canHandleVariableCommunicationStepSize", "true")
     ElementTree.indent(root, space="\t")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="utf-8")
+    body: bytes = ElementTree.tostring(root, encoding="utf-8")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body
 
 
 def _finish(fmu: Path, version: int, work: Path) -> None:

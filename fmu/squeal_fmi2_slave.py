@@ -128,7 +128,8 @@ class SquealPinOnDisc(Fmi2Slave):
         return True
 
     def _get_fmu_state(self) -> dict[str, Any]:
-        return self.unit.snapshot()
+        state: dict[str, Any] = self.unit.snapshot()
+        return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         self.unit.restore(state)

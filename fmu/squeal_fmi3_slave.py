@@ -234,7 +234,8 @@ class SquealPinOnDisc(Fmi3Slave):
         return Fmi3StepResult()
 
     def _get_fmu_state(self) -> dict[str, Any]:
-        return self.unit.snapshot()
+        state: dict[str, Any] = self.unit.snapshot()
+        return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         self.unit.restore(state)
