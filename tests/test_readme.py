@@ -1,4 +1,4 @@
-"""The README's two set-up commands: the first installs only what the service needs, CI runs the second."""
+"""The README's two set-up commands (the first installs only what the service needs, CI runs the second), and the site nav."""
 
 from __future__ import annotations
 
@@ -33,3 +33,11 @@ def test_ci_runs_exactly_the_readme_test_command() -> None:
 def test_first_command_installs_the_service_not_the_test_stack() -> None:
     assert _extras(_setup_commands()[0]) == {"service"}
     assert _extras(_setup_commands()[1]) == {"test"}
+
+
+def test_every_docs_page_is_in_the_site_nav() -> None:
+    # `mkdocs build --strict` (CI) fails on a page left out of the nav; this says so without mkdocs
+    nav = set(re.findall(r"^\s*- [^:\n]+: ([\w./-]+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(encoding="utf-8"), re.M))
+    pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")}
+    assert pages <= nav, f"add these pages to `nav` in mkdocs.yml (see docs/index.md): {sorted(pages - nav)}"
+    assert nav <= pages, f"mkdocs.yml lists pages that do not exist: {sorted(nav - pages)}"
