@@ -1,4 +1,4 @@
-"""The README's two set-up commands (the first installs only what the service needs, CI runs the second), and the site nav."""
+"""The README's set-up commands (the first installs only the service, CI runs the second) and the site nav."""
 
 from __future__ import annotations
 
