@@ -54,6 +54,7 @@ nav:
   - Reproducing the paper: reproduce.md
   - Calibration: calibration.md
   - Model notes: model-notes.md
+  - Damping & sensitivity: damping-and-sensitivity.md
   - FMU: fmu.md
   - Service: service.md
   - Deploy: deploy.md
