@@ -229,8 +229,11 @@ class SensitivityCreate(_ModelRequest):
     """The sensitivity of the lock-in pair to the column moduli (``squeal sensitivity --json``)."""
 
     mu: Mu
-    pair: tuple[ModeName, ModeName] | None = Field(
-        default=None, description="the pair's two modes; default: the pair that coalesces in the homogeneous sweep"
+    pair: list[ModeName] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=2,
+        description="the pair's two modes; default: the pair that coalesces in the homogeneous sweep",
     )
 
 

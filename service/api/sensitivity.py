@@ -38,5 +38,11 @@ async def create_sensitivity(
         )
     params, modulus = await run_in_threadpool(_prepare, body, settings)
     return await _run(
-        manager.runner, sensitivity, params, mu=body.mu, modulus_pa=modulus, pair=body.pair, tolerance=body.tolerance
+        manager.runner,
+        sensitivity,
+        params,
+        mu=body.mu,
+        modulus_pa=modulus,
+        pair=None if body.pair is None else (body.pair[0], body.pair[1]),
+        tolerance=body.tolerance,
     )
