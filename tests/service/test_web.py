@@ -136,12 +136,13 @@ def wait(driver: WebDriver, cond: Callable[[WebDriver], Any], timeout: float = 6
 
 
 def wait_visible(driver: WebDriver, css: str, timeout: float = 30) -> WebElement:
-    return wait(
+    found: WebElement = wait(
         driver,
         lambda d: next((e for e in d.find_elements(By.CSS_SELECTOR, css) if e.is_displayed()), False),
         timeout,
         f"{css} visible",
     )
+    return found
 
 
 def text(driver: WebDriver, css: str) -> str:
@@ -152,6 +153,10 @@ def fill(driver: WebDriver, css: str, value: str) -> None:
     field = driver.find_element(By.CSS_SELECTOR, css)
     field.clear()
     field.send_keys(value)
+
+
+def shows(css: str, value: str) -> Callable[[WebDriver], bool]:
+    return lambda d: text(d, css) == value
 
 
 def sign_in(driver: WebDriver, site: Site) -> None:
@@ -377,6 +382,19 @@ def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> No
     assert not page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").is_displayed()
     assert f"Study {sid} cancelled" in text(page, "#notice")
     assert site.api.get(f"/v1/studies/{sid}").json()["status"] == "cancelled"
+
+
+def test_seven_running_studies_leave_connections_for_cancel(site: Site, page: WebDriver) -> None:
+    # a browser opens six connections to a host: a stream per study would leave none for the clicks
+    ids = [submit_api(site, 200_000, params={}) for _ in range(7)]
+    sign_in(page, site)
+    for sid in ids:
+        wait_visible(page, f"tr[data-id='{sid}'] button.danger")
+    time.sleep(1.0)
+    for sid in ids:
+        page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
+        wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), timeout=15, what=f"{sid} cancelled")
+    assert {site.api.get(f"/v1/studies/{sid}").json()["status"] for sid in ids} == {"cancelled"}
 
 
 def test_cancel_from_the_study_page_and_progress_by_polling_without_the_stream(site: Site, page: WebDriver) -> None:

@@ -74,7 +74,13 @@ async function apiJson(path, opts) {
 
 // --------------------------------------------------------------- following a study
 // Server-Sent Events through fetch (EventSource cannot send the Authorization header); polling when the
-// stream cannot be opened or breaks off before its "end" event.
+// stream cannot be opened, breaks off before its "end" event, or stays silent longer than the service's
+// keep-alive interval (15 s). At most MAX_STREAMS studies are streamed at once: a browser opens about six
+// HTTP/1.1 connections to one host, and open streams must leave some for the page's other requests.
+const MAX_STREAMS = 3;
+const STREAM_SILENCE_MS = 35000;
+let openStreams = 0;
+
 class Follower {
   constructor(id, onStatus) {
     this.id = id;
@@ -91,10 +97,15 @@ class Follower {
   }
 
   async run() {
-    try {
-      if (await this.stream()) return;
-    } catch (err) {
-      if (this.stopped) return;
+    if (openStreams < MAX_STREAMS) {
+      openStreams += 1;
+      try {
+        if (await this.stream()) return;
+      } catch (err) {
+        if (this.stopped) return;
+      } finally {
+        openStreams -= 1;
+      }
     }
     this.mode = "polling";
     await this.poll();
@@ -102,16 +113,32 @@ class Follower {
 
   // true when the study ended on the stream
   async stream() {
-    const r = await api(`/v1/studies/${this.id}/events`, {
-      signal: this.abort.signal,
-      headers: { Accept: "text/event-stream" },
-    });
-    if (!r.body || !r.body.getReader) return false;
-    const reader = r.body.pipeThrough(new TextDecoderStream()).getReader();
+    const silence = new AbortController();
+    const stopStream = () => silence.abort();
+    this.abort.signal.addEventListener("abort", stopStream);
+    let timer = setTimeout(stopStream, STREAM_SILENCE_MS);
+    try {
+      const r = await api(`/v1/studies/${this.id}/events`, {
+        signal: silence.signal,
+        headers: { Accept: "text/event-stream" },
+      });
+      if (!r.body || !r.body.getReader) return false;
+      return await this.read(r.body.pipeThrough(new TextDecoderStream()).getReader(), () => {
+        clearTimeout(timer);
+        timer = setTimeout(stopStream, STREAM_SILENCE_MS);
+      });
+    } finally {
+      clearTimeout(timer);
+      this.abort.signal.removeEventListener("abort", stopStream);
+    }
+  }
+
+  async read(reader, heard) {
     let buffer = "";
     for (;;) {
       const { value, done } = await reader.read();
       if (done) return false;
+      heard();
       buffer += value.replace(/\r\n/g, "\n");
       let cut;
       while ((cut = buffer.indexOf("\n\n")) >= 0) {
