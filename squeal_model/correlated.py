@@ -194,13 +194,11 @@ class _Circulant:
     def fields(self, w: np.ndarray) -> np.ndarray:
         u, (mz, mx) = w.shape[0], self.scale.shape
         m = mz * mx
-        xi = np.empty((u, mz, mx), dtype=complex)
-        xi.real = w[:, :m].reshape(u, mz, mx)
-        xi.imag = w[:, m : 2 * m].reshape(u, mz, mx)
-        xi *= self.scale
+        # consecutive pairs of normals are the real and imaginary parts of the white noise
+        xi = w[:, : 2 * m].view(complex).reshape(u, mz, mx) * self.scale
         # two 1-D passes: only the first nz rows are needed from the second
-        y = sfft.fft(xi, axis=1, workers=1)[:, : self.nz, :]
-        y = sfft.fft(y, axis=2, workers=1)[:, :, : self.nx]
+        y = sfft.fft(xi, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
+        y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
         out = np.empty((u, 2, self.nz, self.nx))
         out[:, 0] = y.real
         out[:, 1] = y.imag
@@ -406,18 +404,23 @@ class CorrelatedSampler:
             g += self._log_m
             moduli: np.ndarray = np.exp(g, out=g)
             return moduli
-        # F^-1(Phi(g)) = sign(g) |ndtri(lo + span Phi(-|g|))|, accurate in both tails
-        sign = np.signbit(g)
-        np.abs(g, out=g)
-        np.negative(g, out=g)
+        t = self._truncated_unit(g)
+        t *= self.sigma_pa
+        t += self.params.young_modulus_pa
+        return t
+
+    @staticmethod
+    def _truncated_unit(g: np.ndarray) -> np.ndarray:
+        """``F^-1(Phi(g))`` in place, ``F`` the standard normal truncated to +-3.
+
+        ``Phi(g)`` is used directly: near ``Phi = 1`` its absolute precision (1e-16)
+        moves ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14), the truncation keeping
+        every value inside ``ndtri``'s well-conditioned range.
+        """
         ndtr(g, out=g)
         g *= _PHI_SPAN
         g += _PHI_LO
-        ndtri(g, out=g)
-        np.negative(g, out=g, where=~sign)
-        g *= self.sigma_pa
-        g += self.params.young_modulus_pa
-        return g
+        return ndtri(g, out=g)
 
     # -- samples ----------------------------------------------------------------------------
     def cells(self, seed: int, start: int, stop: int) -> np.ndarray:
@@ -431,5 +434,9 @@ class CorrelatedSampler:
         factor = p.dx_m * p.dz_m / p.pad_thickness_m
         for b0, lo, g in self._blocks(seed, start, stop):
             i = b0 + lo - start
-            out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor
+            if self.marginal == "truncnormal":  # sum_i (E0 + sigma t_i) = nz E0 + sigma sum_i t_i
+                t = self._truncated_unit(g).sum(axis=1)
+                out[i : i + g.shape[0]] = (p.nz * p.young_modulus_pa + self.sigma_pa * t) * factor
+            else:
+                out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor
         return out

@@ -1,0 +1,83 @@
+"""Benchmark: one 1000-sample study point with correlated fields at 300 x 200 cells, across l.
+
+Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] [--marginal M]
+
+For each kernel and correlation length: the exact method chosen
+(:class:`squeal_model.correlated.Embedding`), the time to plan it (FFT of the
+embedding / eigen-decompositions, once per point), and the median wall time of
+``run_study`` (fields + statics + modes). The target of issue 13 is at most 1 s per
+point; the patch path is timed in the same run for comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import squeal_model as sm
+from squeal_model.correlated import KERNELS, CorrelatedSampler
+
+LENGTHS_MM = (0.001, 0.01, 0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)
+
+
+def _time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--samples", type=int, default=1000)
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--marginal", default="truncnormal", choices=("truncnormal", "lognormal"))
+    parser.add_argument("--kernel", choices=KERNELS, action="append")
+    parser.add_argument("--lengths-mm", type=float, nargs="*", default=LENGTHS_MM)
+    args = parser.parse_args()
+    params = sm.make_params("paper")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
+        f"numpy {np.__version__}; {args.samples} samples, marginal {args.marginal}"
+    )
+    patch = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
+    sm.run_study(params, patch)
+    print(f"patch 1.5 mm (for comparison): {_time(lambda: sm.run_study(params, patch), 5) * 1e3:.0f} ms")
+    print(f"{'kernel':>20} {'l_mm':>8} {'method':>17} {'grid':>11} {'plan_s':>7} {'study_s':>8} {'target':>6}")
+    worst = 0.0
+    for kernel in args.kernel or KERNELS:
+        for l_mm in args.lengths_mm:
+            t0 = time.perf_counter()
+            e = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal).embedding
+            plan = time.perf_counter() - t0
+            point = sm.StudyPoint(
+                mu=0.3,
+                sigma_pa=500e6,
+                kernel=kernel,
+                correlation_m=l_mm * 1e-3,
+                marginal=args.marginal,
+                n_samples=args.samples,
+                seed=1,
+            )
+            t = _time(lambda point=point: sm.run_study(params, point), args.repeat)
+            worst = max(worst, t)
+            grid = f"{e.shape[0]}x{e.shape[1]}"
+            ok = "ok" if t <= 1.0 else "MISS"
+            print(f"{kernel:>20} {l_mm:>8g} {e.method:>17} {grid:>11} {plan:>7.2f} {t:>8.2f} {ok:>6}", flush=True)
+    print(f"worst {worst:.2f} s (target <= 1 s per 1000-sample point)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
