@@ -7,9 +7,8 @@ Writes
   ``mu`` for several damping distributions, and prints each distribution's unstable range;
 - ``sensitivity-mu0.25/`` and ``sensitivity-mu0.3/``: ``squeal sensitivity --mu M --out DIR``
   (the profile over ``x`` above the pressure map, and its CSV);
-- (printed, a Markdown table) the lock-in window and quantity of the homogeneous pad with the
-  springs of the first or last columns removed (a chamfer, spec section 12, as a field of zero
-  modulus in those columns), exactly and to first order from the profile.
+- (printed, a Markdown table) the lock-in window and quantity of the homogeneous pad with a
+  leading or trailing chamfer (spec section 12), exactly and to first order from the profile.
 """
 
 from __future__ import annotations
@@ -86,8 +85,7 @@ def profiles(out: Path) -> None:
 
 
 def chamfers(params: sm.ModelParams) -> None:
-    """Chamfered (springless) edge columns: the exact lock-in window and ``Q``, and the profile's first-order ``Q``."""
-    x = params.column_x_m - params.pad_offset_m + params.pad_length_m / 2  # distance from the leading edge
+    """Chamfers (spec section 12): the exact lock-in window and ``Q``, and the profile's first-order ``Q``."""
     mus = sm.mu_grid(0.1, 0.6, 0.001)
     base = {mu: sm.sensitivity(params, mu=mu) for mu in (0.25, 0.3)}
     q_cols = " | ".join(f"Q at mu = {mu:g}: exact / first order" for mu in base)
@@ -95,22 +93,21 @@ def chamfers(params: sm.ModelParams) -> None:
     print("|---|---|---|---|")
     for edge in ("none", "leading", "trailing"):
         for c_mm in (0.0,) if edge == "none" else CHAMFERS_MM:
-            cut = (x < c_mm * 1e-3) if edge == "leading" else (x > params.pad_length_m - c_mm * 1e-3)
-            E = np.full((params.nz, params.nx), params.young_modulus_pa)
-            E[:, cut] = 0.0
-            k = np.broadcast_to(sm.column_stiffness(params, E), (mus.size, params.nx))
-            modes = sm.complex_modes_batch(params, sm.solve_equilibrium_batch(params, k, mus).stiffness)
+            p = params.replace(**({} if edge == "none" else {f"chamfer_{edge}_m": c_mm * 1e-3}))
+            cut = ~p.spring_columns
+            k = np.broadcast_to(sm.column_stiffness(p, sm.homogeneous_field(p)), (mus.size, p.nx))
+            modes = sm.complex_modes_batch(p, sm.solve_equilibrium_batch(p, k, mus).stiffness)
             window = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in _runs(mus, modes.system_unstable)) or "none"
             cells = []
             for mu, b in base.items():
-                s = sm.sensitivity(params, mu=mu, modulus_pa=E, pair=b.pair)
+                s = sm.sensitivity(p, mu=mu, pair=b.pair)
                 first = b.value - params.young_modulus_pa * float(np.sum(b.column_sensitivity_per_pa[cut]))
 
                 def fmt(kind: str, value: float) -> str:
                     return f"{value:.0f} 1/s" if kind == "growth_rate" else f"gap {value:.0f} Hz"
 
                 cells.append(f"{fmt(s.quantity, s.value)} / {fmt(b.quantity, first)}")
-            label = "none" if edge == "none" else f"{edge} {c_mm:g} mm"
+            label = "none" if edge == "none" else f"{edge} {c_mm:g} mm ({int(cut.sum())} columns)"
             print(f"| {label} | {window} | {cells[0]} | {cells[1]} |")
 
 

@@ -52,7 +52,8 @@ class Sensitivity:
     column_sensitivity_per_pa
         ``(nx,)`` ``dQ/dE_j`` (1/s per Pa or Hz per Pa); zero for inactive columns.
     active
-        ``(nx,)`` columns in contact (the fixed active set).
+        ``(nx,)`` columns in contact (the fixed active set), never a column without springs
+        (chamfers and slots, spec section 12).
     modes
         Frequency ranks (0, 1, 2 in frequency order) of the pair's lower and upper mode.
     separation
@@ -222,7 +223,7 @@ def sensitivity(
         value = float(modes.frequency_hz[0, hi] - modes.frequency_hz[0, lo])
         derivative = (root_derivative(hi).imag - root_derivative(lo).imag) / (2 * np.pi)
     cols = np.arange(params.nx)
-    active = (cols >= eq.start[0]) & (cols < eq.stop[0])
+    active = (cols >= eq.start[0]) & (cols < eq.stop[0]) & params.spring_columns  # spec section 12
     return Sensitivity(
         mu=mu_value,
         quantity=quantity,

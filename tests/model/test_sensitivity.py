@@ -78,14 +78,19 @@ def test_paper_sensitivity_matches_finite_differences(paper: ModelParams, mu: fl
     mu=st.floats(0.0, 1.0),
     ratios=st.tuples(*(st.sampled_from([0.0, 0.0, 1e-3, 0.01, 0.05]) for _ in range(3))),
     pair=st.sampled_from([None, ("disc", "pad_tilt"), ("disc", "pad_translation"), ("pad_translation", "pad_tilt")]),
+    chamfers=st.tuples(st.sampled_from([0.0, 0.0, 0.1, 0.3]), st.sampled_from([0.0, 0.0, 0.1, 0.3])),
 )
-def test_sensitivity_matches_finite_differences_on_random_states(params, kind, seed, mu, ratios, pair) -> None:
+def test_sensitivity_matches_finite_differences_on_random_states(
+    params, kind, seed, mu, ratios, pair, chamfers
+) -> None:
     p = params.replace(
         nx=min(params.nx, 16),
         nz=min(params.nz, 6),
         disc_damping_ratio=ratios[0],
         pad_damping_ratio=ratios[1],
         tilt_damping_ratio=ratios[2],
+        chamfer_leading_m=chamfers[0] * params.pad_length_m,
+        chamfer_trailing_m=chamfers[1] * params.pad_length_m,
     )
     E = _field(p, kind, seed)
     try:
@@ -142,3 +147,20 @@ def test_stiffening_the_zones_that_shorten_the_gap_moves_the_pair_into_lock_in()
     predicted = s.value + (s.column_sensitivity_per_pa * 0.01 * direction * p.young_modulus_pa).sum()
     assert moved.value < s.value
     np.testing.assert_allclose(moved.value, predicted, rtol=0.05)
+
+
+def test_columns_without_springs_are_inactive_and_insensitive(paper: ModelParams) -> None:
+    """Chamfers and a slot (spec section 12) remove columns: never active, zero derivative (the model ignores them)."""
+    p = paper.replace(nx=40, nz=5, chamfer_leading_m=1.6e-3, chamfer_trailing_m=0.8e-3, slot_width_m=2e-3)
+    removed = ~p.spring_columns
+    assert removed.sum() == 5 and removed[:2].all() and removed[-1]  # 2 leading, 1 trailing, 2 in the slot
+    for mu in (0.2, 0.3):
+        s = sensitivity(p, mu=mu)
+        assert not s.active[removed].any()
+        assert np.all(s.column_sensitivity_per_pa[removed] == 0.0)
+        assert np.all(s.column_sensitivity_per_pa[s.active] != 0.0)
+        E = np.full((p.nz, p.nx), p.young_modulus_pa)
+        fd, quantity = _finite_differences(p, mu, E, s.pair, 1e-4)
+        assert quantity == s.quantity
+        assert np.all(fd[removed] == 0.0)  # the model does not see these columns
+        _assert_matches(s.column_sensitivity_per_pa, fd, 1e-5)
