@@ -1,0 +1,173 @@
+"""The C physics of the native FMU against the Python core (spec sections 2-4), to 1e-9 relative.
+
+The C code is compiled with its test entry points and called through ctypes, so every
+quantity of an analysis (equilibrium, active run, modes, participation, stiffness matrix)
+and the transition matrix of the time response are compared with ``squeal_model`` directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from fmu.native.build import compile_test_library, linux_compiler
+from squeal_model import DOF_NAMES, EquilibriumError, analyse, make_params, mass_diagonal
+
+from .native_support import Case, NativeError, NativePhysics, random_cases
+
+pytestmark = [
+    pytest.mark.fmu,
+    pytest.mark.skipif(linux_compiler() is None, reason="no C compiler (gcc/cc) to build the native FMU physics"),
+]
+
+RTOL = 1e-9
+PAPER = make_params("paper")
+CASES = random_cases(90, seed=20261215)
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NativePhysics]:
+    yield NativePhysics(compile_test_library(tmp_path_factory.mktemp("native") / "squeal_native_test.so"))
+
+
+def assert_close(actual: float | np.ndarray, expected: float | np.ndarray, what: str, scale: float = 0.0) -> None:
+    """``|actual - expected| <= 1e-9 max(|expected|, scale)`` elementwise (scale for round-off zeros)."""
+    a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    bound = RTOL * np.maximum(np.abs(e), scale)
+    assert np.all(np.abs(a - e) <= bound), f"{what}: C {a!r} != core {e!r} (bound {bound!r})"
+
+
+def compare(native: NativePhysics, params, mu: float, field: np.ndarray | None) -> None:  # type: ignore[no-untyped-def]
+    ref = analyse(params, mu=mu, modulus_pa=field)
+    got = native.analyse(params, mu, field)
+    eq = ref.equilibrium
+    assert (got.start, got.stop) == (eq.active_start, eq.active_stop)
+    assert_close(got.q, eq.q, "q")
+    assert_close(got.stiffness, eq.stiffness, "K", scale=float(np.abs(eq.stiffness).max()))
+    assert_close(got.normal_force_n, eq.normal_force_n, "normal force")
+    assert_close(got.contact_length_m, eq.contact_length_m, "contact length")
+    assert_close(got.max_pressure_pa, eq.max_pressure_pa, "max pressure")
+    for k, mode in enumerate(ref.modes):
+        assert_close(got.frequency_hz[k], mode.frequency_hz, f"mode {k + 1} frequency")
+        assert_close(got.growth_rate_per_s[k], mode.growth_rate_per_s, f"mode {k + 1} growth rate")
+        assert_close(got.damping_ratio[k], mode.damping_ratio, f"mode {k + 1} damping ratio")
+        assert bool(got.unstable[k]) == mode.unstable, f"mode {k + 1} unstable flag"
+        expected_share = [mode.participation[name] for name in DOF_NAMES]
+        assert_close(got.participation[k], expected_share, f"mode {k + 1} participation", scale=1.0)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.1, 0.2, 0.25, 0.3, 0.35, 0.6, 1.0])
+def test_homogeneous_paper_pad_matches_core(native: NativePhysics, mu: float) -> None:
+    compare(native, PAPER, mu, None)
+
+
+def test_paper_lock_in_is_reproduced(native: NativePhysics) -> None:
+    got = native.analyse(PAPER, 0.3)
+    assert got.unstable.any()
+    assert got.growth_rate_per_s.max() > 100.0
+    ref = analyse(PAPER, mu=0.3)
+    assert sum(m.unstable for m in ref.modes) == int(got.unstable.sum())
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"case{c.index}")
+def test_random_cases_match_core(native: NativePhysics, case: Case) -> None:
+    try:
+        analyse(case.params, mu=case.mu, modulus_pa=case.field)
+    except EquilibriumError as exc:
+        with pytest.raises(NativeError) as info:
+            native.analyse(case.params, case.mu, case.field)
+        assert info.value.code in (3, 4)
+        assert ("lifts off" in str(exc)) == ("lifts off" in info.value.message)
+        return
+    compare(native, case.params, case.mu, case.field)
+
+
+def test_random_cases_cover_partial_contact_lock_in_and_lift_off() -> None:
+    """The seeded set holds at least 50 analysable cases, with partial contact, lock-in and lift-off."""
+    partial = locked = lift_off = ok = 0
+    for case in CASES:
+        try:
+            a = analyse(case.params, mu=case.mu, modulus_pa=case.field)
+        except EquilibriumError:
+            lift_off += 1
+            continue
+        ok += 1
+        partial += a.equilibrium.active_stop - a.equilibrium.active_start < case.params.nx
+        locked += any(m.unstable for m in a.modes)
+    assert ok >= 50
+    assert partial >= 10
+    assert locked >= 5
+    assert lift_off >= 3
+
+
+def test_partial_contact_from_the_leading_edge_at_high_friction(native: NativePhysics) -> None:
+    got = native.analyse(PAPER, 1.0)
+    ref = analyse(PAPER, mu=1.0)
+    assert got.start == 0 and got.stop == ref.equilibrium.active_stop < PAPER.nx
+
+
+def test_lift_off_is_an_error_naming_the_cause(native: NativePhysics) -> None:
+    with pytest.raises(NativeError, match="lifts off the disc completely") as info:
+        native.analyse(PAPER.with_displacement(-1e-4), 0.3)
+    assert info.value.code == 3
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("disc_mass_kg", -1.0, "disc_mass_kg: must be positive"),
+        ("friction_arm_m", -0.01, "friction_arm_m: must not be negative"),
+        ("pad_offset_m", float("nan"), "pad_offset_m: must be finite"),
+        ("nx", 1, "nx: must be at least 2 springs"),
+    ],
+)
+def test_bad_parameters_are_rejected_with_their_name(
+    native: NativePhysics, name: str, value: float, message: str
+) -> None:
+    values = PAPER.to_dict()
+    values[name] = value
+    params = object.__new__(type(PAPER))
+    for key, v in values.items():
+        object.__setattr__(params, key, v)
+    with pytest.raises(NativeError, match=message):
+        native.analyse(params, 0.3)
+
+
+def test_bad_friction_is_rejected(native: NativePhysics) -> None:
+    with pytest.raises(NativeError, match="mu: friction coefficient must be finite and >= 0"):
+        native.analyse(PAPER, -0.1)
+
+
+def test_bad_fields_are_rejected(native: NativePhysics) -> None:
+    p = make_params("paper", {"nx": 4, "nz": 3})
+    field = np.full((3, 4), 3e9)
+    field[1, 2] = -1.0
+    with pytest.raises(NativeError, match="row 1, column 2 .* must not be negative"):
+        native.analyse(p, 0.3, field)
+    field[1, 2] = np.inf
+    with pytest.raises(NativeError, match="must be finite"):
+        native.analyse(p, 0.3, field)
+    with pytest.raises(NativeError, match="zero everywhere"):
+        native.analyse(p, 0.3, np.zeros((3, 4)))
+
+
+@pytest.mark.parametrize("mu", [0.2, 0.3, 0.8])
+@pytest.mark.parametrize("dt", [1e-7, 1e-5, 1e-4, 2e-3])
+def test_transition_matrix_matches_scipy_expm(native: NativePhysics, mu: float, dt: float) -> None:
+    """exp(A dt) of the adapter's time response (scaling and squaring Pade 13 in C)."""
+    K = analyse(PAPER, mu=mu).equilibrium.stiffness
+    m = mass_diagonal(PAPER)
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3:, :3] = -K / m[:, None]
+    expected = expm(A * dt)
+    got = native.transition(K, m, dt)
+    # entries of the four blocks differ by powers of omega: compare each block on its own scale
+    for rows in (slice(0, 3), slice(3, 6)):
+        for cols in (slice(0, 3), slice(3, 6)):
+            block = expected[rows, cols]
+            assert_close(got[rows, cols], block, f"block {rows}, {cols}", scale=float(np.abs(block).max()))
