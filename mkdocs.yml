@@ -56,6 +56,7 @@ nav:
   - Model notes: model-notes.md
   - Damping & sensitivity: damping-and-sensitivity.md
   - FMU: fmu.md
+  - Native FMU: fmu-native.md
   - Service: service.md
   - Deploy: deploy.md
   - Performance: performance.md

@@ -31,7 +31,15 @@ from squeal_model import SquealError
 
 from .slave_support import WRAPPER_MARKER
 
-__all__ = ["FMI2_NAME", "FMI3_NAME", "WRAPPER_MARKER", "FmuBuildError", "FmuWrapperWarning", "build_fmus"]
+__all__ = [
+    "FMI2_NAME",
+    "FMI3_NAME",
+    "WRAPPER_MARKER",
+    "FmuBuildError",
+    "FmuWrapperWarning",
+    "build_all_fmus",
+    "build_fmus",
+]
 
 FMI2_NAME = "SquealPinOnDisc.fmu"
 FMI3_NAME = "SquealPinOnDisc-fmi3.fmu"
@@ -248,3 +256,23 @@ def build_fmus(out_dir: Path) -> list[Path]:
         _finish(fmi2, 2, work)
         _finish(fmi3, 3, work)
     return [fmi2, fmi3]
+
+
+def build_all_fmus(out_dir: Path) -> list[Path]:
+    """``squeal fmu build``: the two pythonfmu FMUs of :func:`build_fmus`, then the two native (C) FMUs.
+
+    The native ones are ``SquealPinOnDisc-native.fmu`` (FMI 2.0) and ``SquealPinOnDisc-native-fmi3.fmu``
+    (FMI 3.0) of :func:`fmu.native.build.build_native_fmus`.
+
+    Raises
+    ------
+    FmuBuildError
+        As :func:`build_fmus`, or the native FMUs cannot be compiled (no C compiler, no FMI headers).
+    """
+    from .native.build import NativeBuildError, build_native_fmus
+
+    paths = build_fmus(out_dir)
+    try:
+        return [*paths, *build_native_fmus(Path(out_dir))]
+    except NativeBuildError as exc:
+        raise FmuBuildError(str(exc)) from exc

@@ -144,7 +144,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fmu", help="FMI co-simulation units")
     fsub = p.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
-    b = fsub.add_parser("build", help="build the FMI 2.0 and FMI 3.0 FMUs")
+    b = fsub.add_parser("build", help="build the FMI 2.0 and FMI 3.0 FMUs (pythonfmu and native C)")
     b.add_argument("--out", type=Path, required=True, metavar="DIR")
     return parser
 
@@ -373,10 +373,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
 
 
 def _cmd_fmu(args: argparse.Namespace) -> None:
-    from fmu.build import build_fmus
+    from fmu.build import build_all_fmus
+    from fmu.native.build import windows_compiler
 
-    for path in build_fmus(args.out):
+    for path in build_all_fmus(args.out):
         print(path)
+    if windows_compiler() is None:
+        print("note: the native FMUs have no Windows binary (install gcc-mingw-w64-x86-64)", file=sys.stderr)
 
 
 _COMMANDS = {

@@ -27,7 +27,7 @@ from xml.sax.saxutils import quoteattr
 
 from squeal_model import PRESETS, ModelParams, SquealError
 
-from ..variables import FMI3_ARRAYS, VARIABLES, VariableSpec
+from ..variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, UNIT_DEFINITIONS, VARIABLES, VariableSpec
 
 __all__ = [
     "FMI2_NATIVE_NAME",
@@ -55,18 +55,13 @@ _WINDOWS_CC = "x86_64-w64-mingw32-gcc"
 #: binaries/ folders (Linux, Windows): FMI 2.0 names platforms linux64/win64, FMI 3.0 x86_64-linux/x86_64-windows.
 _PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
 _KINDS = {"Real": 0, "Integer": 1, "Boolean": 2, "String": 3, "UInt64": 4}
-_CAUSALITIES = {"parameter": 0, "structuralParameter": 1, "input": 2, "output": 3, "independent": 4}
-_BASE_UNITS: dict[str, dict[str, int]] = {
-    "s": {"s": 1},
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "rad": {"rad": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "Pa": {"kg": 1, "m": -1, "s": -2},
-    "Hz": {"s": -1},
-    "1/s": {"s": -1},
-    "kg.m2": {"kg": 1, "m": 2},
+_CAUSALITIES = {
+    "parameter": 0,
+    "structuralParameter": 1,
+    "input": 2,
+    "output": 3,
+    "independent": 4,
+    "calculatedParameter": 5,
 }
 
 
@@ -113,8 +108,6 @@ def native_variables(version: int) -> list[NativeVariable]:
         raise ValueError(f"FMI version must be 2 or 3, got {version}")
     out.append(NativeVariable(0, _TIME, "Real", "independent", 0))
     for spec in VARIABLES:
-        if spec.name == "young_modulus_pa":
-            continue  # the FMI 3.0 field is the array below
         if spec.name in ("nx", "nz"):
             out.append(NativeVariable(len(out), spec, "UInt64", "structuralParameter", 0))
         else:
@@ -184,9 +177,8 @@ def generate_header(version: int) -> tuple[str, str]:
                 typed[storage].append(_c_string(str(start or "")))
         slots[v.spec.name] = slot
         model = names.index(v.spec.name) if v.spec.name in names and not v.dims else -1
-        rows.append(
-            f'    {{{v.vr}, {_KINDS[v.kind]}, {_CAUSALITIES[v.causality]}, {slot}, {model}, {v.dims}, "{v.spec.name}"}},'
-        )
+        codes = f"{v.vr}, {_KINDS[v.kind]}, {_CAUSALITIES[v.causality]}, {slot}, {model}, {v.dims}"
+        rows.append(f'    {{{codes}, "{v.spec.name}"}},')
         macros.append(f"#define SQ_VR_{v.spec.name} {v.vr}")
         if slot >= 0:
             macros.append(f"#define SQ_SLOT_{v.spec.name} {slot}")
@@ -195,9 +187,7 @@ def generate_header(version: int) -> tuple[str, str]:
     for name in names:
         model_var.append(str(by_name[name].vr) if name in by_name else "-1")
     presets = list(PRESETS)
-    preset_rows = [
-        "    {" + ", ".join(_c_double(float(PRESETS[p][n])) for n in names) + "}," for p in presets
-    ]
+    preset_rows = ["    {" + ", ".join(_c_double(float(PRESETS[p][n])) for n in names) + "}," for p in presets]
 
     def array(ctype: str, name: str, values: list[str]) -> str:
         body = ", ".join(values) if values else "0"
@@ -255,44 +245,32 @@ def _units(variables: list[NativeVariable]) -> list[str]:
     used = sorted({v.spec.unit for v in variables if v.spec.unit})
     lines = ["  <UnitDefinitions>"]
     for unit in used:
-        base = _BASE_UNITS.get(unit)
+        base = UNIT_DEFINITIONS.get(unit)
         if base is None:
-            raise NativeBuildError(f"unit {unit!r} of fmu/variables.py has no base-unit definition in the native build")
+            raise NativeBuildError(f"unit {unit!r} of fmu/variables.py has no entry in UNIT_DEFINITIONS")
         attrs = " ".join(f'{k}="{e}"' for k, e in base.items())
         lines.append(f'    <Unit name="{unit}"><BaseUnit {attrs}/></Unit>')
     lines.append("  </UnitDefinitions>")
     return lines
 
 
-def _limits(name: str, kind: str) -> str:
-    """min/max of a variable where the model has limits (spec section 7 checks)."""
-    positive = {
-        "disc_mass_kg",
-        "disc_stiffness_n_per_m",
-        "pad_mass_kg",
-        "pad_inertia_kg_m2",
-        "support_spacing_m",
-        "pad_length_m",
-        "pad_width_m",
-        "pad_thickness_m",
-        "young_modulus_pa",
-    }
-    non_negative = {
-        "support_stiffness_1_n_per_m",
-        "support_stiffness_2_n_per_m",
-        "friction_arm_m",
-        "mu",
-        "instability_tolerance",
-        "field_sigma_pa",
-        "field_seed",
-    }
-    if name in ("nx", "nz"):
-        return ' min="2" max="100000"'
-    if name in non_negative:
-        return ' min="0"'
-    if name in positive and kind == "Real":
-        return ' min="0"'  # FMI has no exclusive bounds; 0 itself is rejected at initialisation
-    return ""
+def _limits(spec: VariableSpec) -> str:
+    """The ``min``/``max`` attributes of a variable (fmu/variables.py limits)."""
+
+    def text(value: float) -> str:
+        return str(int(value)) if spec.kind == "Integer" else _xml_number(value)
+
+    out = ""
+    if spec.minimum is not None:
+        out += f' min="{text(spec.minimum)}"'
+    if spec.maximum is not None:
+        out += f' max="{text(spec.maximum)}"'
+    return out
+
+
+def _default_experiment() -> str:
+    attrs = " ".join(f'{k}="{_xml_number(v)}"' for k, v in DEFAULT_EXPERIMENT.items())
+    return f"  <DefaultExperiment {attrs}/>"
 
 
 def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
@@ -318,7 +296,7 @@ def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
         '    <Category name="logStatusDiscard" description="Log messages with fmi2Discard status."/>',
         '    <Category name="logStatusError" description="Log messages with fmi2Error status."/>',
         "  </LogCategories>",
-        '  <DefaultExperiment startTime="0" stopTime="0.02" stepSize="1e-05"/>',
+        _default_experiment(),
         "  <ModelVariables>",
     ]
     outputs = []
@@ -344,7 +322,7 @@ def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
                 start = f' start="{_xml_number(value)}"'  # type: ignore[arg-type]
         unit = f' unit="{s.unit}"' if s.unit and s.kind == "Real" else ""
         lines.append(f"    <ScalarVariable {attrs}>")
-        lines.append(f"      <{s.kind}{unit}{_limits(s.name, s.kind)}{start}/>")
+        lines.append(f"      <{s.kind}{unit}{_limits(s)}{start}/>")
         lines.append("    </ScalarVariable>")
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [f'      <Unknown index="{i}" dependencies=""/>' for i in outputs]
@@ -380,7 +358,7 @@ def _fmi3_description(variables: list[NativeVariable], token: str) -> str:
         '    <Category name="logStatusDiscard" description="Log messages with fmi3Discard status."/>',
         '    <Category name="logStatusError" description="Log messages with fmi3Error status."/>',
         "  </LogCategories>",
-        '  <DefaultExperiment startTime="0" stopTime="0.02" stepSize="1e-05"/>',
+        _default_experiment(),
         "  <ModelVariables>",
     ]
     outputs, initial = [], []
@@ -389,7 +367,7 @@ def _fmi3_description(variables: list[NativeVariable], token: str) -> str:
         tag = types[v.kind]
         attrs = f'name="{s.name}" valueReference="{v.vr}" description={quoteattr(s.description)}'
         unit = f' unit="{s.unit}"' if s.unit and tag == "Float64" else ""
-        limits = _limits(s.name, s.kind)
+        limits = _limits(s)
         inner: list[str] = []
         if v.causality == "independent":
             attrs += ' causality="independent" variability="continuous"'
@@ -400,6 +378,10 @@ def _fmi3_description(variables: list[NativeVariable], token: str) -> str:
             outputs.append(v.vr)
             initial.append(v.vr)
             start = ""
+        elif v.causality == "calculatedParameter":
+            attrs += ' causality="calculatedParameter" variability="fixed" initial="calculated"'
+            start = ""
+            initial.append(v.vr)
         elif v.causality == "input":
             attrs += ' causality="input" variability="continuous"'
             start = f' start="{_xml_number(starts[s.name])}"'  # type: ignore[arg-type]

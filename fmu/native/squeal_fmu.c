@@ -32,6 +32,7 @@ typedef struct {
     double support_displacement_m, pad_length_m, pad_width_m, pad_thickness_m, young_modulus_pa;
     long long nx, nz;
     double friction_arm_m, pad_offset_m;
+    double disc_damping_ratio, pad_damping_ratio, tilt_damping_ratio; /* spec section 10 */
 } sq_params;
 
 /* What the equilibrium needs of a field: column stiffness, column centres, column maxima of E. */
@@ -43,6 +44,8 @@ typedef struct {
     double *emax; /* max_i E_ij (Pa), for the maximum pressure */
     double ks, ksx, ksxx, f[3];
     double mass[3];
+    double damping[3]; /* diag(C) of spec section 10 (N s/m, N s/m, N m s); all 0 when undamped */
+    int damped;
     double thickness;
 } sq_model;
 
@@ -60,10 +63,14 @@ static void sq_set_msg(char *msg, const char *fmt, const char *a, double v) {
     if (msg != NULL) snprintf(msg, SQ_MSG, fmt, a, v);
 }
 
-/* -- parameter checks (squeal_model.params.ModelParams.__post_init__) ------------------ */
+/* -- parameter checks (squeal_model.params.ModelParams.__post_init__, in declaration order) */
 static int sq_check_params(const sq_params *p, char *msg) {
-    struct { const char *name; double value; int rule; } v[] = {
-        /* rule 0: positive, 1: non-negative, 2: finite */
+    /* rule 0: positive, 1: non-negative, 2: finite, 3: spring count, 4: damping ratio in [0, 1) */
+    struct {
+        const char *name;
+        double value;
+        int rule;
+    } v[] = {
         {"disc_mass_kg", p->disc_mass_kg, 0},
         {"disc_stiffness_n_per_m", p->disc_stiffness_n_per_m, 0},
         {"pad_mass_kg", p->pad_mass_kg, 0},
@@ -76,25 +83,27 @@ static int sq_check_params(const sq_params *p, char *msg) {
         {"pad_width_m", p->pad_width_m, 0},
         {"pad_thickness_m", p->pad_thickness_m, 0},
         {"young_modulus_pa", p->young_modulus_pa, 0},
+        {"nx", (double)p->nx, 3},
+        {"nz", (double)p->nz, 3},
         {"friction_arm_m", p->friction_arm_m, 1},
         {"pad_offset_m", p->pad_offset_m, 2},
+        {"disc_damping_ratio", p->disc_damping_ratio, 4},
+        {"pad_damping_ratio", p->pad_damping_ratio, 4},
+        {"tilt_damping_ratio", p->tilt_damping_ratio, 4},
     };
     size_t i;
-    long long n[2];
-    const char *nn[2] = {"nx", "nz"};
-    n[0] = p->nx;
-    n[1] = p->nz;
-    for (i = 0; i < 2; i++) {
-        if (n[i] < 2) {
-            if (msg) snprintf(msg, SQ_MSG, "%s: must be at least 2 springs, got %lld", nn[i], n[i]);
-            return SQ_EPARAM;
-        }
-        if (n[i] > 100000) {
-            if (msg) snprintf(msg, SQ_MSG, "%s: must be at most 100000 springs, got %lld", nn[i], n[i]);
-            return SQ_EPARAM;
-        }
-    }
     for (i = 0; i < sizeof v / sizeof v[0]; i++) {
+        if (v[i].rule == 3) {
+            if (v[i].value < 2) {
+                if (msg) snprintf(msg, SQ_MSG, "%s: must be at least 2 springs, got %.0f", v[i].name, v[i].value);
+                return SQ_EPARAM;
+            }
+            if (v[i].value > 100000) {
+                if (msg) snprintf(msg, SQ_MSG, "%s: must be at most 100000 springs, got %.0f", v[i].name, v[i].value);
+                return SQ_EPARAM;
+            }
+            continue;
+        }
         if (!isfinite(v[i].value)) {
             sq_set_msg(msg, "%s: must be finite, got %g", v[i].name, v[i].value);
             return SQ_EPARAM;
@@ -105,6 +114,10 @@ static int sq_check_params(const sq_params *p, char *msg) {
         }
         if (v[i].rule == 1 && v[i].value < 0.0) {
             sq_set_msg(msg, "%s: must not be negative, got %g", v[i].name, v[i].value);
+            return SQ_EPARAM;
+        }
+        if (v[i].rule == 4 && !(v[i].value >= 0.0 && v[i].value < 1.0)) {
+            sq_set_msg(msg, "%s: must be a damping ratio in [0, 1), got %g", v[i].name, v[i].value);
             return SQ_EPARAM;
         }
     }
@@ -142,6 +155,28 @@ static void sq_model_loads(sq_model *m, const sq_params *p) {
     m->mass[0] = p->disc_mass_kg;
     m->mass[1] = p->pad_mass_kg;
     m->mass[2] = p->pad_inertia_kg_m2;
+    {
+        /* spec section 10: c = 2 zeta sqrt(k m), k of the homogeneous pad over all columns (modes.damping_diagonal) */
+        double dx = p->pad_length_m / (double)p->nx, base = p->pad_offset_m - p->pad_length_m / 2, sxx = 0.0;
+        double k_h = p->young_modulus_pa * dx * p->pad_width_m / p->pad_thickness_m, stiffness[3], zeta[3];
+        long long j;
+        int i;
+        for (j = 0; j < p->nx; j++) {
+            double x = base + ((double)j + 0.5) * dx;
+            sxx += x * x;
+        }
+        stiffness[0] = p->disc_stiffness_n_per_m;
+        stiffness[1] = m->ks + k_h * (double)p->nx;
+        stiffness[2] = m->ksxx + k_h * sxx;
+        zeta[0] = p->disc_damping_ratio;
+        zeta[1] = p->pad_damping_ratio;
+        zeta[2] = p->tilt_damping_ratio;
+        m->damped = 0;
+        for (i = 0; i < 3; i++) {
+            m->damping[i] = 2.0 * zeta[i] * sqrt(stiffness[i] * m->mass[i]);
+            if (zeta[i] != 0.0) m->damped = 1;
+        }
+    }
 }
 
 /* Validate a (nz, nx) row-major field (squeal_model.fields.validate_field). */
@@ -576,13 +611,11 @@ static void sq_eig3(const double A[9], sq_complex lam[3]) {
     }
 }
 
-/* Right eigenvector of A for lambda: the largest cross product of two rows of A - lambda I. */
-static void sq_eigvec3(const double A[9], sq_complex lam, sq_complex v[3]) {
-    sq_complex r[3][3], best[3];
+/* A null vector of the singular complex 3 x 3 matrix r: the largest cross product of two rows. */
+static void sq_nullvec3(sq_complex r[3][3], sq_complex v[3]) {
+    sq_complex best[3];
     double best_norm = -1.0;
-    int i, j, pair;
-    for (i = 0; i < 3; i++)
-        for (j = 0; j < 3; j++) r[i][j] = sq_c(A[3 * i + j] - (i == j ? lam.re : 0.0), i == j ? -lam.im : 0.0);
+    int i, pair;
     for (pair = 0; pair < 3; pair++) {
         int p = pair == 2 ? 1 : 0, q = pair == 0 ? 1 : 2;
         sq_complex w[3];
@@ -601,20 +634,131 @@ static void sq_eigvec3(const double A[9], sq_complex lam, sq_complex v[3]) {
     memcpy(v, best, sizeof best);
 }
 
-/* Complex modes of (s^2 M + K) v = 0 (spec section 4; modes.complex_modes_batch). */
+/* Right eigenvector of A for lambda. */
+static void sq_eigvec3(const double A[9], sq_complex lam, sq_complex v[3]) {
+    sq_complex r[3][3];
+    int i, j;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) r[i][j] = sq_c(A[3 * i + j] - (i == j ? lam.re : 0.0), i == j ? -lam.im : 0.0);
+    sq_nullvec3(r, v);
+}
+
+/* P(s) = s^2 M + s C + K (spec section 10). */
+static void sq_pencil(const sq_model *m, const double K[9], sq_complex s, sq_complex P[3][3]) {
+    sq_complex s2 = sq_cmul(s, s);
+    int i, j;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) P[i][j] = sq_c(K[3 * i + j], 0.0);
+    for (i = 0; i < 3; i++) {
+        P[i][i].re += s2.re * m->mass[i] + s.re * m->damping[i];
+        P[i][i].im += s2.im * m->mass[i] + s.im * m->damping[i];
+    }
+}
+
+static sq_complex sq_csub(sq_complex a, sq_complex b) { return sq_c(a.re - b.re, a.im - b.im); }
+
+/* det P(s) and its derivative (Jacobi: sum of the diagonal cofactors times 2 s M_ii + C_ii). */
+static void sq_pencil_det(const sq_model *m, const double K[9], sq_complex s, sq_complex *f, sq_complex *df) {
+    sq_complex P[3][3], cof[3], d = sq_c(0.0, 0.0);
+    int i;
+    sq_pencil(m, K, s, P);
+    for (i = 0; i < 3; i++) {
+        int j = (i + 1) % 3, k = (i + 2) % 3;
+        cof[i] = sq_csub(sq_cmul(P[j][j], P[k][k]), sq_cmul(P[j][k], P[k][j]));
+    }
+    *f = sq_c(0.0, 0.0);
+    {
+        sq_complex t0 = sq_cmul(P[0][0], cof[0]);
+        sq_complex t1 = sq_cmul(P[0][1], sq_csub(sq_cmul(P[1][0], P[2][2]), sq_cmul(P[1][2], P[2][0])));
+        sq_complex t2 = sq_cmul(P[0][2], sq_csub(sq_cmul(P[1][0], P[2][1]), sq_cmul(P[1][1], P[2][0])));
+        *f = sq_c(t0.re - t1.re + t2.re, t0.im - t1.im + t2.im);
+    }
+    for (i = 0; i < 3; i++) {
+        sq_complex w = sq_c(2 * s.re * m->mass[i] + m->damping[i], 2 * s.im * m->mass[i]);
+        sq_complex t = sq_cmul(cof[i], w);
+        d.re += t.re;
+        d.im += t.im;
+    }
+    *df = d;
+}
+
+/* The six roots of det(s^2 M + s C + K) = 0 by the Aberth-Ehrlich iteration, started from the
+ * undamped roots (distinct perturbations), then the upper root of each conjugate pair: the
+ * three with the largest Im s (ties: largest Re s), as modes._damped_roots keeps them. */
+static void sq_damped_roots(const sq_model *m, const double K[9], sq_complex keep[3]) {
+    double A[9];
+    sq_complex lam[3], z[6];
+    int i, j, k, it, used[6] = {0, 0, 0, 0, 0, 0};
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) A[3 * i + j] = K[3 * i + j] / m->mass[i];
+    sq_eig3(A, lam);
+    for (k = 0; k < 3; k++) {
+        sq_complex root = sq_csqrt(lam[k]);
+        double mag = sq_cabs(root) > 0 ? sq_cabs(root) : 1.0;
+        double decay = -(m->damping[0] / m->mass[0] + m->damping[1] / m->mass[1] + m->damping[2] / m->mass[2]) / 6;
+        sq_complex up = sq_c(-root.im, root.re);
+        z[2 * k] = sq_c(up.re + decay + 1e-3 * mag * cos(1.0 + k), up.im + 1e-3 * mag * sin(1.0 + k));
+        z[2 * k + 1] = sq_c(-up.re + decay + 1e-3 * mag * cos(2.0 + 2 * k), -up.im + 1e-3 * mag * sin(2.0 + 2 * k));
+    }
+    for (it = 0; it < 500; it++) {
+        double worst = 0.0;
+        for (k = 0; k < 6; k++) {
+            sq_complex f, df, ratio, sum = sq_c(0.0, 0.0), w, denom;
+            sq_pencil_det(m, K, z[k], &f, &df);
+            if (f.re == 0.0 && f.im == 0.0) continue;
+            ratio = sq_cdiv(f, df);
+            for (j = 0; j < 6; j++)
+                if (j != k) {
+                    sq_complex inv = sq_cdiv(sq_c(1.0, 0.0), sq_csub(z[k], z[j]));
+                    sum.re += inv.re;
+                    sum.im += inv.im;
+                }
+            denom = sq_csub(sq_c(1.0, 0.0), sq_cmul(ratio, sum));
+            w = sq_cdiv(ratio, denom);
+            z[k] = sq_csub(z[k], w);
+            if (sq_cabs(w) > worst * sq_cabs(z[k])) worst = sq_cabs(w) / sq_cabs(z[k]);
+        }
+        if (worst < 1e-17) break;
+    }
+    /* round-off imaginary parts of real roots */
+    for (k = 0; k < 6; k++)
+        if (fabs(z[k].im) <= 1e-12 * sq_cabs(z[k])) z[k].im = 0.0;
+    for (i = 0; i < 3; i++) {
+        int best = -1;
+        for (k = 0; k < 6; k++) {
+            if (used[k]) continue;
+            if (best < 0 || z[k].im > z[best].im || (z[k].im == z[best].im && z[k].re > z[best].re)) best = k;
+        }
+        used[best] = 1;
+        keep[i] = z[best];
+    }
+}
+
+/* Complex modes of (s^2 M + s C + K) v = 0 (spec sections 4, 10; modes.complex_modes_batch). */
 static void sq_modes(const sq_model *m, const double K[9], double tolerance, sq_analysis *out) {
     double A[9], omega[3], a[3];
     sq_complex lam[3], v[3][3];
     int i, j, order[3] = {0, 1, 2};
-    for (i = 0; i < 3; i++)
-        for (j = 0; j < 3; j++) A[3 * i + j] = K[3 * i + j] / m->mass[i];
-    sq_eig3(A, lam);
-    for (i = 0; i < 3; i++) {
-        sq_complex root = sq_csqrt(lam[i]);
-        omega[i] = root.re;
-        a[i] = -root.im;
-        if (omega[i] == 0.0) a[i] = fabs(a[i]);
-        sq_eigvec3(A, lam[i], v[i]);
+    if (m->damped) {
+        sq_complex s[3], P[3][3];
+        sq_damped_roots(m, K, s);
+        for (i = 0; i < 3; i++) {
+            omega[i] = s[i].im;
+            a[i] = s[i].re;
+            sq_pencil(m, K, s[i], P);
+            sq_nullvec3(P, v[i]);
+        }
+    } else {
+        for (i = 0; i < 3; i++)
+            for (j = 0; j < 3; j++) A[3 * i + j] = K[3 * i + j] / m->mass[i];
+        sq_eig3(A, lam);
+        for (i = 0; i < 3; i++) {
+            sq_complex root = sq_csqrt(lam[i]);
+            omega[i] = root.re;
+            a[i] = -root.im;
+            if (omega[i] == 0.0) a[i] = fabs(a[i]);
+            sq_eigvec3(A, lam[i], v[i]);
+        }
     }
     /* sort by frequency, then growth rate (stable, as numpy.lexsort) */
     for (i = 1; i < 3; i++)
@@ -747,8 +891,8 @@ static int sq_expm6(const double *A, double *E) {
 }
 
 /* Transition matrix exp(A dt) of x' = A x, x = (q, q'), A = [[0, I], [-M^-1 K, 0]] (spec section 4).
- * The velocity rows are scaled by a power of two w ~ sqrt(|M^-1 K|) before the exponential and
- * back after it (an exact similarity), so that both blocks of A dt have comparable size. */
+ * With damping A = [[0, I], [-M^-1 K, -M^-1 C]] (spec section 10). The velocity rows are scaled by a
+ * power of two w ~ sqrt(|M^-1 K|) before the exponential and back after it (an exact similarity), so that both blocks of A dt have comparable size. */
 static int sq_transition(const sq_model *m, const double K[9], double dt, double Phi[36]) {
     double A[36], B[36], knorm = 0.0, w;
     int i, j, e;
@@ -760,6 +904,7 @@ static int sq_transition(const sq_model *m, const double K[9], double dt, double
             if (fabs(A[6 * (3 + i) + j]) > knorm) knorm = fabs(A[6 * (3 + i) + j]);
         }
     }
+    for (i = 0; i < 3; i++) A[6 * (3 + i) + 3 + i] = -(m->damping[i] / m->mass[i]);
     w = knorm > 0 ? sqrt(knorm) : 1.0;
     (void)frexp(w, &e);
     /* D = diag(1, 1, 1, 2^e, 2^e, 2^e): B = D^-1 A D dt */
@@ -808,11 +953,13 @@ typedef struct {
     double x[6];
     int phase;
     int initialised;
+    int built; /* sq_build succeeded: params holds the parameters in use */
     char failure[SQ_MSG];
     /* the model built at the end of initialisation */
     sq_params params;
     sq_model model;
     double tolerance;
+    double limit; /* response_limit_m in use */
     int have_key;
     double key_mu, key_u;
     double K[9];
@@ -863,6 +1010,7 @@ static void sq_defaults(sq_instance *in) {
     memset(in->x, 0, sizeof in->x);
     in->phase = SQ_PHASE_INSTANTIATED;
     in->initialised = 0;
+    in->built = 0;
     in->failure[0] = '\0';
     sq_model_free(&in->model);
     in->have_key = 0;
@@ -919,6 +1067,10 @@ static double sq_model_value(const sq_instance *in, int m) {
 static double sq_get_real(const sq_instance *in, int v) {
     const sq_var *var = &SQ_VARS[v];
     if (var->causality == SQ_CAUS_INDEPENDENT) return in->time;
+#if SQ_FMI_VERSION == 3
+    if (v == SQ_VR_young_modulus_pa && in->field != NULL && in->built)
+        return in->params.young_modulus_pa; /* E0 of a field given as cell_young_modulus_pa: its mean */
+#endif
     if (var->model >= 0) return sq_model_value(in, var->model);
     return in->r[var->slot];
 }
@@ -1063,9 +1215,9 @@ static int sq_read_field_file(const char *path, const sq_params *p, double **out
 static int sq_build(sq_instance *in, char *msg) {
     int m, pi = sq_preset_index(in), rc;
     sq_params p;
-    double values[SQ_N_MODEL], sigma, d0, tol;
+    double values[SQ_N_MODEL], sigma, d0, tol, limit;
     const char *path = in->s[SQ_SLOT_field_file];
-    const char *sources[3];
+    const char *sources[4];
     int nsources = 0;
     double *E = NULL;
     if (pi < 0) {
@@ -1092,6 +1244,9 @@ static int sq_build(sq_instance *in, char *msg) {
     p.nz = (long long)values[SQ_M_nz];
     p.friction_arm_m = values[SQ_M_friction_arm_m];
     p.pad_offset_m = values[SQ_M_pad_offset_m];
+    p.disc_damping_ratio = values[SQ_M_disc_damping_ratio];
+    p.pad_damping_ratio = values[SQ_M_pad_damping_ratio];
+    p.tilt_damping_ratio = values[SQ_M_tilt_damping_ratio];
     rc = sq_check_params(&p, msg);
     if (rc != SQ_OK) return rc;
     tol = in->r[SQ_SLOT_instability_tolerance];
@@ -1104,21 +1259,36 @@ static int sq_build(sq_instance *in, char *msg) {
         snprintf(msg, SQ_MSG, "initial_disc_displacement_m: must be finite, got %g", d0);
         return SQ_EPARAM;
     }
+    limit = in->r[SQ_SLOT_response_limit_m];
+    if (!(isfinite(limit) && limit > 0.0)) {
+        snprintf(msg, SQ_MSG, "response_limit_m: must be finite and > 0, got %g m", limit);
+        return SQ_EPARAM;
+    }
+    if (fabs(d0) > limit) {
+        snprintf(msg, SQ_MSG, "initial_disc_displacement_m: %g m exceeds response_limit_m = %g m", d0, limit);
+        return SQ_EPARAM;
+    }
     sigma = in->r[SQ_SLOT_field_sigma_pa];
     while (*path == ' ' || *path == '\t' || *path == '\n' || *path == '\r') path++;
     if (*path) sources[nsources++] = "field_file";
     if (sigma != 0.0) sources[nsources++] = "field_sigma_pa";
-    if (in->field != NULL) sources[nsources++] = "young_modulus_pa";
+    if (in->field != NULL) {
+        sources[nsources++] = "cell_young_modulus_pa";
+        if (SQ_MODEL_VAR[SQ_M_young_modulus_pa] >= 0 && in->set[SQ_MODEL_VAR[SQ_M_young_modulus_pa]])
+            sources[nsources++] = "young_modulus_pa";
+    }
     if (nsources > 1) {
-        snprintf(msg, SQ_MSG, "%s: cannot be combined with %s%s%s; give the field one way only", sources[0],
-                 sources[1], nsources > 2 ? " and " : "", nsources > 2 ? sources[2] : "");
+        size_t used = (size_t)snprintf(msg, SQ_MSG, "%s: cannot be combined with %s", sources[0], sources[1]);
+        for (m = 2; m < nsources && used < SQ_MSG; m++)
+            used += (size_t)snprintf(msg + used, SQ_MSG - used, " and %s", sources[m]);
+        if (used < SQ_MSG) snprintf(msg + used, SQ_MSG - used, "; give the field one way only");
         return SQ_EPARAM;
     }
     if (sigma != 0.0) {
         snprintf(msg, SQ_MSG,
                  "field_sigma_pa: the native FMU does not generate random fields (it does not reproduce numpy's "
                  "random stream); give the field as field_file%s, or use the pythonfmu FMU",
-                 SQ_FMI_VERSION == 3 ? " or the array young_modulus_pa" : "");
+                 SQ_FMI_VERSION == 3 ? " or the array cell_young_modulus_pa" : "");
         return SQ_EPARAM;
     }
     if (*path) {
@@ -1129,7 +1299,7 @@ static int sq_build(sq_instance *in, char *msg) {
         double sum = 0.0;
         if (in->field_n != expected) {
             snprintf(msg, SQ_MSG,
-                     "young_modulus_pa has %zu values, expected nz * nx = %lld * %lld = %zu (Pa, row-major: nz rows "
+                     "cell_young_modulus_pa has %zu values, expected nz * nx = %lld * %lld = %zu (Pa, row-major: nz rows "
                      "along z of nx columns along x)",
                      in->field_n, p.nz, p.nx, expected);
             return SQ_EFIELD;
@@ -1145,6 +1315,8 @@ static int sq_build(sq_instance *in, char *msg) {
     if (rc != SQ_OK) return rc;
     in->params = p;
     in->tolerance = tol;
+    in->limit = limit;
+    in->built = 1;
     in->have_key = 0;
     in->have_phi = 0;
     return SQ_OK;
@@ -1159,6 +1331,7 @@ static int sq_initialise(sq_instance *in) {
     if (rc == SQ_OK) {
         memset(in->x, 0, sizeof in->x);
         in->x[0] = in->r[SQ_SLOT_initial_disc_displacement_m];
+        in->b[SQ_SLOT_response_saturated] = 0;
         rc = sq_relinearise(in, in->msg);
     }
     if (rc != SQ_OK) {
@@ -1209,6 +1382,15 @@ static int sq_step(sq_instance *in, double current_time, double step_size) {
                      current_time + step_size, in->r[SQ_SLOT_max_growth_rate_per_s], in->time);
             return SQ_EOVERFLOW;
         }
+    {
+        /* the linear response scaled down to response_limit_m: same shape and phase (adapter.step) */
+        double amplitude = fabs(xn[0]) > fabs(xn[1]) ? fabs(xn[0]) : fabs(xn[1]);
+        if (amplitude > in->limit) {
+            double scale = in->limit / amplitude;
+            for (i = 0; i < 6; i++) xn[i] = xn[i] * scale;
+            in->b[SQ_SLOT_response_saturated] = 1;
+        }
+    }
     memcpy(in->x, xn, sizeof xn);
     in->time = current_time + step_size;
     sq_write_response(in);
@@ -2174,8 +2356,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         size_t n = sq_var_size(in, v);
         if (SQ_VARS[v].dims == 0) {
             values[pos++] = sq_get_real(in, v);
-        } else if (v == SQ_VR_young_modulus_pa) {
-            double e0 = sq_model_value(in, SQ_M_young_modulus_pa);
+        } else if (v == SQ_VR_cell_young_modulus_pa) {
+            double e0 = sq_get_real(in, SQ_VR_young_modulus_pa);
             for (j = 0; j < n; j++) values[pos + j] = (in->field != NULL && in->field_n == n) ? in->field[j] : e0;
             pos += n;
         } else { /* column stiffness of the field in use */
@@ -2199,7 +2381,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         int v = (int)valueReferences[k];
         if (SQ_VARS[v].dims == 0) {
             in->r[SQ_VARS[v].slot] = values[pos++];
-        } else { /* young_modulus_pa */
+        } else { /* cell_young_modulus_pa */
             size_t n = sq_var_size(in, v);
             double *copy = (double *)malloc((n ? n : 1) * sizeof(double));
             if (copy == NULL) {
@@ -2712,6 +2894,9 @@ static void sq_test_params(const double *v, sq_params *p) {
     p->nz = (long long)v[SQ_M_nz];
     p->friction_arm_m = v[SQ_M_friction_arm_m];
     p->pad_offset_m = v[SQ_M_pad_offset_m];
+    p->disc_damping_ratio = v[SQ_M_disc_damping_ratio];
+    p->pad_damping_ratio = v[SQ_M_pad_damping_ratio];
+    p->tilt_damping_ratio = v[SQ_M_tilt_damping_ratio];
 }
 
 /* out: q[3], start, stop, N, contact length, max pressure, f[3], a[3], zeta[3], unstable[3],
@@ -2747,11 +2932,24 @@ SQ_TEST_EXPORT int squeal_native_analyse(const double *param_values, const doubl
     return rc;
 }
 
-/* exp(A dt) of the linearised system with stiffness K (row-major 3 x 3) and masses (3). */
-SQ_TEST_EXPORT int squeal_native_transition(const double *K, const double *mass, double dt, double *phi) {
+/* exp(A dt) of the linearised system with stiffness K (row-major 3 x 3), masses and damping (3 each). */
+SQ_TEST_EXPORT int squeal_native_transition(const double *K, const double *mass, const double *damping, double dt,
+                                            double *phi) {
     sq_model m;
     memset(&m, 0, sizeof m);
     memcpy(m.mass, mass, sizeof m.mass);
+    memcpy(m.damping, damping, sizeof m.damping);
     return sq_transition(&m, K, dt, phi);
+}
+
+/* diag(C) of the damping ratios (spec section 10) into damping[3]. */
+SQ_TEST_EXPORT int squeal_native_damping(const double *param_values, double *damping) {
+    sq_params p;
+    sq_model m;
+    memset(&m, 0, sizeof m);
+    sq_test_params(param_values, &p);
+    sq_model_loads(&m, &p);
+    memcpy(damping, m.damping, sizeof m.damping);
+    return 0;
 }
 #endif

@@ -49,7 +49,8 @@ class NativePhysics:
         dbl = ctypes.POINTER(ctypes.c_double)
         self.lib.squeal_native_analyse.argtypes = [dbl, dbl, ctypes.c_double, ctypes.c_double, dbl, ctypes.c_char_p]
         self.lib.squeal_native_analyse.restype = ctypes.c_int
-        self.lib.squeal_native_transition.argtypes = [dbl, dbl, ctypes.c_double, dbl]
+        self.lib.squeal_native_transition.argtypes = [dbl, dbl, dbl, ctypes.c_double, dbl]
+        self.lib.squeal_native_damping.argtypes = [dbl, dbl]
         self.lib.squeal_native_transition.restype = ctypes.c_int
 
     @staticmethod
@@ -83,11 +84,18 @@ class NativePhysics:
             stiffness=out[29:38].reshape(3, 3).copy(),
         )
 
-    def transition(self, K: np.ndarray, mass: np.ndarray, dt: float) -> np.ndarray:
+    def damping(self, params: ModelParams) -> np.ndarray:
+        values = np.array([float(getattr(params, n)) for n in NAMES])
+        out = np.zeros(3)
+        self.lib.squeal_native_damping(self._ptr(values), self._ptr(out))
+        return out
+
+    def transition(self, K: np.ndarray, mass: np.ndarray, damping: np.ndarray, dt: float) -> np.ndarray:
         phi = np.zeros(36)
         Kc = np.ascontiguousarray(K, dtype=float)
         m = np.ascontiguousarray(mass, dtype=float)
-        code = self.lib.squeal_native_transition(self._ptr(Kc), self._ptr(m), dt, self._ptr(phi))
+        c = np.ascontiguousarray(damping, dtype=float)
+        code = self.lib.squeal_native_transition(self._ptr(Kc), self._ptr(m), self._ptr(c), dt, self._ptr(phi))
         if code != 0:
             raise NativeError(code, "transition failed")
         return phi.reshape(6, 6)
@@ -108,15 +116,16 @@ def random_cases(n: int, seed: int) -> list[Case]:
 
     The friction coefficient covers 0 to 1.2 (stable, lock-in and the partial contact of high
     friction), the offsets and supports move the contact run to either edge, fields are
-    lognormal with zero columns at random places, and some support displacements are
-    negative (the pad lifts off: no equilibrium).
+    lognormal with zero columns at random places, some support displacements are
+    negative (the pad lifts off: no equilibrium), and every fourth case is damped (spec
+    section 10: random damping ratios up to 0.05, some DOFs undamped).
     """
     rng = np.random.default_rng(seed)
     cases = []
     for i in range(n):
         nx = int(rng.integers(2, 120))
         nz = int(rng.integers(2, 12))
-        overrides = {
+        overrides: dict[str, float] = {
             "nx": nx,
             "nz": nz,
             "friction_arm_m": float(rng.uniform(0.0, 0.04)),
@@ -128,6 +137,9 @@ def random_cases(n: int, seed: int) -> list[Case]:
             "pad_inertia_kg_m2": float(rng.uniform(5e-6, 4e-5)),
             "young_modulus_pa": float(rng.uniform(0.5e9, 6e9)),
         }
+        if i % 4 == 3:
+            for name in ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio"):
+                overrides[name] = float(rng.uniform(0.0, 0.05)) if rng.random() < 0.7 else 0.0
         params = make_params("paper", overrides)
         mu = float(rng.uniform(0.0, 1.2))
         kind = i % 3

@@ -8,14 +8,14 @@ and the transition matrix of the time response are compared with ``squeal_model`
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
 from fmu.native.build import compile_test_library, linux_compiler
-from squeal_model import DOF_NAMES, EquilibriumError, analyse, make_params, mass_diagonal
+from squeal_model import DOF_NAMES, EquilibriumError, analyse, make_params, mass_diagonal, state_matrices
+from squeal_model.modes import damping_diagonal
 
 from .native_support import Case, NativeError, NativePhysics, random_cases
 
@@ -104,6 +104,17 @@ def test_random_cases_cover_partial_contact_lock_in_and_lift_off() -> None:
     assert lift_off >= 3
 
 
+@pytest.mark.parametrize("mu", [0.1, 0.2, 0.3, 0.6])
+@pytest.mark.parametrize(
+    "ratios", [(0.01, 0.01, 0.01), (0.02, 0.02, 0.02), (0.01, 0.0, 0.0), (0.0, 0.01, 0.0), (0.0, 0.0, 0.03)]
+)
+def test_damped_modes_match_core(native: NativePhysics, mu: float, ratios: tuple[float, float, float]) -> None:
+    """Spec section 10: the 6 x 6 state-space roots, the upper root of each pair, as the core."""
+    params = PAPER.replace(disc_damping_ratio=ratios[0], pad_damping_ratio=ratios[1], tilt_damping_ratio=ratios[2])
+    assert_close(native.damping(params), damping_diagonal(params), "damping diagonal")
+    compare(native, params, mu, None)
+
+
 def test_partial_contact_from_the_leading_edge_at_high_friction(native: NativePhysics) -> None:
     got = native.analyse(PAPER, 1.0)
     ref = analyse(PAPER, mu=1.0)
@@ -146,7 +157,7 @@ def test_bad_fields_are_rejected(native: NativePhysics) -> None:
     p = make_params("paper", {"nx": 4, "nz": 3})
     field = np.full((3, 4), 3e9)
     field[1, 2] = -1.0
-    with pytest.raises(NativeError, match="row 1, column 2 .* must not be negative"):
+    with pytest.raises(NativeError, match=r"row 1, column 2 .* must not be negative"):
         native.analyse(p, 0.3, field)
     field[1, 2] = np.inf
     with pytest.raises(NativeError, match="must be finite"):
@@ -155,17 +166,18 @@ def test_bad_fields_are_rejected(native: NativePhysics) -> None:
         native.analyse(p, 0.3, np.zeros((3, 4)))
 
 
+DAMPED = PAPER.replace(disc_damping_ratio=0.01, pad_damping_ratio=0.02, tilt_damping_ratio=0.005)
+
+
+@pytest.mark.parametrize("damped", [False, True], ids=["undamped", "damped"])
 @pytest.mark.parametrize("mu", [0.2, 0.3, 0.8])
 @pytest.mark.parametrize("dt", [1e-7, 1e-5, 1e-4, 2e-3])
-def test_transition_matrix_matches_scipy_expm(native: NativePhysics, mu: float, dt: float) -> None:
+def test_transition_matrix_matches_scipy_expm(native: NativePhysics, mu: float, dt: float, damped: bool) -> None:
     """exp(A dt) of the adapter's time response (scaling and squaring Pade 13 in C)."""
-    K = analyse(PAPER, mu=mu).equilibrium.stiffness
-    m = mass_diagonal(PAPER)
-    A = np.zeros((6, 6))
-    A[:3, 3:] = np.eye(3)
-    A[3:, :3] = -K / m[:, None]
-    expected = expm(A * dt)
-    got = native.transition(K, m, dt)
+    params = DAMPED if damped else PAPER
+    K = analyse(params, mu=mu).equilibrium.stiffness
+    expected = expm(state_matrices(params, K[None])[0] * dt)
+    got = native.transition(K, mass_diagonal(params), damping_diagonal(params), dt)
     # entries of the four blocks differ by powers of omega: compare each block on its own scale
     for rows in (slice(0, 3), slice(3, 6)):
         for cols in (slice(0, 3), slice(3, 6)):
