@@ -33,13 +33,16 @@ typedef struct {
     long long nx, nz;
     double friction_arm_m, pad_offset_m;
     double disc_damping_ratio, pad_damping_ratio, tilt_damping_ratio; /* spec section 10 */
+    double chamfer_leading_m, chamfer_trailing_m, slot_width_m, slot_position_m; /* spec section 12 */
 } sq_params;
 
 /* What the equilibrium needs of a field: column stiffness, column centres, column maxima of E. */
 typedef struct {
     int nx;
     double dx;
-    double *k;    /* k_j = sum_i E_ij dx dz / t (N/m) */
+    double *k;    /* k_j = sum_i E_ij dx dz / t (N/m), 0 where a chamfer or the slot removes the column */
+    double *kraw; /* k_j of the field alone (the FMI 3.0 column_stiffness_n_per_m) */
+    unsigned char *spring; /* whether column j carries springs (spec section 12) */
     double *x;    /* column centres relative to G (m) */
     double *emax; /* max_i E_ij (Pa), for the maximum pressure */
     double ks, ksx, ksxx, f[3];
@@ -63,9 +66,19 @@ static void sq_set_msg(char *msg, const char *fmt, const char *a, double v) {
     if (msg != NULL) snprintf(msg, SQ_MSG, fmt, a, v);
 }
 
+/* Whether column j carries springs: not within a chamfer of its edge nor in the slot (ModelParams.spring_columns). */
+static int sq_has_spring(const sq_params *p, long long j) {
+    double dx = p->pad_length_m / (double)p->nx, s = ((double)j + 0.5) * dx, length = p->pad_length_m;
+    if (s < p->chamfer_leading_m) return 0;
+    if (length - s < p->chamfer_trailing_m) return 0;
+    if (fabs(s - length / 2 - p->slot_position_m) < p->slot_width_m / 2) return 0;
+    return 1;
+}
+
 /* -- parameter checks (squeal_model.params.ModelParams.__post_init__, in declaration order) */
 static int sq_check_params(const sq_params *p, char *msg) {
-    /* rule 0: positive, 1: non-negative, 2: finite, 3: spring count, 4: damping ratio in [0, 1) */
+    /* rule 0: positive, 1: non-negative, 2: finite, 3: spring count, 4: damping ratio in [0, 1),
+     * 5: a length that must not be negative */
     struct {
         const char *name;
         double value;
@@ -90,6 +103,10 @@ static int sq_check_params(const sq_params *p, char *msg) {
         {"disc_damping_ratio", p->disc_damping_ratio, 4},
         {"pad_damping_ratio", p->pad_damping_ratio, 4},
         {"tilt_damping_ratio", p->tilt_damping_ratio, 4},
+        {"chamfer_leading_m", p->chamfer_leading_m, 5},
+        {"chamfer_trailing_m", p->chamfer_trailing_m, 5},
+        {"slot_width_m", p->slot_width_m, 5},
+        {"slot_position_m", p->slot_position_m, 2},
     };
     size_t i;
     for (i = 0; i < sizeof v / sizeof v[0]; i++) {
@@ -120,6 +137,23 @@ static int sq_check_params(const sq_params *p, char *msg) {
             sq_set_msg(msg, "%s: must be a damping ratio in [0, 1), got %g", v[i].name, v[i].value);
             return SQ_EPARAM;
         }
+        if (v[i].rule == 5 && v[i].value < 0.0) {
+            sq_set_msg(msg, "%s: length must not be negative, got %g m", v[i].name, v[i].value);
+            return SQ_EPARAM;
+        }
+    }
+    {
+        long long j, kept = 0;
+        for (j = 0; j < p->nx; j++) kept += sq_has_spring(p, j);
+        if (kept == 0) {
+            if (msg)
+                snprintf(msg, SQ_MSG,
+                         "%s: chamfers %g m + %g m and slot %g m at %g m remove every column of the %g m pad; at least "
+                         "one column must keep its springs",
+                         p->chamfer_leading_m > 0 ? "chamfer_leading_m" : "slot_width_m", p->chamfer_leading_m,
+                         p->chamfer_trailing_m, p->slot_width_m, p->slot_position_m, p->pad_length_m);
+            return SQ_EPARAM;
+        }
     }
     if (p->support_stiffness_1_n_per_m + p->support_stiffness_2_n_per_m <= 0.0) {
         if (msg)
@@ -134,9 +168,12 @@ static int sq_check_params(const sq_params *p, char *msg) {
 /* -- the model of one field ------------------------------------------------------------ */
 static void sq_model_free(sq_model *m) {
     free(m->k);
+    free(m->kraw);
     free(m->x);
     free(m->emax);
-    m->k = m->x = m->emax = NULL;
+    free(m->spring);
+    m->k = m->kraw = m->x = m->emax = NULL;
+    m->spring = NULL;
     m->nx = 0;
 }
 
@@ -218,7 +255,9 @@ static int sq_model_build(sq_model *m, const sq_params *p, const double *E, char
     m->k = (double *)calloc((size_t)nx, sizeof(double));
     m->x = (double *)calloc((size_t)nx, sizeof(double));
     m->emax = (double *)calloc((size_t)nx, sizeof(double));
-    if (m->k == NULL || m->x == NULL || m->emax == NULL) {
+    m->kraw = (double *)calloc((size_t)nx, sizeof(double));
+    m->spring = (unsigned char *)calloc((size_t)nx, 1);
+    if (m->k == NULL || m->x == NULL || m->emax == NULL || m->kraw == NULL || m->spring == NULL) {
         sq_model_free(m);
         if (msg) snprintf(msg, SQ_MSG, "out of memory for %d columns", nx);
         return SQ_ENOMEM;
@@ -238,8 +277,10 @@ static int sq_model_build(sq_model *m, const sq_params *p, const double *E, char
                 if (e > emax) emax = e;
             }
         }
-        m->k[j] = sum * scale;
-        m->emax[j] = emax;
+        m->spring[j] = (unsigned char)sq_has_spring(p, j);
+        m->kraw[j] = sum * scale;
+        m->k[j] = m->spring[j] ? m->kraw[j] : 0.0; /* no springs, no pressure (spec section 12) */
+        m->emax[j] = m->spring[j] ? emax : 0.0;
         m->x[j] = base + ((double)j + 0.5) * dx;
     }
     sq_model_loads(m, p);
@@ -476,7 +517,12 @@ static int sq_equilibrium(const sq_model *m, const sq_params *p, double mu, sq_a
     out->start = start;
     out->stop = stop;
     out->normal_force_n = s[0] * (q[0] - q[1]) - s[1] * q[2];
-    out->contact_length_m = (double)(stop - start) * m->dx;
+    {
+        /* contact length counts only the columns in contact that carry springs (spec section 12) */
+        int j, count = 0;
+        for (j = start; j < stop; j++) count += m->spring[j];
+        out->contact_length_m = (double)count * m->dx;
+    }
     {
         /* max over the cells of E_ij delta_j / t; rounding is monotone, so the column maximum of E decides */
         double pmax = 0.0;
@@ -1247,6 +1293,10 @@ static int sq_build(sq_instance *in, char *msg) {
     p.disc_damping_ratio = values[SQ_M_disc_damping_ratio];
     p.pad_damping_ratio = values[SQ_M_pad_damping_ratio];
     p.tilt_damping_ratio = values[SQ_M_tilt_damping_ratio];
+    p.chamfer_leading_m = values[SQ_M_chamfer_leading_m];
+    p.chamfer_trailing_m = values[SQ_M_chamfer_trailing_m];
+    p.slot_width_m = values[SQ_M_slot_width_m];
+    p.slot_position_m = values[SQ_M_slot_position_m];
     rc = sq_check_params(&p, msg);
     if (rc != SQ_OK) return rc;
     tol = in->r[SQ_SLOT_instability_tolerance];
@@ -2362,7 +2412,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
             pos += n;
         } else { /* column stiffness of the field in use */
             for (j = 0; j < n; j++)
-                values[pos + j] = (in->initialised && in->model.k != NULL && (size_t)in->model.nx == n) ? in->model.k[j]
+                values[pos + j] = (in->initialised && in->model.kraw != NULL && (size_t)in->model.nx == n) ? in->model.kraw[j]
                                                                                                       : 0.0;
             pos += n;
         }
@@ -2897,6 +2947,10 @@ static void sq_test_params(const double *v, sq_params *p) {
     p->disc_damping_ratio = v[SQ_M_disc_damping_ratio];
     p->pad_damping_ratio = v[SQ_M_pad_damping_ratio];
     p->tilt_damping_ratio = v[SQ_M_tilt_damping_ratio];
+    p->chamfer_leading_m = v[SQ_M_chamfer_leading_m];
+    p->chamfer_trailing_m = v[SQ_M_chamfer_trailing_m];
+    p->slot_width_m = v[SQ_M_slot_width_m];
+    p->slot_position_m = v[SQ_M_slot_position_m];
 }
 
 /* out: q[3], start, stop, N, contact length, max pressure, f[3], a[3], zeta[3], unstable[3],

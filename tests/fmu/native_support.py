@@ -11,6 +11,7 @@ import numpy as np
 from squeal_model import ModelParams, make_params
 
 ANALYSIS_SIZE = 40
+PAPER_LENGTH = make_params("paper").pad_length_m
 NAMES = ModelParams.names()
 
 
@@ -117,8 +118,9 @@ def random_cases(n: int, seed: int) -> list[Case]:
     The friction coefficient covers 0 to 1.2 (stable, lock-in and the partial contact of high
     friction), the offsets and supports move the contact run to either edge, fields are
     lognormal with zero columns at random places, some support displacements are
-    negative (the pad lifts off: no equilibrium), and every fourth case is damped (spec
-    section 10: random damping ratios up to 0.05, some DOFs undamped).
+    negative (the pad lifts off: no equilibrium), every fourth case is damped (spec
+    section 10: random damping ratios up to 0.05, some DOFs undamped) and every fifth has
+    chamfers and a slot (spec section 12).
     """
     rng = np.random.default_rng(seed)
     cases = []
@@ -140,6 +142,12 @@ def random_cases(n: int, seed: int) -> list[Case]:
         if i % 4 == 3:
             for name in ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio"):
                 overrides[name] = float(rng.uniform(0.0, 0.05)) if rng.random() < 0.7 else 0.0
+        if i % 5 == 4:  # pad geometry (spec section 12): chamfers and a slot remove columns
+            length = float(PAPER_LENGTH)
+            overrides["chamfer_leading_m"] = float(rng.uniform(0.0, 0.25 * length))
+            overrides["chamfer_trailing_m"] = float(rng.uniform(0.0, 0.25 * length))
+            overrides["slot_width_m"] = float(rng.uniform(0.0, 0.2 * length))
+            overrides["slot_position_m"] = float(rng.uniform(-0.3 * length, 0.3 * length))
         params = make_params("paper", overrides)
         mu = float(rng.uniform(0.0, 1.2))
         kind = i % 3

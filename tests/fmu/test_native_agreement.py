@@ -115,6 +115,32 @@ def test_damped_modes_match_core(native: NativePhysics, mu: float, ratios: tuple
     compare(native, params, mu, None)
 
 
+@pytest.mark.parametrize(
+    "geometry",
+    [
+        {"chamfer_leading_m": 3e-3},
+        {"chamfer_trailing_m": 5e-3},
+        {"slot_width_m": 2e-3},
+        {"slot_width_m": 4e-3, "slot_position_m": -6e-3, "chamfer_leading_m": 1e-3, "chamfer_trailing_m": 2e-3},
+    ],
+)
+@pytest.mark.parametrize("mu", [0.2, 0.3, 0.8])
+def test_chamfers_and_slots_match_core(native: NativePhysics, mu: float, geometry: dict[str, float]) -> None:
+    """Spec section 12: removed columns carry no spring and no pressure and do not count as contact."""
+    compare(native, make_params("paper", {"nx": 120, "nz": 10, **geometry}), mu, None)
+
+
+def test_removing_every_column_is_an_error(native: NativePhysics) -> None:
+    values = PAPER.to_dict()
+    values["chamfer_leading_m"] = 0.02
+    values["chamfer_trailing_m"] = 0.02
+    params = object.__new__(type(PAPER))
+    for key, v in values.items():
+        object.__setattr__(params, key, v)
+    with pytest.raises(NativeError, match="remove every column"):
+        native.analyse(params, 0.3)
+
+
 def test_partial_contact_from_the_leading_edge_at_high_friction(native: NativePhysics) -> None:
     got = native.analyse(PAPER, 1.0)
     ref = analyse(PAPER, mu=1.0)
@@ -134,6 +160,8 @@ def test_lift_off_is_an_error_naming_the_cause(native: NativePhysics) -> None:
         ("friction_arm_m", -0.01, "friction_arm_m: must not be negative"),
         ("pad_offset_m", float("nan"), "pad_offset_m: must be finite"),
         ("nx", 1, "nx: must be at least 2 springs"),
+        ("slot_width_m", -1e-3, "slot_width_m: length must not be negative"),
+        ("disc_damping_ratio", 1.0, "disc_damping_ratio: must be a damping ratio in"),
     ],
 )
 def test_bad_parameters_are_rejected_with_their_name(

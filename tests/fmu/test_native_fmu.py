@@ -194,9 +194,10 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
 
 
 # -- outputs and time response against the core -------------------------------------------------
-def test_outputs_follow_mu_and_u_as_the_core(native: Driver) -> None:
-    native.start(**SMALL, mu=0.25)
-    params = make_params("paper", SMALL)
+@pytest.mark.parametrize("geometry", [{}, {"chamfer_trailing_m": 4e-3, "slot_width_m": 1.5e-3}], ids=["plain", "slot"])
+def test_outputs_follow_mu_and_u_as_the_core(native: Driver, geometry: dict[str, float]) -> None:
+    native.start(**SMALL, **geometry, mu=0.25)
+    params = make_params("paper", {**SMALL, **geometry})
     assert_outputs(native, expected(params, 0.25), "initial")
     t = 0.0
     for mu, u in ((0.3, 0.5e-3), (0.6, 0.5e-3), (0.3, 0.8e-3), (1.0, 0.2e-3)):
@@ -230,8 +231,9 @@ SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.
         {**SMALL},
         {**SMALL, "response_limit_m": 2e-6},
         {**SMALL, "disc_damping_ratio": 0.01, "pad_damping_ratio": 0.005},
+        {**SMALL, "chamfer_leading_m": 3e-3, "slot_width_m": 2e-3, "slot_position_m": 4e-3},
     ],
-    ids=["undamped", "saturated", "damped"],
+    ids=["undamped", "saturated", "damped", "chamfer-slot"],
 )
 def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any]) -> None:
     want = _adapter_run(values, SCHEDULE, native.version == 3)
