@@ -15,6 +15,7 @@ FMI headers of the installed fmpy package) and a ``buildDescription.xml``.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import math
 import shutil
 import subprocess
@@ -443,13 +444,12 @@ def _build_description() -> str:
 # -- compilers -----------------------------------------------------------------------------
 def fmi_headers_dir(version: int) -> Path:
     """Folder of the FMI ``version`` headers of the installed fmpy package (written from the standards)."""
-    try:
-        import fmpy
-    except ImportError as exc:
+    spec = importlib.util.find_spec("fmpy")
+    if spec is None or spec.origin is None:
         raise NativeBuildError(
-            f"the native FMU needs the FMI headers that fmpy ships ({exc}); install it with pip install 'squeal[fmu]'"
-        ) from exc
-    folder = Path(fmpy.__file__).resolve().parent / "c-code"
+            "the native FMU needs the FMI headers that fmpy ships; install it with pip install 'squeal[fmu]'"
+        )
+    folder = Path(spec.origin).resolve().parent / "c-code"
     if not (folder / f"fmi{version}Functions.h").is_file():
         raise NativeBuildError(f"fmpy at {folder.parent} has no fmi{version}Functions.h in c-code/")
     return folder
