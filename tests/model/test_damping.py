@@ -21,6 +21,7 @@ from squeal_model import (
     mu_grid,
     run_study,
     solve_equilibrium_batch,
+    sweep,
 )
 from squeal_model.modes import damping_diagonal, state_matrices
 
@@ -192,3 +193,14 @@ def test_damped_study_does_not_depend_on_batching(paper: ModelParams) -> None:
     # damping changes the study: the disc damping's slow growth makes more samples unstable
     undamped = run_study(paper.with_grid(60, 40), point)
     assert not np.array_equal(a.growth_rate_per_s, undamped.growth_rate_per_s)
+
+
+def test_sweeps_see_the_damping(paper: ModelParams) -> None:
+    """A friction sweep of a damped pad locates the damped window (bisected edges), not the undamped one."""
+    p = paper.with_grid(60, 10)
+    plain = sweep(p, mu_grid(0.1, 0.5, 0.01)).lock_in
+    damped = sweep(_damped(p, 0.01, 0.0, 0.0), mu_grid(0.1, 0.5, 0.01)).lock_in
+    assert len(plain) == 1 and len(damped) >= 1
+    assert damped[0].mu_start < plain[0].mu_start - 0.05
+    assert analyse(_damped(p, 0.01, 0.0, 0.0), mu=damped[0].mu_start).unstable
+    assert not analyse(_damped(p, 0.01, 0.0, 0.0), mu=damped[0].mu_start - 2e-4).unstable
