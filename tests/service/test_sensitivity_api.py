@@ -10,7 +10,7 @@ import pytest
 from service import Settings
 from squeal_model import make_params, sample_cell_modulus, sensitivity
 
-from .conftest import SMALL, Api, running_api, sqlite_url
+from .conftest import SMALL, Api, assert_points_equal_library, reference_point, running_api, sqlite_url, wait_status
 
 pytestmark = pytest.mark.service
 
@@ -74,3 +74,19 @@ async def test_sensitivity_has_the_sweeps_limits(tmp_path: Path) -> None:
         )
         assert r.status_code == 422
         assert r.json()["detail"][0]["msg"].endswith("exceeds the limit of 1000 (SQUEAL_MAX_CELLS)")
+
+
+async def test_a_damped_study_equals_the_library(api: Api) -> None:
+    """Damping ratios are model parameters: a study takes them in ``params`` like any other (spec section 10)."""
+    damped = {**SMALL, "disc_damping_ratio": 0.01, "pad_damping_ratio": 0.004}
+    body = {"params": damped, "grid": {"mu": [0.2, 0.3], "sigma_mpa": [200.0], "patch_mm": [2.0]}, "samples": 30}
+    body["seed"] = 5
+    async with api.client() as c:
+        r = await c.post("/v1/studies", json=body)
+        assert r.status_code == 202, r.text
+        done = await wait_status(c, r.json()["id"], ("succeeded", "failed"))
+        assert done["status"] == "succeeded", done
+        result = (await c.get(f"/v1/studies/{done['id']}/result")).json()
+    assert_points_equal_library(body, result)
+    undamped = reference_point(make_params("paper", SMALL), 0.2, 200.0, 2.0, 30, 5)
+    assert result["points"][0]["unstable"] > undamped["unstable"]  # the paradox: slow growth below the window
