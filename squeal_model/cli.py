@@ -17,11 +17,12 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .analysis import analyse, mu_grid, sweep
+from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
 from .fields import sample_cell_modulus
 from .io import read_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE
-from .montecarlo import StudyPoint, run_study
+from .montecarlo import StudyPoint, run_study, sample_cells
 from .params import ModelParams, make_params, preset_names
 from .sensitivity import Sensitivity, sensitivity
 
@@ -81,6 +82,38 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sigma-mpa", type=_finite, help="standard deviation of a random patch field (MPa)")
     p.add_argument("--patch-mm", type=_finite, help="patch edge of a random field (mm)")
     p.add_argument("--seed", type=_non_negative_int, help="seed of a random field (default 0)")
+    _add_correlated_args(p)
+
+
+# -- correlated fields (spec section 11) --
+def _add_correlated_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--kernel", choices=KERNELS, help="correlated random field with this kernel (instead of patches)")
+    p.add_argument("--correlation-mm", type=_finite, help="correlation length l of the kernel (mm)")
+    p.add_argument("--marginal", choices=MARGINALS, help="law of the cell modulus (default truncnormal)")
+
+
+def _random_point(args: argparse.Namespace, *, mu: float, samples: int, seed: int) -> StudyPoint:
+    """The study point of ``--sigma-mpa`` with ``--patch-mm`` or ``--kernel/--correlation-mm/--marginal``."""
+    correlated = [args.kernel, args.correlation_mm]
+    if args.patch_mm is not None:
+        if any(v is not None for v in correlated) or args.marginal is not None:
+            raise _UsageError("--patch-mm cannot be combined with --kernel/--correlation-mm/--marginal")
+        return StudyPoint(
+            mu=mu, sigma_pa=args.sigma_mpa * 1e6, patch_m=args.patch_mm * 1e-3, n_samples=samples, seed=seed
+        )
+    if args.kernel is None or args.correlation_mm is None:
+        if args.marginal is not None or any(v is not None for v in correlated):
+            raise _UsageError("a correlated field needs both --kernel and --correlation-mm")
+        raise _UsageError("a random field needs --patch-mm, or --kernel and --correlation-mm")
+    return StudyPoint(
+        mu=mu,
+        sigma_pa=args.sigma_mpa * 1e6,
+        kernel=args.kernel,
+        correlation_m=args.correlation_mm * 1e-3,
+        marginal=args.marginal or "truncnormal",
+        n_samples=samples,
+        seed=seed,
+    )
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -104,13 +137,25 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_model_args(p)
     p.add_argument("--mu", type=_finite, required=True, help="friction coefficient")
     p.add_argument("--sigma-mpa", type=_finite, required=True, help="standard deviation of the modulus (MPa)")
-    p.add_argument("--patch-mm", type=_finite, required=True, help="patch edge (mm)")
+    p.add_argument("--patch-mm", type=_finite, help="patch edge (mm), or use --kernel and --correlation-mm")
+    _add_correlated_args(p)
     p.add_argument("--samples", type=_positive_int, required=True, help="number of random fields")
     p.add_argument("--seed", type=_non_negative_int, required=True, help="seed of the study")
     p.add_argument("--workers", type=_positive_int, default=1, help="processes (default 1)")
     p.add_argument("--batch-size", type=_positive_int, default=1024, help="samples per vectorised batch")
     p.add_argument("--histogram-bins", type=_positive_int, help="add frequency histograms to the JSON")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    # -- random fields to a file (spec sections 5 and 11) --
+    p = sub.add_parser("field", help="write the random fields of a study to a .npy file, shape (samples, nz, nx), Pa")
+    p.add_argument("--preset", default="paper", help=f"parameter preset: {', '.join(preset_names())} (default paper)")
+    p.add_argument("--params", type=Path, metavar="FILE.json", help="JSON object of parameter overrides (SI units)")
+    p.add_argument("--sigma-mpa", type=_finite, required=True, help="standard deviation of the modulus (MPa)")
+    p.add_argument("--patch-mm", type=_finite, help="patch edge (mm), or use --kernel and --correlation-mm")
+    _add_correlated_args(p)
+    p.add_argument("--seed", type=_non_negative_int, required=True, help="seed of the study")
+    p.add_argument("--samples", type=_positive_int, required=True, help="number of fields (samples 0 .. K-1)")
+    p.add_argument("--out", type=Path, required=True, metavar="F.npy", help="output file (.npy)")
 
     # -- sensitivity (spec section 13) --
     p = sub.add_parser("sensitivity", help="derivative of the lock-in pair's growth rate or gap per column modulus")
@@ -166,6 +211,15 @@ def _load_params(args: argparse.Namespace) -> ModelParams:
 
 
 def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
+    if args.kernel is not None or args.correlation_mm is not None or args.marginal is not None:
+        if args.field is not None:
+            raise _UsageError("--field cannot be combined with --kernel/--correlation-mm/--marginal")
+        if args.sigma_mpa is None:
+            raise _UsageError("a correlated field needs --sigma-mpa")
+        # sample 0 of the study with this seed (squeal field writes the same)
+        point = _random_point(args, mu=0.0, samples=1, seed=args.seed or 0)
+        field: np.ndarray = sample_cells(params, point, 0, 1)[0]
+        return field
     random = [args.sigma_mpa, args.patch_mm, args.seed]
     if args.field is not None:
         if any(v is not None for v in random):
@@ -229,13 +283,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
 
 def _cmd_study(args: argparse.Namespace) -> None:
     params = _load_params(args)
-    point = StudyPoint(
-        mu=args.mu,
-        sigma_pa=args.sigma_mpa * 1e6,
-        patch_m=args.patch_mm * 1e-3,
-        n_samples=args.samples,
-        seed=args.seed,
-    )
+    point = _random_point(args, mu=args.mu, samples=args.samples, seed=args.seed)
     bar = None
     progress = None
     if not args.no_progress:
@@ -275,6 +323,30 @@ def _cmd_study(args: argparse.Namespace) -> None:
             f"  {i:4d} {s['min']:10.1f} {s['p05']:10.1f} {s['p50']:10.1f} {s['mean']:10.1f} "
             f"{s['p95']:10.1f} {s['max']:10.1f}"
         )
+
+
+#: Samples per chunk written by ``squeal field`` (bounds memory).
+_FIELD_CHUNK = 64
+
+
+def _cmd_field(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    point = _random_point(args, mu=0.0, samples=args.samples, seed=args.seed)
+    point.validate(params)
+    if args.out.suffix != ".npy":
+        raise _UsageError(f"--out {str(args.out)!r}: the file name must end in .npy")
+    try:
+        out = np.lib.format.open_memmap(
+            args.out, mode="w+", dtype=np.float64, shape=(args.samples, params.nz, params.nx)
+        )
+    except OSError as exc:
+        raise _UsageError(f"--out {str(args.out)!r}: cannot write the file ({exc.strerror})") from None
+    for a in range(0, args.samples, _FIELD_CHUNK):
+        b = min(args.samples, a + _FIELD_CHUNK)
+        out[a:b] = sample_cells(params, point, a, b)
+    out.flush()
+    del out
+    print(f"{args.samples} fields of shape ({params.nz}, {params.nx}) in Pa written to {args.out}")
 
 
 def _cmd_sensitivity(args: argparse.Namespace) -> None:
@@ -386,6 +458,7 @@ _COMMANDS = {
     "analyse": _cmd_analyse,
     "sweep": _cmd_sweep,
     "study": _cmd_study,
+    "field": _cmd_field,
     "sensitivity": _cmd_sensitivity,
     "reproduce": _cmd_reproduce,
     "calibrate": _cmd_calibrate,

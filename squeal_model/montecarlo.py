@@ -31,6 +31,7 @@ __all__ = [
     "SampleBatch",
     "StudyPoint",
     "run_study",
+    "sample_cells",
     "sample_range",
     "summarise",
     "wilson_interval",
@@ -177,6 +178,29 @@ def sample_range(
         frequency_hz=np.concatenate(freq),
         growth_rate_per_s=np.concatenate(growth),
     )
+
+
+def sample_cells(params: ModelParams, point: StudyPoint, start: int, stop: int) -> np.ndarray:
+    """Cell moduli ``(stop - start, nz, nx)`` (Pa) of samples ``start <= i < stop`` of a study point.
+
+    For a correlated point these are exactly the fields the study analyses (its column
+    stiffnesses are their column sums). For a patch point they come from the same
+    per-block streams, but a study draws column sums directly (spec section 5) with other
+    numbers, so the maps have the study's law without being its samples.
+    """
+    point.validate(params)
+    sampler = point.sampler(params)
+    if isinstance(sampler, CorrelatedSampler):
+        return sampler.cells(point.seed, start, stop)
+    assert point.patch_m is not None
+    cells = PatchSampler(params, point.sigma_pa, point.patch_m, cells="cells")
+    out = np.empty((stop - start, params.nz, params.nx))
+    for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
+        b0 = block * RNG_BLOCK
+        lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
+        z, t = cells.draw_normals(block_generator(point.seed, block), RNG_BLOCK)  # whole blocks: chunk-free
+        out[b0 + lo - start : b0 + hi - start] = cells.cells_from_sums(cells.group_sums(z[lo:hi], t[lo:hi]))
+    return out
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
