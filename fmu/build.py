@@ -107,7 +107,12 @@ def _complete_model_description(xml: bytes, version: int) -> bytes:
     if version == 3:
         cs = root.find("CoSimulation")
         assert cs is not None
-        cs.set("canHandleVariableCommunicationStepSize", "true")
+        cs.set("canHandleVariableCommunicationStepSize", "true")  # pythonfmu3 writes "false"
+        listed = {u.attrib["valueReference"] for u in structure.findall("InitialUnknown")}
+        for element in root.find("ModelVariables") or []:  # FMI 3.0: calculated parameters are initial unknowns
+            vr = element.attrib["valueReference"]
+            if element.attrib.get("causality") == "calculatedParameter" and vr not in listed:
+                structure.append(ElementTree.Element("InitialUnknown", valueReference=vr))
     ElementTree.indent(root, space="\t")
     body: bytes = ElementTree.tostring(root, encoding="utf-8")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body

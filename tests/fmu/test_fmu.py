@@ -8,6 +8,7 @@ import sys
 import textwrap
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmu.variables import DEFAULT_EXPERIMENT, OUTPUTS, VARIABLES
+from fmu.variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, OUTPUTS, UNIT_DEFINITIONS, VARIABLES
 from squeal_model import (
     analyse,
     column_stiffness,
@@ -444,3 +445,73 @@ def test_missing_scipy_is_named_at_instantiation(fmu_paths: dict[int, Path], tmp
     assert not report["ok"]
     text = "\n".join(report["messages"])
     assert "cannot import 'scipy'" in text and "needs numpy and scipy" in text
+
+
+# -- model description (units, limits, experiment, structure) -------------------------------------
+def _variables(unzipdir: Path) -> tuple[ElementTree.Element, dict[str, ElementTree.Element]]:
+    """The model description's root and, per variable name, the element with its attributes."""
+    root = ElementTree.parse(unzipdir / "modelDescription.xml").getroot()
+    if root.attrib["fmiVersion"].startswith("2"):
+        return root, {sv.attrib["name"]: next(iter(sv)) for sv in root.iter("ScalarVariable")}
+    return root, {e.attrib["name"]: e for e in root.find("ModelVariables") or []}
+
+
+def test_units_and_unit_definitions(unzipped: dict[int, Path], version: int) -> None:
+    root, elements = _variables(unzipped[version])
+    definitions = {u.attrib["name"]: u.find("BaseUnit") for u in root.iter("Unit")}
+    specs = [*VARIABLES, *(FMI3_ARRAYS if version == 3 else ())]
+    for spec in specs:
+        if spec.kind == "Real":
+            assert elements[spec.name].attrib.get("unit", "") == spec.unit, spec.name
+    used = {spec.unit for spec in specs if spec.kind == "Real" and spec.unit}
+    assert used <= set(definitions)
+    for unit in used:
+        base = definitions[unit]
+        assert base is not None and {k: int(v) for k, v in base.attrib.items()} == UNIT_DEFINITIONS[unit], unit
+    assert definitions["N/m"].attrib == {"kg": "1", "s": "-2"}  # type: ignore[union-attr]
+    if version == 3:
+        assert elements["time"].attrib["unit"] == "s"
+
+
+def test_limits_are_declared(unzipped: dict[int, Path], version: int) -> None:
+    _, elements = _variables(unzipped[version])
+    for spec in VARIABLES:
+        attrib = elements[spec.name].attrib
+        assert ("min" in attrib) == (spec.minimum is not None) and ("max" in attrib) == (spec.maximum is not None)
+        if spec.minimum is not None:
+            assert float(attrib["min"]) == spec.minimum, spec.name
+    assert elements["mu"].attrib["min"] == "0"
+    assert elements["disc_mass_kg"].attrib["min"] == "0"
+    assert (elements["nx"].attrib["min"], elements["nz"].attrib["max"]) == ("2", "100000")
+
+
+def test_default_experiment_shows_lock_in_growth_without_saturation(fmu_paths: dict[int, Path], version: int) -> None:
+    md = read_model_description(str(fmu_paths[version]))
+    assert md.defaultExperiment is not None
+    assert float(md.defaultExperiment.stopTime) == DEFAULT_EXPERIMENT["stopTime"]
+    assert float(md.defaultExperiment.stepSize) == DEFAULT_EXPERIMENT["stepSize"]
+    result = simulate_fmu(str(fmu_paths[version]), output=["disc_displacement_m", "response_saturated", "unstable"])
+    assert result["time"][-1] == pytest.approx(DEFAULT_EXPERIMENT["stopTime"])
+    assert result["unstable"].all() and not result["response_saturated"].any()
+    assert np.abs(result["disc_displacement_m"][-200:]).max() > 100 * 1e-6  # grown from the 1e-6 m start
+
+
+def test_outputs_declare_no_direct_feed_through(fmu_paths: dict[int, Path], version: int) -> None:
+    md = read_model_description(str(fmu_paths[version]))
+    assert {o.variable.name for o in md.outputs} == {v.name for v in OUTPUTS}
+    assert all(o.dependencies == [] for o in md.outputs)  # declared and empty: outputs change only in doStep
+
+
+def test_fmi3_variable_step_size_and_array_names(fmu_paths: dict[int, Path], unzipped: dict[int, Path]) -> None:
+    md = read_model_description(str(fmu_paths[3]))
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    # with a fixed-step master that needs a shorter last step (0.09 -> 0.1), the FMU must accept it
+    result = simulate_fmu(str(fmu_paths[3]), stop_time=0.1, output_interval=0.03, output=["normal_force_n"])
+    assert result["time"][-1] == pytest.approx(0.1)
+    by_name = {v.name: v for v in md.modelVariables}
+    assert not by_name["young_modulus_pa"].dimensions  # the scalar E0, as in FMI 2.0
+    assert len(by_name["cell_young_modulus_pa"].dimensions) == 2
+    columns = by_name["column_stiffness_n_per_m"]
+    assert (columns.causality, columns.variability, columns.initial) == ("calculatedParameter", "fixed", "calculated")
+    assert columns in [u.variable for u in md.initialUnknowns]
+    assert columns not in [o.variable for o in md.outputs]  # not recorded at every step
