@@ -4,7 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/reproduce_campaign.py [--samples 1000] [--workers 1] [--repeat 1] [--out DIR]
 
-Runs :func:`squeal_model.reproduce.reproduce` (about 330 study points at 1000 samples,
+Runs :func:`squeal_model.paper.reproduce` (about 330 study points at 1000 samples,
 the homogeneous sweep, the pressure maps, nine figures with their CSV files and the
 report), prints the wall and CPU time of each repetition (with the load average, since
 other work on the machine inflates the wall time) and the phases recorded in the
@@ -38,11 +38,11 @@ def main() -> int:
     args = parser.parse_args()
 
     t0 = time.perf_counter()
-    from squeal_model.reproduce import reproduce
+    from squeal_model.paper import reproduce
 
     import_s = time.perf_counter() - t0
     print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
-    print(f"import squeal_model.reproduce: {import_s:.2f} s")
+    print(f"import squeal_model.paper.run: {import_s:.2f} s")
     times = []
     report = None
     with tempfile.TemporaryDirectory() as tmp:

@@ -3,19 +3,15 @@
 :class:`SquealUnit` holds the FMU's variable values, builds the core objects when
 initialisation ends and advances one communication step at a time. All physics comes
 from :mod:`squeal_model`: the outputs are those of :func:`squeal_model.analyse` for the
-current inputs, and the time response is the linearised system of spec section 4,
-
-    x' = A x,   x = (q, q'),   A = [[0, I], [-M^-1 K, -M^-1 C]],
-
-with ``K`` the stiffness matrix of the equilibrium (``Analysis.equilibrium.stiffness``),
-``M = diag(mass_diagonal(params))`` and the damping ``C`` of spec section 10
-(``squeal_model.state_matrices``; zero unless a damping ratio is set), propagated exactly over a step by
-``expm(A dt)``. ``K`` is re-linearised whenever an input changes; the exponential is
-cached per ``(mu, u, dt)``. The response is linear, so its size is arbitrary: when
-``|y_d|`` or ``|y_p|`` would exceed ``response_limit_m`` the state is scaled down to that
-limit and ``response_saturated`` is set (inside lock-in it would otherwise grow without
-bound and overflow); a step whose exponential itself overflows fails with
-:class:`ResponseOverflowError`.
+current inputs, and the time response is the core's linearised response
+(:mod:`squeal_model.response`: ``x' = A x`` with ``A = [[0, I], [-M^-1 K, -M^-1 C]]``,
+the damping ``C`` of spec section 10 zero unless a damping ratio is set), propagated
+exactly over a step by ``expm(A dt)``. ``A`` is re-linearised whenever an input
+changes; the transition matrices are cached per ``(mu, u, dt)``. The response is
+linear, so its size is arbitrary: when ``|y_d|`` or ``|y_p|`` would exceed
+``response_limit_m`` the state is scaled down to that limit and ``response_saturated``
+is set (inside lock-in it would otherwise grow without bound and overflow); a step
+whose exponential itself overflows fails with :class:`ResponseOverflowError`.
 
 The unit never logs nor knows FMI statuses: it raises :class:`squeal_model.SquealError`
 subclasses, which the slaves turn into an FMI status and a log message.
@@ -28,7 +24,6 @@ from collections import OrderedDict
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
 from squeal_model import (
     PRESETS,
@@ -41,12 +36,11 @@ from squeal_model import (
     column_stiffness,
     homogeneous_field,
     make_params,
-    sample_cell_modulus,
-    state_matrices,
-    validate_field,
 )
-from squeal_model.io import read_field
+from squeal_model._checks import real, whole
+from squeal_model.field_source import ArrayField, FileField, PatchField
 from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
+from squeal_model.response import state_matrix, transition_matrix
 
 from ._blas import single_threaded_blas
 from .variables import INPUTS, OUTPUTS
@@ -76,12 +70,6 @@ class FmuStateError(SquealError, RuntimeError):
 
 class ResponseOverflowError(SquealError, ArithmeticError):
     """One communication step is so long that the growth of the time response overflows a float."""
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError(name, f"must be a number, got {value!r}")
-    return float(value)
 
 
 class SquealUnit:
@@ -204,12 +192,8 @@ class SquealUnit:
         overrides.pop("support_displacement_m", None)  # an input, applied at each step
         params = make_params(preset, overrides)
         tolerance = validate_tolerance(self._values["instability_tolerance"])
-        d0 = _number("initial_disc_displacement_m", self._values["initial_disc_displacement_m"])
-        if not math.isfinite(d0):
-            raise InvalidParameterError("initial_disc_displacement_m", f"must be finite, got {d0}")
-        limit = _number("response_limit_m", self._values["response_limit_m"])
-        if not (math.isfinite(limit) and limit > 0.0):
-            raise InvalidParameterError("response_limit_m", f"must be finite and > 0, got {limit:g} m")
+        d0 = real("initial_disc_displacement_m", self._values["initial_disc_displacement_m"])
+        limit = real("response_limit_m", self._values["response_limit_m"], positive=True)
         if abs(d0) > limit:
             raise InvalidParameterError(
                 "initial_disc_displacement_m", f"{d0:g} m exceeds response_limit_m = {limit:g} m"
@@ -226,7 +210,7 @@ class SquealUnit:
         if not isinstance(path, str):
             raise InvalidParameterError("field_file", f"must be a path (String), got {path!r}")
         path = path.strip()
-        sigma = _number("field_sigma_pa", self._values["field_sigma_pa"])
+        sigma = real("field_sigma_pa", self._values["field_sigma_pa"])
         array = self._field_array if self.fmi3 else None
         sources = [name for name, used in (("field_file", bool(path)), ("field_sigma_pa", sigma != 0.0)) if used]
         if array is not None:
@@ -238,14 +222,14 @@ class SquealUnit:
                 sources[0], f"cannot be combined with {' and '.join(sources[1:])}; give the field one way only"
             )
         if path:
-            return read_field(path, params), params
+            return FileField(path).modulus(params), params
         if sigma != 0.0:
-            seed = self._values["field_seed"]
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise InvalidParameterError("field_seed", f"must be a whole number >= 0, got {seed!r}")
-            patch = _number("field_patch_m", self._values["field_patch_m"])
-            rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
-            return sample_cell_modulus(params, sigma, patch, rng), params
+            field = PatchField(
+                sigma_pa=sigma,
+                patch_m=real("field_patch_m", self._values["field_patch_m"]),
+                seed=whole("field_seed", self._values["field_seed"], minimum=0),
+            )
+            return field.modulus(params), params
         if array is not None:
             expected = params.nz * params.nx
             if array.size != expected:
@@ -253,8 +237,9 @@ class SquealUnit:
                     f"cell_young_modulus_pa has {array.size} values, expected nz * nx = {params.nz} * {params.nx} "
                     f"= {expected} (Pa, row-major: nz rows along z of nx columns along x)"
                 )
-            field = validate_field(array.reshape(params.nz, params.nx), params)
-            return field, params.replace(young_modulus_pa=float(field.mean()))
+            cells = ArrayField(array.reshape(params.nz, params.nx)).modulus(params)
+            assert cells is not None
+            return cells, params.replace(young_modulus_pa=float(cells.mean()))
         return None, params
 
     def initialise(self) -> None:
@@ -292,13 +277,12 @@ class SquealUnit:
         key = (mu, u)
         if key == self._key:
             return
-        u_value = _number("support_displacement_m", u)
+        u_value = real("support_displacement_m", u)
         if self._step_params is None or self._step_params.support_displacement_m != u_value:
             self._step_params = self._params.with_displacement(u_value)
         params = self._step_params
         analysis = analyse(params, mu=mu, modulus_pa=self._field, tolerance=self._tolerance)
-        A = state_matrices(params, analysis.equilibrium.stiffness[None])[0]
-        self._A, self._key = A, key
+        self._A, self._key = state_matrix(params, analysis.equilibrium.stiffness), key
         self._write_analysis(analysis)
 
     def _write_analysis(self, analysis: Analysis) -> None:
@@ -352,7 +336,7 @@ class SquealUnit:
             phi = self._expm.get(key)
             if phi is None:
                 with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
-                    phi = expm(self._A * step_size)
+                    phi = transition_matrix(self._A, step_size)
                 self._expm[key] = phi
                 if len(self._expm) > _EXPM_CACHE_SIZE:
                     self._expm.popitem(last=False)

@@ -21,6 +21,7 @@ __all__ = [
     "describe",
     "has_squeal_wrapper",
     "load_unit",
+    "model_version",
 ]
 
 #: File in the FMU's resources naming the wrapper binary inside: ``squeal`` or ``stock: <reason>``.
@@ -50,6 +51,16 @@ def missing_module_message(exc: ImportError) -> str:
         "That Python needs numpy and scipy (python -m pip install numpy scipy, or add their site-packages "
         "to PYTHONPATH); squeal_model and fmu travel in the FMU's resources folder."
     )
+
+
+def model_version() -> str:
+    """The installed squeal distribution's version (``importlib.metadata``; the build has it), else ``"unknown"``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("squeal")
+    except PackageNotFoundError:  # inside an importer's Python the FMU's packages are not a distribution
+        return "unknown"
 
 
 def load_unit(*, fmi3: bool) -> Any:

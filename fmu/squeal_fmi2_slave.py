@@ -26,7 +26,15 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from fmu.slave_support import FmuCallError, StepFailure, classify, describe, has_squeal_wrapper, load_unit
+from fmu.slave_support import (
+    FmuCallError,
+    StepFailure,
+    classify,
+    describe,
+    has_squeal_wrapper,
+    load_unit,
+    model_version,
+)
 from fmu.variables import VARIABLES, VariableSpec
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
@@ -40,7 +48,7 @@ class SquealPinOnDisc(Fmi2Slave):
         "Pin-on-disc friction-induced vibration model with heterogeneous contact stiffness (Magnier, Brunel & "
         "Dufrénoy 2014): complex modes, mode lock-in and the linearised time response for mu and u inputs"
     )
-    version = "0.1.0"
+    version = model_version()
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)

@@ -37,7 +37,15 @@ from pythonfmu3 import (
     UInt64,
 )
 
-from fmu.slave_support import FmuCallError, StepFailure, classify, describe, has_squeal_wrapper, load_unit
+from fmu.slave_support import (
+    FmuCallError,
+    StepFailure,
+    classify,
+    describe,
+    has_squeal_wrapper,
+    load_unit,
+    model_version,
+)
 from fmu.variables import FMI3_ARRAYS, VARIABLES, VariableSpec
 
 _STRUCTURAL = ("nx", "nz")
@@ -62,7 +70,7 @@ class SquealPinOnDisc(Fmi3Slave):
             "Pin-on-disc friction-induced vibration model with heterogeneous contact stiffness (Magnier, Brunel & "
             "Dufrénoy 2014): complex modes, mode lock-in and the linearised time response for mu and u inputs"
         )
-        self.version = "0.1.0"
+        self.version = model_version()
         self.unit = load_unit(fmi3=True)  # ImportError (fatal: no instance) naming what is missing
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         self.time = 0.0

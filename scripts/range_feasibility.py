@@ -4,7 +4,7 @@ Spec section 7 lets the ``paper`` preset differ from the printed values only in
 ``K_d``, ``J``, ``h`` and ``c``. This script searches that whole box globally
 (``scipy.optimize.differential_evolution``) for the set that comes closest to the
 three frequency ranges of spec section 8 at ``sigma = 1000 MPa``, patch 1.5 mm,
-``mu = 0.3`` (each end within ±3 % of the paper's, as in ``squeal_model.targets``)
+``mu = 0.3`` (each end within ±3 % of the paper's, as in ``squeal_model.paper.targets``)
 while keeping the homogeneous targets (frequencies within ±2 %, locked in at
 ``mu = 0.3``, stable at 0.2 and 0.6). By default the Monte-Carlo unstable
 fractions are left out (can the ranges be met at all?); ``--fractions`` requires
@@ -41,13 +41,8 @@ from squeal_model import (
     run_study,
     solve_equilibrium_batch,
 )
-from squeal_model.targets import (
-    DEFAULT_SAMPLES,
-    DEFAULT_SEED,
-    DISPERSION_CONDITIONS_MPA_MM,
-    StudyCache,
-    sigma1000_frequency_targets,
-)
+from squeal_model.paper.campaign import DEFAULT_SAMPLES, DEFAULT_SEED, StudyCache
+from squeal_model.paper.targets import DISPERSION_CONDITIONS_MPA_MM, sigma1000_frequency_targets
 
 #: The paper's ranges at sigma = 1000 MPa, 1.5 mm, by mode in frequency order (Hz).
 PAPER_RANGES = ((4035.0, 4387.0), (4286.0, 4387.0), (7568.0, 7830.0))

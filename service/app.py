@@ -15,6 +15,8 @@ from fastapi.responses import JSONResponse
 from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+import squeal_model
+
 from .api import analyses, health, sensitivity, studies
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import ApiError, RequestInvalidError
@@ -168,7 +170,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
 
     app = FastAPI(
         title="squeal service",
-        version="0.1.0",
+        version=squeal_model.__version__,
         description=_DESCRIPTION,
         lifespan=lifespan,
     )

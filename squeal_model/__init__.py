@@ -8,6 +8,8 @@ analysis for mode lock-in; Monte-Carlo studies over random stiffness fields.
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError, version
+
 from .analysis import analyse, analyse_many, locate_lock_in, mu_grid, sweep
 from .contact import EquilibriumBatch, assemble_stiffness, load_vector, solve_equilibrium_batch
 from .errors import (
@@ -20,9 +22,11 @@ from .errors import (
     FieldValueError,
     InvalidParameterError,
     NoContactError,
+    OutputError,
     SingularSystemError,
     SquealError,
 )
+from .field_source import ArrayField, FieldSpec, FileField, HomogeneousField, PatchField, resolve_field
 from .fields import (
     PatchSampler,
     column_stiffness,
@@ -43,16 +47,22 @@ from .modes import (
 )
 from .montecarlo import StudyPoint, run_study, sample_range, summarise, wilson_interval
 from .params import PRESETS, ModelParams, make_params, preset_names
+from .response import propagate, state_matrix, transition_matrix
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
 
-__version__ = "0.1.0"
+try:
+    #: The installed distribution's version, the one version string of the project (pyproject.toml).
+    __version__ = version("squeal")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "DEFAULT_INSTABILITY_TOLERANCE",
     "DOF_NAMES",
     "PRESETS",
     "Analysis",
+    "ArrayField",
     "CalibrationError",
     "CancelledError",
     "Equilibrium",
@@ -61,14 +71,19 @@ __all__ = [
     "FieldError",
     "FieldFileError",
     "FieldShapeError",
+    "FieldSpec",
     "FieldValueError",
+    "FileField",
     "FrequencyStats",
+    "HomogeneousField",
     "InvalidParameterError",
     "LockInWindow",
     "Mode",
     "ModelParams",
     "ModesBatch",
     "NoContactError",
+    "OutputError",
+    "PatchField",
     "PatchSampler",
     "Sensitivity",
     "SingularSystemError",
@@ -90,6 +105,8 @@ __all__ = [
     "mass_diagonal",
     "mu_grid",
     "preset_names",
+    "propagate",
+    "resolve_field",
     "run_study",
     "sample_cell_modulus",
     "sample_column_stiffness",
@@ -97,8 +114,10 @@ __all__ = [
     "sensitivity",
     "solve_equilibrium_batch",
     "state_matrices",
+    "state_matrix",
     "summarise",
     "sweep",
+    "transition_matrix",
     "truncated_normal_pdf",
     "validate_field",
     "wilson_interval",

@@ -2,6 +2,12 @@
 
 Errors go to stderr as one line ``squeal: error: ...`` with a non-zero exit status:
 2 for bad arguments or inputs, 1 when the model has no answer (no equilibrium).
+
+Other packages add commands through the entry-point group ``squeal.commands``: each
+entry point is a function ``register(subcommands)`` that adds its parser to the
+``argparse`` sub-parsers and sets ``handler`` (a function of the parsed arguments)
+with ``set_defaults``. ``squeal fmu build`` comes from the ``fmu`` package this way,
+so the core never imports it.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -19,14 +26,16 @@ import numpy as np
 from .analysis import analyse, mu_grid, sweep
 from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
-from .fields import sample_cell_modulus
-from .io import read_field
+from .field_source import FieldSpec, FileField, PatchField, resolve_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE
 from .montecarlo import StudyPoint, run_study, sample_cells
 from .params import ModelParams, make_params, preset_names
 from .sensitivity import Sensitivity, sensitivity
 
-__all__ = ["main"]
+__all__ = ["COMMAND_GROUP", "main"]
+
+#: Entry-point group of the commands other packages add to ``squeal``.
+COMMAND_GROUP = "squeal.commands"
 
 
 class _UsageError(Exception):
@@ -187,10 +196,14 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    p = sub.add_parser("fmu", help="FMI co-simulation units")
-    fsub = p.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
-    b = fsub.add_parser("build", help="build the FMI 2.0 and FMI 3.0 FMUs (pythonfmu and native C)")
-    b.add_argument("--out", type=Path, required=True, metavar="DIR")
+    for name, handler in _COMMANDS.items():
+        sub.choices[name].set_defaults(handler=handler)
+    for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        try:
+            register: Callable[[Any], None] = ep.load()
+        except ImportError:
+            continue  # the package that provides the command is not importable here
+        register(sub)
     return parser
 
 
@@ -210,6 +223,21 @@ def _load_params(args: argparse.Namespace) -> ModelParams:
     return make_params(args.preset, overrides)
 
 
+def _field_spec(args: argparse.Namespace) -> FieldSpec | None:
+    random = [args.sigma_mpa, args.patch_mm, args.seed]
+    if args.field is not None:
+        if any(v is not None for v in random):
+            raise _UsageError("--field cannot be combined with --sigma-mpa/--patch-mm/--seed")
+        return FileField(args.field)
+    if args.sigma_mpa is None and args.patch_mm is None:
+        if args.seed is not None:
+            raise _UsageError("--seed needs --sigma-mpa and --patch-mm")
+        return None
+    if args.sigma_mpa is None or args.patch_mm is None:
+        raise _UsageError("a random field needs both --sigma-mpa and --patch-mm")
+    return PatchField(sigma_pa=args.sigma_mpa * 1e6, patch_m=args.patch_mm * 1e-3, seed=args.seed or 0)
+
+
 def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
     if args.kernel is not None or args.correlation_mm is not None or args.marginal is not None:
         if args.field is not None:
@@ -220,19 +248,16 @@ def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
         point = _random_point(args, mu=0.0, samples=1, seed=args.seed or 0)
         field: np.ndarray = sample_cells(params, point, 0, 1)[0]
         return field
-    random = [args.sigma_mpa, args.patch_mm, args.seed]
-    if args.field is not None:
-        if any(v is not None for v in random):
-            raise _UsageError("--field cannot be combined with --sigma-mpa/--patch-mm/--seed")
-        return read_field(args.field, params)
-    if args.sigma_mpa is None and args.patch_mm is None:
-        if args.seed is not None:
-            raise _UsageError("--seed needs --sigma-mpa and --patch-mm")
+    return resolve_field(params, _field_spec(args))
+
+
+def _progress_bar(total: int, unit: str) -> Any:
+    """A tqdm bar on stderr (hidden when stderr is not a terminal), or ``None`` without tqdm (``plots`` extra)."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
         return None
-    if args.sigma_mpa is None or args.patch_mm is None:
-        raise _UsageError("a random field needs both --sigma-mpa and --patch-mm")
-    rng = np.random.default_rng(np.random.SeedSequence(args.seed or 0))
-    return sample_cell_modulus(params, args.sigma_mpa * 1e6, args.patch_mm * 1e-3, rng)
+    return tqdm(total=total, unit=unit, file=sys.stderr, leave=False, disable=None)
 
 
 def _print_analysis(d: dict[str, Any]) -> None:
@@ -284,15 +309,8 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
 def _cmd_study(args: argparse.Namespace) -> None:
     params = _load_params(args)
     point = _random_point(args, mu=args.mu, samples=args.samples, seed=args.seed)
-    bar = None
-    progress = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.samples, unit="sample", file=sys.stderr, leave=False, disable=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(done - bar.n)
+    bar = None if args.no_progress else _progress_bar(args.samples, "sample")
+    progress = None if bar is None else (lambda done, total: bar.update(done - bar.n))
 
     try:
         result = run_study(
@@ -418,14 +436,19 @@ def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equi
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
-    from .reproduce import reproduce
+    try:
+        from .paper.run import reproduce
+    except ImportError as exc:
+        raise _UsageError(
+            f"squeal reproduce needs the plots extra ({exc.name or exc} is missing): pip install 'squeal[plots]'"
+        ) from None
 
     report = reproduce(args.out, samples=args.samples, workers=args.workers, progress=not args.no_progress)
     print(f"figures, data and report written to {report.parent} (see {report})")
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> None:
-    from .calibration import DEFAULT_FIT, calibrate
+    from .paper.calibration import DEFAULT_FIT, calibrate
 
     params = _load_params(args)
     result = calibrate(params, fit=tuple(args.fit) if args.fit else DEFAULT_FIT)
@@ -444,17 +467,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
     print(f"cost {d['cost']:.3g} after {d['evaluations']} evaluations")
 
 
-def _cmd_fmu(args: argparse.Namespace) -> None:
-    from fmu.build import build_all_fmus
-    from fmu.native.build import windows_compiler
-
-    for path in build_all_fmus(args.out):
-        print(path)
-    if windows_compiler() is None:
-        print("note: the native FMUs have no Windows binary (install gcc-mingw-w64-x86-64)", file=sys.stderr)
-
-
-_COMMANDS = {
+_COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "analyse": _cmd_analyse,
     "sweep": _cmd_sweep,
     "study": _cmd_study,
@@ -462,7 +475,6 @@ _COMMANDS = {
     "sensitivity": _cmd_sensitivity,
     "reproduce": _cmd_reproduce,
     "calibrate": _cmd_calibrate,
-    "fmu": _cmd_fmu,
 }
 
 
@@ -471,7 +483,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
-        _COMMANDS[args.command](args)
+        args.handler(args)
     except _UsageError as exc:
         print(f"squeal: error: {exc}", file=sys.stderr)
         return 2

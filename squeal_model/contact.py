@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import NoContactError, SingularSystemError
+from .errors import FieldShapeError, NoContactError, SingularSystemError
 from .params import ModelParams
 
 __all__ = [
@@ -262,7 +262,7 @@ def solve_equilibrium_batch(
     k = np.atleast_2d(np.asarray(column_stiffness, dtype=float))
     n, nx = k.shape
     if nx != params.nx:
-        raise ValueError(f"column_stiffness has {nx} columns, params.nx is {params.nx}")
+        raise FieldShapeError(f"column_stiffness has {nx} columns, params.nx is {params.nx}")
     mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), (n,)).copy()
     if params.has_removed_columns:  # chamfers and slots (spec section 12): no springs there
         k = k * params.spring_columns

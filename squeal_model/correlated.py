@@ -59,6 +59,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy.special import ndtr, ndtri
 
+from ._checks import real
 from ._streams import RNG_BLOCK, block_generator
 from .errors import InvalidParameterError
 from .fields import TRUNCATION
@@ -116,14 +117,8 @@ def validate_correlated(
         raise InvalidParameterError("kernel", f"unknown kernel {kernel!r}; known: {', '.join(KERNELS)}")
     if marginal not in MARGINALS:
         raise InvalidParameterError("marginal", f"unknown marginal {marginal!r}; known: {', '.join(MARGINALS)}")
-    for name, value in (("sigma_pa", sigma_pa), ("correlation_m", correlation_m)):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise InvalidParameterError(name, f"must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise InvalidParameterError(name, f"must be finite, got {value}")
-    sigma, length = float(sigma_pa), float(correlation_m)
-    if sigma < 0:
-        raise InvalidParameterError("sigma_pa", f"standard deviation must be >= 0, got {sigma:g} Pa")
+    sigma = real("sigma_pa", sigma_pa, minimum=0.0, what="standard deviation")
+    length = real("correlation_m", correlation_m, what="correlation length")
     if marginal == "truncnormal" and params.young_modulus_pa - TRUNCATION * sigma < 0:
         raise InvalidParameterError(
             "sigma_pa",

@@ -13,6 +13,7 @@ and also from the matching builtin, so callers may catch either::
     │   ├── NoContactError                     the pad lifts off completely / no consistent contact
     │   └── SingularSystemError                the stiffness matrix is singular
     ├── CalibrationError (RuntimeError)        a calibration did not converge
+    ├── OutputError (OSError)                  an output file or directory cannot be written
     └── CancelledError (RuntimeError)          a study was cancelled by its caller
 """
 
@@ -28,6 +29,7 @@ __all__ = [
     "FieldValueError",
     "InvalidParameterError",
     "NoContactError",
+    "OutputError",
     "SingularSystemError",
     "SquealError",
 ]
@@ -88,6 +90,10 @@ class SingularSystemError(EquilibriumError):
 
 class CalibrationError(SquealError, RuntimeError):
     """A calibration failed to converge."""
+
+
+class OutputError(SquealError, OSError):
+    """An output file or directory cannot be created or written (disk full, permissions...)."""
 
 
 class CancelledError(SquealError, RuntimeError):

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import ndtr
 
+from ._checks import real
 from .errors import FieldShapeError, FieldValueError, InvalidParameterError
 from .params import ModelParams
 
@@ -105,14 +106,8 @@ def column_stiffness(params: ModelParams, modulus_pa: np.ndarray) -> np.ndarray:
 
 def validate_random_field(params: ModelParams, sigma_pa: float, patch_m: float) -> tuple[float, float]:
     """Check ``sigma`` and patch size of a random field; return them as floats."""
-    for name, value in (("sigma_pa", sigma_pa), ("patch_m", patch_m)):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise InvalidParameterError(name, f"must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise InvalidParameterError(name, f"must be finite, got {value}")
-    sigma, s = float(sigma_pa), float(patch_m)
-    if sigma < 0:
-        raise InvalidParameterError("sigma_pa", f"standard deviation must be >= 0, got {sigma:g} Pa")
+    sigma = real("sigma_pa", sigma_pa, minimum=0.0, what="standard deviation")
+    s = real("patch_m", patch_m, what="patch size")
     if params.young_modulus_pa - TRUNCATION * sigma < 0:
         raise InvalidParameterError(
             "sigma_pa",
@@ -233,7 +228,7 @@ class PatchSampler:
     ) -> None:
         sigma, s = validate_random_field(params, sigma_pa, patch_m)
         if cells not in ("columns", "cells"):
-            raise ValueError(f"cells must be 'columns' or 'cells', got {cells!r}")
+            raise InvalidParameterError("cells", f"must be 'columns' or 'cells', got {cells!r}")
         self.params = params
         self.sigma_pa = sigma
         self.patch_m = s

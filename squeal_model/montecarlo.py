@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import non_negative_real
+from ._checks import non_negative_real, whole
 from ._streams import RNG_BLOCK, block_generator
 from .contact import solve_equilibrium_batch
 from .correlated import CorrelatedSampler, validate_correlated
@@ -102,12 +102,8 @@ class StudyPoint:
             if self.correlation_m is None:
                 raise InvalidParameterError("correlation_m", f"the {self.kernel} kernel needs a correlation length")
             validate_correlated(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
-        if isinstance(self.n_samples, bool) or not isinstance(self.n_samples, (int, np.integer)):
-            raise InvalidParameterError("n_samples", f"must be an integer, got {self.n_samples!r}")
-        if not 1 <= self.n_samples <= _MAX_SAMPLES:
-            raise InvalidParameterError("n_samples", f"must be between 1 and {_MAX_SAMPLES}, got {self.n_samples}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise InvalidParameterError("seed", f"must be a non-negative integer, got {self.seed!r}")
+        whole("n_samples", self.n_samples, minimum=1, maximum=_MAX_SAMPLES)
+        whole("seed", self.seed, minimum=0)
 
     def sampler(self, params: ModelParams) -> Sampler:
         """The field sampler of this point (call :meth:`validate` first)."""
@@ -279,10 +275,8 @@ def run_study(
     """
     point.validate(params)
     validate_tolerance(tolerance)
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise InvalidParameterError("batch_size", f"must be a positive integer, got {batch_size!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidParameterError("workers", f"must be a positive integer, got {workers!r}")
+    whole("batch_size", batch_size, minimum=1)
+    whole("workers", workers, minimum=1)
     n = int(point.n_samples)
     batches: list[SampleBatch] = []
     done = 0

@@ -8,13 +8,13 @@ preset name plus overrides with :func:`make_params`.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ._checks import real, whole
 from .errors import InvalidParameterError
 
 __all__ = ["PRESETS", "ModelParams", "make_params", "preset_names"]
@@ -112,27 +112,17 @@ class ModelParams:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name in ("nx", "nz"):
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                    raise InvalidParameterError(f.name, f"must be an integer, got {value!r}")
-                if value < 2:
-                    raise InvalidParameterError(f.name, f"must be at least 2 springs, got {value}")
-                if value > 100_000:
-                    raise InvalidParameterError(f.name, f"must be at most 100000 springs, got {value}")
-                object.__setattr__(self, f.name, int(value))
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise InvalidParameterError(f.name, f"must be a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                raise InvalidParameterError(f.name, f"must be finite, got {value}")
-            if f.name in _POSITIVE and value <= 0.0:
-                raise InvalidParameterError(f.name, f"must be positive, got {value:g}")
-            if f.name in _NON_NEGATIVE and value < 0.0:
-                raise InvalidParameterError(f.name, f"must not be negative, got {value:g}")
-            if f.name in _DAMPING_RATIOS and not 0.0 <= value < 1.0:
-                raise InvalidParameterError(f.name, f"must be a damping ratio in [0, 1), got {value:g}")
-            if f.name in _GEOMETRY_LENGTHS and value < 0.0:
-                raise InvalidParameterError(f.name, f"length must not be negative, got {value:g} m")
+                value = whole(f.name, value, minimum=2, maximum=100_000, what="number of springs")
+            else:
+                value = real(
+                    f.name,
+                    value,
+                    positive=f.name in _POSITIVE,
+                    minimum=0.0 if f.name in (*_NON_NEGATIVE, *_GEOMETRY_LENGTHS) else None,
+                    what="length" if f.name in _GEOMETRY_LENGTHS else "",
+                )
+                if f.name in _DAMPING_RATIOS and not 0.0 <= value < 1.0:
+                    raise InvalidParameterError(f.name, f"must be a damping ratio in [0, 1), got {value:g}")
             object.__setattr__(self, f.name, value)
         if not self.spring_columns.any():
             raise InvalidParameterError(

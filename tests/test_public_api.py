@@ -11,6 +11,7 @@ PUBLIC = [
     "DOF_NAMES",
     "PRESETS",
     "Analysis",
+    "ArrayField",
     "CalibrationError",
     "CancelledError",
     "Equilibrium",
@@ -19,14 +20,19 @@ PUBLIC = [
     "FieldError",
     "FieldFileError",
     "FieldShapeError",
+    "FieldSpec",
     "FieldValueError",
+    "FileField",
     "FrequencyStats",
+    "HomogeneousField",
     "InvalidParameterError",
     "LockInWindow",
     "Mode",
     "ModelParams",
     "ModesBatch",
     "NoContactError",
+    "OutputError",
+    "PatchField",
     "PatchSampler",
     "Sensitivity",
     "SingularSystemError",
@@ -48,6 +54,8 @@ PUBLIC = [
     "mass_diagonal",
     "mu_grid",
     "preset_names",
+    "propagate",
+    "resolve_field",
     "run_study",
     "sample_cell_modulus",
     "sample_column_stiffness",
@@ -55,8 +63,10 @@ PUBLIC = [
     "sensitivity",
     "solve_equilibrium_batch",
     "state_matrices",
+    "state_matrix",
     "summarise",
     "sweep",
+    "transition_matrix",
     "truncated_normal_pdf",
     "validate_field",
     "wilson_interval",
@@ -81,8 +91,24 @@ def test_every_public_name_is_importable() -> None:
 
 def test_version_and_submodules() -> None:
     assert isinstance(squeal_model.__version__, str) and squeal_model.__version__.count(".") >= 2
-    subs = ("analysis", "cli", "contact", "errors", "fields", "io", "modes", "montecarlo", "params", "results")
-    for sub in (*subs, "sensitivity"):
+    for sub in (
+        "analysis",
+        "cli",
+        "contact",
+        "errors",
+        "field_source",
+        "fields",
+        "io",
+        "modes",
+        "montecarlo",
+        "params",
+        "response",
+        "results",
+        "sensitivity",
+        "paper.targets",
+        "paper.campaign",
+        "paper.calibration",
+    ):
         mod = importlib.import_module(f"squeal_model.{sub}")
         for name in getattr(mod, "__all__", []):
             assert hasattr(mod, name), f"squeal_model.{sub}.{name}"

@@ -11,7 +11,8 @@ from fastapi import APIRouter, File, Form, UploadFile
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from squeal_model import SquealError, analyse, mu_grid, sample_cell_modulus, sweep
+from squeal_model import SquealError, analyse, mu_grid, sweep
+from squeal_model.field_source import PatchField, resolve_field
 from squeal_model.io import parse_field
 
 from ..errors import RequestInvalidError, from_core
@@ -41,8 +42,9 @@ def _prepare(
         return params, None
     f = body.field
     try:
-        rng = np.random.default_rng(np.random.SeedSequence(f.seed))
-        return params, sample_cell_modulus(params, f.sigma_mpa * 1e6, f.patch_mm * 1e-3, rng)
+        return params, resolve_field(
+            params, PatchField(sigma_pa=f.sigma_mpa * 1e6, patch_m=f.patch_mm * 1e-3, seed=f.seed)
+        )
     except SquealError as exc:
         raise from_core(exc, grid_prefix=("body", "field")) from None
 

@@ -8,18 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from squeal_model import InvalidParameterError, ModelParams
+from squeal_model import InvalidParameterError, ModelParams, OutputError
 from squeal_model.cli import main
-from squeal_model.reproduce import FIGURES, STUDY_COLUMNS, reproduce
-from squeal_model.targets import (
-    PATCH_GRID_MM,
-    PATCH_SIGMAS_MPA,
-    SIGMA_GRID_MPA,
-    StudyCache,
-    all_targets,
-    campaign_keys,
-    dispersion_diagnostic,
-)
+from squeal_model.paper import reproduce
+from squeal_model.paper.campaign import PATCH_GRID_MM, PATCH_SIGMAS_MPA, SIGMA_GRID_MPA, StudyCache, campaign_keys
+from squeal_model.paper.figures import FIGURES
+from squeal_model.paper.tables import STUDY_COLUMNS
+from squeal_model.paper.targets import all_targets, dispersion_diagnostic
 
 SAMPLES = 20
 SEED = 5
@@ -134,7 +129,11 @@ def test_report_has_one_row_per_target(run: Path, paper: ModelParams) -> None:
     cache.compute(campaign_keys())
     expected = all_targets(paper, studies=cache)
     assert [r[1] for r in rows] == [t.name.replace("|", "\\|") for t in expected]
-    assert [r[5] for r in rows] == ["pass" if t.passed else "**FAIL**" for t in expected]
+    assert [r[6] for r in rows] == ["pass" if t.passed else "**FAIL**" for t in expected]
+    # the deviation from the paper's value stands beside pass/fail (spec section 9)
+    assert [r[4] for r in rows] == [t.deviation for t in expected]
+    fraction = next(r for r in rows if r[1].endswith("sigma = 1000 MPa: unstable fraction"))
+    assert fraction[4].endswith(" %)") and "points" in fraction[4]
     assert f"{sum(t.passed for t in expected)} of {len(expected)} targets" in report
     assert f"samples per study point: {SAMPLES}" in report
     assert f"seed {SEED}" in report
@@ -157,7 +156,7 @@ def test_report_shows_the_dispersion_diagnostic(run: Path, paper: ModelParams) -
 def test_bad_output_directory(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    with pytest.raises(InvalidParameterError, match="out: cannot create the output directory"):
+    with pytest.raises(OutputError, match="cannot create the output directory"):
         reproduce(blocker / "sub", samples=1, progress=False)
 
 
@@ -166,10 +165,16 @@ def test_cli_reports_bad_output_directory(tmp_path: Path, capsys: pytest.Capture
     blocker.write_text("not a directory")
     assert main(["reproduce", "--out", str(blocker), "--samples", "1", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("squeal: error: out: cannot create the output directory")
+    assert err.startswith("squeal: error: cannot create the output directory")
     assert "Traceback" not in err
 
 
 def test_bad_sample_count(tmp_path: Path) -> None:
     with pytest.raises(InvalidParameterError, match="n_samples"):
         reproduce(tmp_path, samples=0, progress=False)
+
+
+def test_a_file_that_cannot_be_written_is_an_output_error(tmp_path: Path) -> None:
+    (tmp_path / "fig2_pressure.csv").mkdir()  # a directory where a file must go
+    with pytest.raises(OutputError, match=r"cannot write '.*fig2_pressure\.csv': Is a directory"):
+        reproduce(tmp_path, samples=1, progress=False)

@@ -4,32 +4,36 @@ The homogeneous targets are cheap and always run. The Monte-Carlo ones use the
 paper's 1000 samples per study point and are marked ``slow`` (CI runs them);
 they share one :class:`StudyCache`, so each study point is computed once.
 
-Targets that the current ``paper`` preset does not meet are marked
-``xfail(strict=True)`` with the measured reason: they turn red as soon as a
-calibration makes them pass, so that the mark gets removed.
+The ``paper`` preset passes every target: none is marked as expected to fail.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from squeal_model import ModelParams, Sweep, make_params
-from squeal_model.targets import (
+from squeal_model import ModelParams, Sweep, analyse, make_params
+from squeal_model.paper.calibration import residuals
+from squeal_model.paper.campaign import (
     DEFAULT_SAMPLES,
     StudyCache,
-    TargetResult,
     campaign_keys,
+    homogeneous_sweep,
+    patch_sweep_keys,
+    sigma_sweep_keys,
+)
+from squeal_model.paper.targets import (
+    TARGET,
+    TARGETS,
+    TargetResult,
     dispersion_diagnostic,
     homogeneous_frequency_targets,
     homogeneous_pressure_targets,
     homogeneous_stability_targets,
-    homogeneous_sweep,
     local_pressure_targets,
     mu06_targets,
+    pad_translation_mode,
     patch_size_targets,
-    patch_sweep_keys,
     sigma1000_frequency_targets,
-    sigma_sweep_keys,
     sigma_sweep_targets,
     small_patch_pressure_targets,
     tilt_trend_targets,
@@ -98,7 +102,30 @@ def test_targets_can_fail() -> None:
     assert not _one(results, "pair").passed
     heavy = make_params("paper", {"pad_mass_kg": 0.2})
     assert not _one(homogeneous_frequency_targets(heavy), "pad translation").passed
-    assert all(set(r.to_dict()) == {"name", "paper", "ours", "acceptance", "passed"} for r in results)
+    keys = {"key", "name", "paper", "ours", "acceptance", "passed", "deviation"}
+    assert all(set(r.to_dict()) == keys for r in results)
+
+
+def test_one_table_drives_the_report_and_the_calibration() -> None:
+    # every evaluated target is a row of TARGETS, in the table's order
+    assert [t.key for t in TARGETS] == list(TARGET)
+    # the calibration fits the table's bands and picks the pad translation as the targets do (participation),
+    # also where the pad translation is not the highest mode (a heavy pad)
+    heavy = make_params("paper", {"pad_mass_kg": 0.2})
+    target = _one(homogeneous_frequency_targets(heavy), "pad translation")
+    residual = next(r for r in residuals(heavy, monte_carlo=False) if r.name == target.name)
+    translation = pad_translation_mode(analyse(heavy, mu=0.3))
+    assert residual.value == translation.frequency_hz
+    band = TARGET["pad_translation_hz"]
+    assert (residual.low, residual.high) == (band.low, band.high)
+    assert target.deviation == band.deviation(translation.frequency_hz)
+
+
+def test_deviation_wording() -> None:
+    assert TARGET["pad_translation_hz"].deviation(7714.0 * 1.01) == "+1.00 %"
+    assert TARGET["fraction_sigma_1000"].deviation(0.56) == "+26.0 points (+86.67 %)"
+    assert TARGET["range_tilt_hz"].deviation((4035.0, 4387.0 * 0.98)) == "+0.00 %, -2.00 %"
+    assert TARGET["tilt_trend"].deviation(None) == "–"
 
 
 def test_pressure_maps_converge_to_homogeneous(paper: ModelParams) -> None:
@@ -164,25 +191,7 @@ def test_unstable_fraction_at_1000_mpa(paper: ModelParams, studies: StudyCache) 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "mode",
-    [
-        pytest.param(
-            "pad tilt",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="paper preset: the lowest mode reaches down to about 3.9 kHz (paper: 4035 Hz); "
-                "no allowed calibration meets it, see docs/calibration.md",
-            ),
-        ),
-        pytest.param(
-            "disc",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="paper preset: in stable samples the upper mode of the pair reaches about 4.7 kHz "
-                "(paper: at most 4387 Hz); no allowed calibration meets it, see docs/calibration.md",
-            ),
-        ),
-        "pad translation",
-    ],
+    ["pad tilt", "disc", "pad translation"],
 )
 def test_frequency_ranges_at_1000_mpa(paper: ModelParams, studies: StudyCache, mode: str) -> None:
     _passes(_one(sigma1000_frequency_targets(paper, studies=studies), f": {mode} frequency"))

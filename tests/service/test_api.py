@@ -206,7 +206,11 @@ async def test_idempotency_key(api: Api) -> None:
     [
         ({"grid": {"mu": [-0.1], "sigma_mpa": [1.0], "patch_mm": [1.0]}}, ["body", "grid", "mu", 0], "greater than"),
         ({"params": {"bogus": 1.0}}, ["body", "params", "bogus"], "bogus: unknown parameter; known: disc_mass_kg"),
-        ({"params": {"nx": 1}}, ["body", "params", "nx"], "nx: must be at least 2 springs, got 1"),
+        (
+            {"params": {"nx": 1}},
+            ["body", "params", "nx"],
+            "nx: number of springs must be a whole number >= 2 and <= 100000, got 1",
+        ),
         ({"preset": "nope"}, ["body", "preset"], "preset: unknown preset 'nope'; known: paper, paper-as-printed"),
         (
             {"grid": {"mu": [0.3], "sigma_mpa": [2000.0], "patch_mm": [2.0]}},

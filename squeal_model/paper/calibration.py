@@ -14,7 +14,9 @@ sum of squared, tolerance-scaled residuals with ``scipy.optimize``:
    least 95 % at 0.4 mm for ``sigma = 500`` MPa.
 
 Residuals are scaled by the spec's acceptance (e.g. 2 % of a frequency), so a
-residual of magnitude below 1 is inside the acceptance.
+residual of magnitude below 1 is inside the acceptance. The targets, their paper
+values and bands are those of :data:`squeal_model.paper.targets.TARGETS`, the table
+the report reads; the pad-translation mode is picked as there, by participation.
 """
 
 from __future__ import annotations
@@ -27,10 +29,12 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
-from .analysis import analyse, mu_grid, sweep
-from .errors import CalibrationError, EquilibriumError, InvalidParameterError
-from .montecarlo import StudyPoint, run_study
-from .params import ModelParams
+from ..analysis import analyse, mu_grid, sweep
+from ..errors import CalibrationError, EquilibriumError, InvalidParameterError
+from ..montecarlo import StudyPoint, run_study
+from ..params import ModelParams
+from .campaign import REFERENCE_MU, SIGMA_SWEEP_PATCH_MM
+from .targets import TARGET, Target, pad_translation_mode
 
 __all__ = ["DEFAULT_FIT", "CalibrationResult", "Residual", "calibrate", "residuals"]
 
@@ -42,6 +46,8 @@ _LOG |= {"support_stiffness_1_n_per_m", "support_stiffness_2_n_per_m"}
 _MU_GRID = (0.1, 0.7, 0.01)
 _MC_SAMPLES = 2000
 _MC_SEED = 20140114
+# the fraction fitted below 1 where the spec wants "some stable cases" (a margin inside the acceptance)
+_SOME_STABLE = 0.995
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,107 +126,100 @@ class CalibrationResult:
         }
 
 
+def _banded(
+    t: Target, value: float, *, pull: float = 0.0, margin: float = 0.0, name: str | None = None, scale: float = 1.0
+) -> Residual:
+    """A residual of ``value`` (in the target's unit times ``scale``) against the band of target ``t``."""
+    assert t.low is not None and t.high is not None
+    centre = None if t.paper_value is None else t.paper_value * scale
+    return _target(
+        name or t.name,
+        t.paper,
+        value,
+        low=t.low * scale,
+        high=t.high * scale,
+        centre=centre,
+        pull=pull,
+        margin=margin * scale,
+    )
+
+
 def _homogeneous(params: ModelParams) -> list[Residual]:
-    at = analyse(params, mu=0.3)
-    f = sorted(m.frequency_hz for m in at.modes)
-    pair = 0.5 * (f[0] + f[1])
-    p = at.equilibrium.max_pressure_pa / 1e6
+    at = analyse(params, mu=REFERENCE_MU)
+    translation = pad_translation_mode(at)
+    others = [m.frequency_hz for m in at.modes if m is not translation]
+    pair = 0.5 * (others[0] + others[1])
+    f_t, f_p = TARGET["pad_translation_hz"], TARGET["coalesced_pair_hz"]
+    assert f_t.paper_value is not None and f_p.paper_value is not None
     out = [
-        _target(
-            "pad translation frequency at mu=0.3 (Hz)",
-            "7714",
-            f[2],
-            low=0.98 * 7714,
-            high=1.02 * 7714,
-            centre=7714,
-            pull=4.0,
-            margin=0.005 * 7714,
-        ),
-        _target(
-            "coalesced pair frequency at mu=0.3 (Hz)",
-            "4326",
-            pair,
-            low=0.98 * 4326,
-            high=1.02 * 4326,
-            centre=4326,
-            pull=4.0,
-            margin=0.005 * 4326,
-        ),
-        _target("max pressure at mu=0.3 (MPa)", "about 1.2", p, low=0.8, high=1.4, centre=1.2, pull=0.5, margin=0.05),
+        _banded(f_t, translation.frequency_hz, pull=4.0, margin=0.005 * f_t.paper_value),
+        _banded(f_p, pair, pull=4.0, margin=0.005 * f_p.paper_value),
+        _banded(TARGET["max_pressure_mpa"], at.equilibrium.max_pressure_pa / 1e6, pull=0.5, margin=0.05),
     ]
+    window_target = TARGET["lock_in_window"]
+    assert window_target.low is not None and window_target.high is not None
     result = sweep(params, mu_grid(*_MU_GRID), precision=1e-4)
-    window = next((w for w in result.lock_in if w.mu_start <= 0.3 <= w.mu_end), None)
+    window = next((w for w in result.lock_in if w.mu_start <= REFERENCE_MU <= w.mu_end), None)
     if window is None:
-        # not locked at 0.3: the relative gap of the two lower modes measures the distance to coalescence
-        gap = (f[1] - f[0]) / 4326
-        out.append(Residual("lock-in window contains mu=0.3", "unstable at 0.3", gap, 0.0, 0.0, 3.0 + gap / 0.002))
-        out.append(Residual("lock-in window inside (0.2, 0.6)", "stable at 0.2 and 0.6", math.nan, 0, 0, 0.0))
+        # not locked at 0.3: the relative gap of the pair measures the distance to coalescence
+        gap = abs(others[1] - others[0]) / f_p.paper_value
+        out.append(
+            Residual(f"{window_target.name}: contains mu = 0.3", window_target.paper, gap, 0.0, 0.0, 3.0 + gap / 0.002)
+        )
+        out.append(Residual(f"{window_target.name}: inside (0.2, 0.6)", window_target.paper, math.nan, 0, 0, 0.0))
         return out
     out.append(
         _target(
-            "lock-in window starts before mu=0.3",
-            "coalescence near 0.3",
+            f"{window_target.name}: start",
+            window_target.paper,
             window.mu_start,
-            low=0.2,
-            high=0.3,
+            low=window_target.low,
+            high=REFERENCE_MU,
             margin=0.002,
         )
     )
     out.append(
-        _target("lock-in window ends after mu=0.3", "stable at 0.6", window.mu_end, low=0.3, high=0.6, margin=0.002)
+        _target(
+            f"{window_target.name}: end",
+            window_target.paper,
+            window.mu_end,
+            low=REFERENCE_MU,
+            high=window_target.high,
+            margin=0.002,
+        )
     )
     return out
 
 
 def _fraction(params: ModelParams, sigma_mpa: float, patch_mm: float) -> float:
-    point = StudyPoint(mu=0.3, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=_MC_SAMPLES, seed=_MC_SEED)
+    point = StudyPoint(
+        mu=REFERENCE_MU, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=_MC_SAMPLES, seed=_MC_SEED
+    )
     return run_study(params, point).unstable_fraction
 
 
 def _monte_carlo(params: ModelParams) -> list[Residual]:
+    first = TARGET["first_stable_sigma_mpa"]
+    assert first.low is not None and first.high is not None
+    patch = SIGMA_SWEEP_PATCH_MM
     return [
+        _banded(TARGET["fraction_sigma_1000"], _fraction(params, 1000, patch), pull=0.5, margin=0.08),
         _target(
-            "unstable fraction, sigma=1000 MPa, 1.5 mm",
-            "0.30",
-            _fraction(params, 1000, 1.5),
-            low=0.15,
-            high=0.65,
-            centre=0.30,
-            pull=0.5,
-            margin=0.08,
-        ),
-        _target(
-            "unstable fraction, sigma=30 MPa, 1.5 mm",
-            "1 (no stable case)",
-            _fraction(params, 30, 1.5),
+            f"{first.name}: none stable at {first.low:g} MPa",
+            first.paper,
+            _fraction(params, first.low, patch),
             low=1.0,
             high=1.0,
         ),
         _target(
-            "unstable fraction, sigma=200 MPa, 1.5 mm",
-            "< 1 (stable cases)",
-            _fraction(params, 200, 1.5),
+            f"{first.name}: some stable at {first.high:g} MPa",
+            first.paper,
+            _fraction(params, first.high, patch),
             low=0.0,
-            high=0.995,
+            high=_SOME_STABLE,
         ),
-        _target(
-            "unstable fraction, sigma=500 MPa, 5 mm",
-            "about 0.5",
-            _fraction(params, 500, 5.0),
-            low=0.30,
-            high=0.70,
-            centre=0.5,
-            pull=0.5,
-            margin=0.06,
-        ),
-        _target(
-            "unstable fraction, sigma=500 MPa, 0.4 mm",
-            ">= 0.95",
-            _fraction(params, 500, 0.4),
-            low=0.95,
-            high=1.0,
-            margin=0.03,
-        ),
+        _banded(TARGET["fraction_500_5mm"], _fraction(params, 500, 5.0), pull=0.5, margin=0.06),
+        _banded(TARGET["fraction_500_0.4mm"], _fraction(params, 500, 0.4), margin=0.03),
     ]
 
 

@@ -1,0 +1,220 @@
+"""Reproduce the paper: figures 2–10 (spec section 9), their data and a report of the targets.
+
+:func:`reproduce` is the orchestration: it runs the campaign
+(:mod:`~squeal_model.paper.campaign`: about 330 Monte-Carlo study points, a friction
+sweep and a few single-sample pressure maps), evaluates the targets of spec section 8
+on the same results (:mod:`~squeal_model.paper.targets`), and writes the figures
+(:mod:`~squeal_model.paper.figures`), the CSV data behind them
+(:mod:`~squeal_model.paper.tables`) and ``report.md``
+(:mod:`~squeal_model.paper.report`). Like :mod:`squeal_model.cli` it is an edge of
+the core: it writes files, but prints nothing except the optional progress bar on
+stderr. It needs the ``plots`` extra (matplotlib, tqdm).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..errors import OutputError
+from ..modes import DEFAULT_INSTABILITY_TOLERANCE
+from ..params import ModelParams, make_params
+from . import figures
+from .campaign import (
+    DEFAULT_SEED,
+    FIG4_SIGMAS_MPA,
+    FIG6_SIGMAS_MPA,
+    FIG9_PATCHES_MM,
+    SIGMA_SWEEP_PATCH_MM,
+    StudyCache,
+    campaign_keys,
+    homogeneous_analysis,
+    homogeneous_sweep,
+    patch_sweep_keys,
+    pressure_map,
+    sigma_sweep_keys,
+)
+from .figures import FIGURES, PressureMap, save_figure
+from .report import report_text
+from .tables import (
+    FIG7_COLUMNS,
+    LOCK_IN_COLUMNS,
+    STUDY_COLUMNS,
+    SWEEP_COLUMNS,
+    fig7_rows,
+    lock_in_rows,
+    study_rows,
+    sweep_rows,
+    write_csv,
+    write_map_csv,
+)
+from .targets import all_targets
+
+__all__ = ["reproduce"]
+
+
+def reproduce(
+    out: str | os.PathLike[str],
+    *,
+    samples: int = 1000,
+    workers: int = 1,
+    progress: bool = True,
+    params: ModelParams | None = None,
+    seed: int = DEFAULT_SEED,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+) -> Path:
+    """Make figures 2–10 of the paper with their data and a report of the section-8 targets.
+
+    Parameters
+    ----------
+    out
+        Output directory (created if needed; existing files of the same names are replaced).
+    samples
+        Samples per Monte-Carlo study point (the paper: 1000).
+    workers
+        Processes over which the study points are spread; does not change any result.
+    progress
+        Show a progress bar over the study points on stderr.
+    params
+        Model parameters; the ``paper`` preset when ``None``.
+    seed
+        Seed of every study point and first seed of the pressure maps.
+    tolerance
+        Instability tolerance of spec section 4.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out / "report.md"``.
+
+    Raises
+    ------
+    InvalidParameterError
+        A bad argument.
+    OutputError
+        The output directory cannot be created or a file cannot be written.
+    """
+    t_start = time.perf_counter()
+    cpu0 = os.times()
+    cpu_start = cpu0.user + cpu0.system + cpu0.children_user + cpu0.children_system
+    preset = "paper" if params is None else None
+    params = make_params("paper") if params is None else params
+    out_dir = Path(out)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the output directory {str(out_dir)!r}: {exc.strerror or exc}") from None
+    if not os.access(out_dir, os.W_OK):
+        raise OutputError(f"the output directory {str(out_dir)!r} is not writable")
+    cache = StudyCache(params, samples=samples, seed=seed, tolerance=tolerance, workers=workers)
+    timing: dict[str, float] = {}
+
+    t = time.perf_counter()
+    keys = campaign_keys()
+    from tqdm import tqdm
+
+    with tqdm(
+        total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
+    ) as bar:
+
+        def advance(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+        cache.compute(keys, progress=advance)
+    timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    reference = homogeneous_analysis(params)
+    sweep_result = homogeneous_sweep(params)
+    map2 = PressureMap("homogeneous", 0.0, 0.0, reference)
+    maps6 = [
+        PressureMap(f"σ = {s:g} MPa, patch {SIGMA_SWEEP_PATCH_MM:g} mm, seed {seed}", s, SIGMA_SWEEP_PATCH_MM, a)
+        for s in FIG6_SIGMAS_MPA
+        for a in [pressure_map(params, s, SIGMA_SWEEP_PATCH_MM, seed)]
+    ]
+    maps9 = [
+        PressureMap(f"σ = 1000 MPa, patch {p:g} mm, seed {seed}", 1000.0, p, a)
+        for p in FIG9_PATCHES_MM
+        for a in [pressure_map(params, 1000.0, p, seed)]
+    ]
+    timing["homogeneous sweep and pressure maps"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    targets = all_targets(params, studies=cache, analysis=reference, sweep_result=sweep_result, seed=seed)
+    timing["targets (reusing the studies; 35 more pressure maps)"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    files: list[tuple[int, str, list[str]]] = []
+
+    def figure(n: int, fig: Figure, *data: str) -> None:
+        written = save_figure(fig, out_dir / f"fig{n}")
+        files.append((n, FIGURES[n], [*(w.name for w in written), *data]))
+
+    try:
+        write_map_csv(out_dir / "fig2_pressure.csv", params, map2)
+        figure(2, figures.fig2(params, map2), "fig2_pressure.csv")
+
+        write_csv(out_dir / "fig3_modes.csv", SWEEP_COLUMNS, sweep_rows(sweep_result))
+        write_csv(out_dir / "fig3_lock_in.csv", LOCK_IN_COLUMNS, lock_in_rows(sweep_result))
+        figure(3, figures.fig3(sweep_result), "fig3_modes.csv", "fig3_lock_in.csv")
+
+        e_mpa, pdf = figures.fig4_data(params)
+        write_csv(
+            out_dir / "fig4_density.csv",
+            ("e_mpa", *(f"pdf_sigma_{s:g}mpa_per_mpa" for s in FIG4_SIGMAS_MPA)),
+            np.column_stack([e_mpa, pdf]).tolist(),
+        )
+        figure(4, figures.fig4(e_mpa, pdf), "fig4_density.csv")
+
+        write_csv(out_dir / "fig5_unstable_vs_sigma.csv", STUDY_COLUMNS, study_rows(cache, sigma_sweep_keys()))
+        figure(5, figures.fig5(cache), "fig5_unstable_vs_sigma.csv")
+
+        names6 = [f"fig6_pressure_sigma_{m.sigma_mpa:g}mpa.csv" for m in maps6]
+        for m, name in zip(maps6, names6, strict=True):
+            write_map_csv(out_dir / name, params, m)
+        figure(6, figures.fig6_9(params, maps6, "Fig. 6 — pressure for several σ, µ = 0.3"), *names6)
+
+        write_csv(out_dir / "fig7_frequencies.csv", FIG7_COLUMNS, fig7_rows(cache))
+        figure(7, figures.fig7(cache, reference), "fig7_frequencies.csv")
+
+        write_csv(out_dir / "fig8_unstable_vs_patch.csv", STUDY_COLUMNS, study_rows(cache, patch_sweep_keys(0.3)))
+        figure(8, figures.fig8(cache), "fig8_unstable_vs_patch.csv")
+
+        names9 = [f"fig9_pressure_patch_{m.patch_mm:g}mm.csv" for m in maps9]
+        for m, name in zip(maps9, names9, strict=True):
+            write_map_csv(out_dir / name, params, m)
+        title9 = "Fig. 9 — pressure for several patch sizes, σ = 1000 MPa, µ = 0.3"
+        figure(9, figures.fig6_9(params, maps9, title9), *names9)
+
+        write_csv(
+            out_dir / "fig10_unstable_vs_patch.csv",
+            STUDY_COLUMNS,
+            study_rows(cache, patch_sweep_keys(0.2) + patch_sweep_keys(0.6)),
+        )
+        figure(10, figures.fig10(cache), "fig10_unstable_vs_patch.csv")
+        timing["figures and CSV files"] = time.perf_counter() - t
+        timing["total"] = time.perf_counter() - t_start
+        cpu = os.times()
+        timing["CPU time (user + system, with workers)"] = (
+            cpu.user + cpu.system + cpu.children_user + cpu.children_system - cpu_start
+        )
+        report = out_dir / "report.md"
+        text = report_text(
+            params=params,
+            preset=preset,
+            cache=cache,
+            targets=targets,
+            timing=timing,
+            files=files,
+            sweep_result=sweep_result,
+        )
+        report.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else out_dir
+        raise OutputError(f"cannot write {str(where)!r}: {exc.strerror or exc}") from None
+    return report
