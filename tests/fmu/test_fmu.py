@@ -209,7 +209,7 @@ BAD_PARAMETERS = [
     ({"field_file": "/nonexistent/field.npy"}, "field file '/nonexistent/field.npy' does not exist"),
     ({"preset": "nope"}, "preset: unknown preset 'nope'"),
     ({"support_displacement_m": -1e-3}, "lifts off the disc completely"),
-    ({"response_limit_m": 0.0}, "response_limit_m: must be finite and > 0"),
+    ({"response_limit_m": 0.0}, "response_limit_m: must be positive"),
 ]
 ERROR, DISCARD = 3, 2
 
