@@ -12,8 +12,8 @@ repos:
         language: system
         types: [python]
       - id: mypy
-        name: mypy (squeal_model)
+        name: mypy (strict, squeal_model service fmu)
         entry: .venv/bin/mypy
         language: system
         pass_filenames: false
-        files: ^squeal_model/
+        files: ^(squeal_model|service|fmu)/
