@@ -55,6 +55,7 @@ nav:
   - Calibration: calibration.md
   - Model notes: model-notes.md
   - Damping & sensitivity: damping-and-sensitivity.md
+  - Correlated fields & pad geometry: fields-and-geometry.md
   - FMU: fmu.md
   - Native FMU: fmu-native.md
   - Service: service.md

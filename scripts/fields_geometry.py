@@ -206,7 +206,7 @@ def geometry_part(out: Path, samples: int) -> dict[str, Any]:
         ("leading chamfer 3 mm", {"chamfer_leading_m": 3e-3}),
         ("centre slot 3 mm", {"slot_width_m": 3e-3}),
     ]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained")
     maps = [sm.analyse(base.replace(**c), mu=MU) for _, c in shown]
     vmax = max(a.equilibrium.max_pressure_pa for a in maps) / 1e6
     for ax, (title, changes), a in zip(axes, shown, maps, strict=True):
@@ -217,7 +217,7 @@ def geometry_part(out: Path, samples: int) -> dict[str, Any]:
         x_edges = np.arange(p.nx + 1) * p.dx_m * 1e3
         for j0, j1 in _runs(removed):
             ax.axvspan(x_edges[j0], x_edges[j1], facecolor="none", edgecolor="w", hatch="///", lw=0)
-        ax.set_title(f"{title}: max {a.equilibrium.max_pressure_pa / 1e6:.2f} MPa")
+        ax.set_title(f"{title}\nmax {a.equilibrium.max_pressure_pa / 1e6:.2f} MPa, mu = {MU}", fontsize=10)
         ax.set_xlabel("x from the leading edge (mm)")
     axes[0].set_ylabel("z (mm)")
     fig.colorbar(im, ax=axes, label="contact pressure (MPa); hatched: no springs")
