@@ -7,6 +7,7 @@ relative. Marker ``fmu``.
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -25,10 +26,11 @@ from fmpy.validation import validate_fmu
 from fmu.adapter import SquealUnit
 from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
 from fmu.variables import FMI3_ARRAYS, OUTPUTS, VARIABLES
-from squeal_model import analyse, column_stiffness, make_params
+from squeal_model import column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
 from .conftest import Driver
+from .test_fmu import expected_outputs as expected
 
 pytestmark = [
     pytest.mark.fmu,
@@ -63,23 +65,6 @@ def native(version: int, native_unzipped: dict[int, Path]) -> Iterator[Driver]:
 
 def close(a: float, b: float, scale: float = 0.0) -> bool:
     return abs(a - b) <= RTOL * max(abs(b), scale)
-
-
-def expected(params: Any, mu: float, field: np.ndarray | None = None) -> dict[str, float | bool]:
-    a = analyse(params, mu=mu, modulus_pa=field)
-    out: dict[str, float | bool] = {}
-    for k, m in enumerate(a.modes, start=1):
-        out[f"mode{k}_frequency_hz"] = m.frequency_hz
-        out[f"mode{k}_growth_rate_per_s"] = m.growth_rate_per_s
-        out[f"mode{k}_damping_ratio"] = m.damping_ratio
-    unstable = [m for m in a.modes if m.unstable]
-    out["unstable"] = bool(unstable)
-    out["max_growth_rate_per_s"] = max(m.growth_rate_per_s for m in a.modes)
-    out["unstable_frequency_hz"] = max(unstable, key=lambda m: m.growth_rate_per_s).frequency_hz if unstable else 0.0
-    out["normal_force_n"] = a.equilibrium.normal_force_n
-    out["contact_length_m"] = a.equilibrium.contact_length_m
-    out["max_pressure_pa"] = a.equilibrium.max_pressure_pa
-    return out
 
 
 def assert_outputs(d: Driver, want: dict[str, float | bool], where: str) -> None:
@@ -475,3 +460,66 @@ def test_c_importer_with_empty_environment(c_harness: Path, native_unzipped: dic
     for name in names:
         assert close(got[name], float(want[name])), name
     assert "friction coefficient must be finite" in result.log_text()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "mu", "field"),
+    [
+        ({}, 0.3, False),
+        ({"nx": 40, "nz": 8, "pad_offset_m": 0.002, "friction_arm_m": 0.025}, 0.75, True),
+        ({"nx": 60, "nz": 6, "tilt_damping_ratio": 0.01, "chamfer_leading_m": 0.004}, 0.25, True),
+    ],
+    ids=["paper", "field", "damped-chamfer"],
+)
+def test_outputs_equal_squeal_analyse_json(
+    native: Driver, tmp_path: Path, overrides: dict[str, Any], mu: float, field: bool
+) -> None:
+    """The issue's reference: ``squeal analyse --json`` with the same parameters, mu and field file."""
+    params_file = tmp_path / "params.json"
+    params_file.write_text(json.dumps(overrides))
+    cmd = [sys.executable, "-m", "squeal_model", "analyse", "--json", "--params", str(params_file), "--mu", str(mu)]
+    values: dict[str, Any] = {**overrides, "mu": mu}
+    if field:
+        params = make_params("paper", overrides)
+        E = 3e9 * np.random.default_rng(11).lognormal(0.0, 0.5, size=(params.nz, params.nx))
+        np.save(tmp_path / "field.npy", E)
+        cmd += ["--field", str(tmp_path / "field.npy")]
+        values["field_file"] = str(tmp_path / "field.npy")
+    ref = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+    native.start(**values)
+    for name in ("normal_force_n", "contact_length_m", "max_pressure_pa"):
+        assert close(native.get(name), ref[name]), name
+    assert native.get("unstable") == ref["unstable"]
+    for k, mode in enumerate(ref["modes"], start=1):
+        assert close(native.get(f"mode{k}_frequency_hz"), mode["frequency_hz"]), k
+        assert close(native.get(f"mode{k}_growth_rate_per_s"), mode["growth_rate_per_s"]), k
+        assert close(native.get(f"mode{k}_damping_ratio"), mode["damping_ratio"]), k
+
+
+def test_no_memory_error_or_leak_under_valgrind(
+    c_harness: Path, native_unzipped: dict[int, Path], version: int
+) -> None:
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind is not installed (.ci/run installs it)")
+    fmu = ExtractedFmu(native_unzipped[version])
+    set_real = "set_real" if version == 2 else "set_float64"
+    set_int = "set_int" if version == 2 else "set_uint64"
+    script = [
+        "instantiate",
+        f"{set_int} {fmu.vr('nx')} 30",
+        f"{set_int} {fmu.vr('nz')} 20",
+        "enter_init",
+        "exit_init",
+        "do_step 0 1e-5",
+        f"{set_real} {fmu.vr('mu')} -1",
+        "do_step 1e-5 1e-5 => discard",
+        f"{set_real} {fmu.vr('mu')} 0.5",
+        "get_state",
+        "do_step 1e-5 1e-5",
+        "set_state",
+        "reset",
+        "free",
+    ]
+    wrapper = ["valgrind", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect"]
+    result = run_harness(c_harness, fmu, script, preload=None, wrapper=wrapper)
+    assert result.ok, result.describe()
