@@ -835,7 +835,24 @@ function route() {
   if (h2) h2.setAttribute("tabindex", "-1");
 }
 
+// Fill each form's placeholder with a copy of the model-fields template, its ids prefixed with the form's name.
+function addModelFields() {
+  const template = $("#model-fields");
+  for (const slot of $$("[data-model-fields]")) {
+    const prefix = slot.dataset.modelFields;
+    const copy = template.content.cloneNode(true);
+    for (const e of copy.querySelectorAll("[id], [for], [aria-describedby]")) {
+      for (const attr of ["id", "for", "aria-describedby"]) {
+        const v = e.getAttribute(attr);
+        if (v) e.setAttribute(attr, v.replace(/\bP-/g, `${prefix}-`));
+      }
+    }
+    slot.replaceWith(copy);
+  }
+}
+
 function init() {
+  addModelFields();
   $("#signin-form").addEventListener("submit", signIn);
   $("#sign-out").addEventListener("click", () => signOut("Signed out."));
   $("#study-form").addEventListener("submit", submitStudy);
