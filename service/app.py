@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import gc
 import logging
+import threading
 import time
 from collections.abc import AsyncIterator
 
@@ -18,6 +19,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 import squeal_model
 
 from .api import analyses, health, sensitivity, studies
+from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import ApiError, RequestInvalidError
 from .jobs import store
@@ -35,6 +37,31 @@ log = logging.getLogger("squeal.service")
 _DESCRIPTION = """Monte-Carlo studies of the pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014) as
 asynchronous jobs. Every endpoint except `/healthz`, `/readyz` and the docs needs
 `Authorization: Bearer <key>` (keys from `squeal-service keys create --name NAME`)."""
+
+
+_KEYED_PREFIXES = ("/v1/", "/ui/api/")
+
+
+class _Authenticate:
+    """Check the API key of every keyed route before its body is read (``401`` at once otherwise)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path: str = scope.get("path", "")
+        if scope["type"] != "http" or not (path.startswith(_KEYED_PREFIXES) or path == "/metrics"):
+            await self.app(scope, receive, send)
+            return
+        authorization = next((v.decode("latin-1") for k, v in scope["headers"] if k == b"authorization"), None)
+        try:
+            key = await authenticate(scope["app"].state, authorization)
+        except ApiError as exc:
+            response = JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers)
+            await response({"type": "http"}, _no_receive, send)
+            return
+        scope.setdefault("state", {})["api_key"] = key
+        await self.app(scope, receive, send)
 
 
 class _BodyLimit:
@@ -200,8 +227,10 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
         return JSONResponse({"detail": f"internal error ({type(exc).__name__}); see the service log"}, 500)
 
     app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(_Authenticate)
     app.add_middleware(_Latency, metrics=metrics)
     app.state.settings = settings
     app.state.metrics = metrics
-    app.state.key_cache = {}
+    app.state.key_cache = KeyCache()
+    app.state.stopping = threading.Event()  # set when the server begins to shut down (SIGTERM)
     return app

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 from collections.abc import Sequence
+from types import FrameType
 from typing import Any, NoReturn
 
 from pydantic import ValidationError
@@ -54,7 +56,10 @@ def _build_parser() -> argparse.ArgumentParser:
     p = ksub.add_parser("create", help="create a key; prints it alone on the last line")
     p.add_argument("--name", required=True, help="who or what the key is for")
     _add_db(p)
-    _add_db(ksub.add_parser("list", help="list the keys (names and prefixes, never the keys)"))
+    _add_db(ksub.add_parser("list", help="list the keys: id, name, prefix, created, status (never the keys)"))
+    p = ksub.add_parser("revoke", help="revoke a key by its id (from `keys create` or `keys list`)")
+    p.add_argument("id", help="the key's id")
+    _add_db(p)
     return parser
 
 
@@ -112,9 +117,24 @@ def _serve(settings: Settings) -> None:
     # Database calls run in worker threads; a short GIL switch interval keeps their hand-over to and
     # from the busy event loop quick under many concurrent requests.
     sys.setswitchinterval(0.0005)
-    uvicorn.run(
-        create_app(settings, freeze_gc=True), host=settings.host, port=settings.port, log_level=settings.log_level
+    app = create_app(settings, freeze_gc=True)
+    stopping: threading.Event = app.state.stopping
+
+    class _Server(uvicorn.Server):
+        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+            # Tell the event streams first: they end with a `stopping` event, so that uvicorn's
+            # graceful shutdown does not wait for their clients to disconnect.
+            stopping.set()
+            super().handle_exit(sig, frame)
+
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        timeout_graceful_shutdown=settings.shutdown_timeout_s,
     )
+    _Server(config).run()
 
 
 def _cmd_keys(args: argparse.Namespace) -> None:
@@ -122,13 +142,27 @@ def _cmd_keys(args: argparse.Namespace) -> None:
     if args.keys_command == "create":
         _create_key(settings, args.name)
         return
-    from .db import make_sessionmaker
-    from .jobs.store import list_keys
+    from .db import as_utc, make_sessionmaker
+    from .jobs.store import list_keys, revoke_key
 
+    key_id = None
+    if args.keys_command == "revoke":
+        if not args.id.isdigit() or not 1 <= int(args.id) <= 2**31 - 1:
+            raise _UsageError(f"invalid key id {args.id!r}; pass the id shown by `keys list`")
+        key_id = int(args.id)
     engine = _engine(settings)
     try:
-        for row in list_keys(make_sessionmaker(engine)):
-            print(f"{row.id}\t{row.name}\t{row.prefix}...\t{row.created_at.isoformat()}")
+        sessions = make_sessionmaker(engine)
+        if key_id is not None:
+            row = revoke_key(sessions, key_id)
+            if row is None:
+                raise _UsageError(f"no API key with id {key_id} (see `keys list`)")
+            print(f"revoked API key {row.id} ({row.name!r}); a running server refuses it within 2 s")
+            return
+        for row in list_keys(sessions):
+            revoked = as_utc(row.revoked_at)
+            status = "active" if revoked is None else f"revoked {revoked.isoformat()}"
+            print(f"{row.id}\t{row.name}\t{row.prefix}...\t{row.created_at.isoformat()}\t{status}")
     finally:
         engine.dispose()
 

@@ -52,6 +52,7 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(default=30, ge=1)
     max_sweep_points: int = Field(default=2001, ge=1)
     max_cells: int = Field(default=1_000_000, ge=4)
+    shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)
 
     def runner_kind(self) -> Literal["process", "dask", "inline"]:
         """The runner actually used (``auto`` resolved)."""

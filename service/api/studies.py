@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
+import threading
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
@@ -19,7 +20,7 @@ from ..jobs import specs, store
 from ..jobs.reads import StudyReads
 from ..models import PointResult, Study
 from ..schemas import ErrorPublic, Progress, StudiesPublic, StudyCreate, StudyPublic, StudyResultPublic
-from .deps import CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep
+from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep
 
 __all__ = ["router", "study_public"]
 
@@ -102,6 +103,8 @@ async def create_study(
         raise RequestInvalidError(("header", "Idempotency-Key"), str(exc)) from None
     except store.StudyLimitError as exc:
         raise ApiError(429, str(exc), {"Retry-After": str(settings.retry_after_s)}) from None
+    except store.KeyRevokedError:
+        raise ApiError(401, UNKNOWN_KEY, {"WWW-Authenticate": "Bearer"}) from None
     if created:
         reads.invalidate(study.id)
         manager.launch(study.id)
@@ -168,9 +171,12 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, reads: 
     """Progress as Server-Sent Events until the study ends.
 
     A ``progress`` event (data: the study status JSON) whenever the progress changes, then one
-    ``end`` event with the final status.
+    ``end`` event with the final status, or a ``stopping`` event (the status then) when the server
+    shuts down first: reconnect after the restart, the study resumes.
     """
     await _owned(reads, study_id, key.id)
+
+    stopping: threading.Event = request.app.state.stopping
 
     async def events() -> AsyncIterator[str]:
         last: tuple[str, int] | None = None
@@ -183,6 +189,9 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, reads: 
             state = (public.status, public.progress.done)
             if public.status in store.TERMINAL:
                 yield f"event: end\ndata: {public.model_dump_json()}\n\n"
+                return
+            if stopping.is_set():
+                yield f"event: stopping\ndata: {public.model_dump_json()}\n\n"
                 return
             if state != last:
                 yield f"event: progress\ndata: {public.model_dump_json()}\n\n"

@@ -121,6 +121,22 @@ class _Slots:
                 fut.set_result(None)
 
 
+class _Once:
+    """Call ``fn`` on the first call only."""
+
+    def __init__(self, fn: Callable[[], None]) -> None:
+        self._fn: Callable[[], None] | None = fn
+
+    def __call__(self) -> None:
+        fn, self._fn = self._fn, None
+        if fn is not None:
+            fn()
+
+    def on_done(self, _task: asyncio.Task[None]) -> None:
+        """As a task's done callback."""
+        self()
+
+
 class _ChunkWriter:
     """Store finished chunks; chunks that arrive while a write runs share the next transaction."""
 
@@ -319,9 +335,20 @@ class JobManager:
                             self._slots.release()
                             raise
                     b = min(n, a + size)
-                    group.create_task(
-                        self._chunk(study_id, index, (mu, sigma_mpa, patch_mm), params, point, a, b, study, state)
-                    )
+                    # The slot is freed exactly once: by the chunk when its task returns, or when the
+                    # task ends without having run (cancelled before its first step, e.g. because
+                    # another chunk of the study failed), which would otherwise leak the slot.
+                    release = _Once(self._slots.release)
+                    try:
+                        task = group.create_task(
+                            self._chunk(
+                                study_id, index, (mu, sigma_mpa, patch_mm), params, point, a, b, study, state, release
+                            )
+                        )
+                    except BaseException:
+                        release()
+                        raise
+                    task.add_done_callback(release.on_done)
 
     async def _start(self, study_id: str) -> bool:
         if not await self._db(self._write, store.start_study, study_id):
@@ -339,12 +366,13 @@ class JobManager:
         b: int,
         study: Any,
         state: dict[str, int],
+        release: Callable[[], None],
     ) -> None:
         try:
             fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
             data: bytes = await asyncio.wrap_future(fut)
         finally:
-            self._slots.release()
+            release()
         if not await self._writer.save(store.ChunkData(study_id, index, a, b, data)):
             raise _StoppedError(study_id)
         self.samples_total += b - a

@@ -20,6 +20,7 @@ import multiprocessing
 import operator
 import os
 import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol, TypeVar
 
@@ -67,38 +68,121 @@ class InlineRunner:
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
-class ProcessRunner:
-    """Run tasks in a local pool of ``workers`` processes (started with ``spawn``, niceness +10)."""
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.25)
+    os._exit(1)  # the service died (even by kill -9): do not live on as an orphan
 
-    def __init__(self, workers: int) -> None:
+
+def _init_worker(parent: int) -> None:
+    """Initializer of a pool worker: lower priority, and exit when the service process is gone."""
+    os.nice(10)  # workers run at a lower priority so that the API stays responsive while they compute
+    threading.Thread(target=_watch_parent, args=(parent,), name="squeal-parent-watch", daemon=True).start()
+
+
+class ProcessRunner:
+    """Run tasks in a local pool of ``workers`` processes (started with ``spawn``, niceness +10).
+
+    A worker that dies (killed, out of memory) breaks the whole pool and fails every task in it
+    with ``BrokenProcessPool``: the runner then replaces the pool and resubmits those tasks, up to
+    ``retries`` times per task (a task that kills its worker every time fails in the end). Workers
+    exit by themselves when the service process dies.
+    """
+
+    def __init__(self, workers: int, *, retries: int = 3) -> None:
         self._workers = workers
+        self._retries = retries
         self._lock = threading.Lock()
         self._pool = self._new_pool()
         self.parallelism = workers
         self.shares_files = True
+        self.pools_replaced = 0
+        self._closed = False
+        self._repairer = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-pool-repair")
 
     def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
-        # Workers run at a lower priority so that the API stays responsive while they compute.
         return concurrent.futures.ProcessPoolExecutor(
             max_workers=self._workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=os.nice,
-            initargs=(10,),
+            initializer=_init_worker,
+            initargs=(os.getpid(),),
         )
 
-    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
-        """Schedule ``fn(*args, **kwargs)`` on the pool (a broken pool is replaced)."""
+    def _replace(self, broken: concurrent.futures.ProcessPoolExecutor) -> None:
         with self._lock:
-            try:
-                return self._pool.submit(fn, *args, **kwargs)
-            except concurrent.futures.process.BrokenProcessPool:
-                self._pool.shutdown(wait=False, cancel_futures=True)
+            if self._pool is broken and not self._closed:
+                log.warning("a worker process died; replacing the process pool and resubmitting its tasks")
+                broken.shutdown(wait=False, cancel_futures=True)
                 self._pool = self._new_pool()
-                return self._pool.submit(fn, *args, **kwargs)
+                self.pools_replaced += 1
+
+    def _pool_submit(
+        self, fn: Callable[..., T], args: Any, kwargs: Any
+    ) -> tuple[concurrent.futures.ProcessPoolExecutor, concurrent.futures.Future[T]]:
+        while True:
+            with self._lock:
+                if self._closed:
+                    raise RuntimeError("the process pool is closed")
+                pool = self._pool
+                try:
+                    return pool, pool.submit(fn, *args, **kwargs)
+                except concurrent.futures.process.BrokenProcessPool:
+                    pass
+            self._replace(pool)
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
+        """Schedule ``fn(*args, **kwargs)`` on the pool; resubmitted when a worker dies under it."""
+        out: concurrent.futures.Future[T] = concurrent.futures.Future()
+        current: list[concurrent.futures.Future[T]] = []
+
+        def attempt(n: int) -> None:
+            pool, inner = self._pool_submit(fn, args, kwargs)
+            current[:] = [inner]
+
+            def done(f: concurrent.futures.Future[T]) -> None:
+                if f.cancelled():
+                    out.cancel()
+                    return
+                exc = f.exception()
+                if isinstance(exc, concurrent.futures.process.BrokenProcessPool) and n < self._retries:
+                    # This runs on the broken pool's own management thread: repair from another one.
+                    self._repairer.submit(retry, pool, n + 1)
+                    return
+                if not out.set_running_or_notify_cancel():
+                    return
+                if exc is not None:
+                    out.set_exception(exc)
+                else:
+                    out.set_result(f.result())
+
+            inner.add_done_callback(done)
+
+        def retry(broken: concurrent.futures.ProcessPoolExecutor, n: int) -> None:
+            self._replace(broken)
+            if out.cancelled():
+                return
+            try:
+                attempt(n)
+            except RuntimeError as exc:  # closed meanwhile
+                if out.set_running_or_notify_cancel():
+                    out.set_exception(exc)
+
+        def cancel(f: concurrent.futures.Future[T]) -> None:
+            if f.cancelled():
+                for inner in current:
+                    inner.cancel()
+
+        out.add_done_callback(cancel)
+        attempt(0)
+        return out
 
     def close(self) -> None:
         """Stop the worker processes (pending tasks are cancelled)."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        with self._lock:
+            self._closed = True
+            pool = self._pool
+        pool.shutdown(wait=True, cancel_futures=True)
+        self._repairer.shutdown(wait=True)
 
 
 class DaskRunner:

@@ -26,6 +26,7 @@ __all__ = [
     "TERMINAL",
     "ChunkData",
     "IdempotencyConflictError",
+    "KeyRevokedError",
     "StudyLimitError",
     "StudyRecord",
     "StudySpec",
@@ -45,6 +46,7 @@ __all__ = [
     "load_chunks",
     "point_results",
     "read_study",
+    "revoke_key",
     "save_chunks",
     "start_study",
     "unfinished_study_ids",
@@ -62,6 +64,10 @@ _chunks = cast(Table, SampleChunk.__table__)
 
 class IdempotencyConflictError(Exception):
     """An ``Idempotency-Key`` was used before with another request body."""
+
+
+class KeyRevokedError(Exception):
+    """The API key was revoked or deleted meanwhile."""
 
 
 class StudyLimitError(Exception):
@@ -140,9 +146,16 @@ def create_key(sessions: Sessions, name: str) -> tuple[ApiKey, str]:
 
 
 def find_key(sessions: Sessions, key: str) -> ApiKey | None:
-    """The key row whose hash matches ``key``, or ``None``."""
+    """The valid (not revoked) key row whose hash matches ``key``, or ``None``."""
     with sessions() as s:
-        return s.scalars(select(ApiKey).where(ApiKey.key_hash == _hash_key(key))).first()
+        return s.scalars(select(ApiKey).where(ApiKey.key_hash == _hash_key(key), ApiKey.revoked_at.is_(None))).first()
+
+
+def revoke_key(sessions: Sessions, key_id: int) -> ApiKey | None:
+    """Mark the key ``key_id`` revoked (kept once revoked); return it, or ``None`` if there is none."""
+    with sessions.begin() as s:
+        s.execute(update(ApiKey).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None)).values(revoked_at=utcnow()))
+        return s.get(ApiKey, key_id)
 
 
 def list_keys(sessions: Sessions) -> list[ApiKey]:
@@ -174,8 +187,18 @@ def create_study(
         The idempotency key was used with another body.
     StudyLimitError
         The key already has ``max_active`` queued or running studies.
+    KeyRevokedError
+        The key was revoked or deleted.
     """
     with sessions.begin() as s:
+        # Lock the key's row first, so that the count below and the insert are one step for this key
+        # on every database: a row lock on PostgreSQL, the database's write lock on SQLite (taken by
+        # this first write, before anything is read).
+        locked = s.execute(
+            update(ApiKey).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None)).values(prefix=ApiKey.prefix)
+        )
+        if locked.rowcount != 1:  # type: ignore[attr-defined]
+            raise KeyRevokedError(f"API key {key_id} was revoked")
         if idempotency_key is not None:
             old = _by_idempotency(s, key_id, idempotency_key)
             if old is not None:

@@ -1,0 +1,195 @@
+"""The service's promises under faults, each against a real ``squeal-service serve`` process.
+
+Read top to bottom, this module is what the service guarantees when things go wrong:
+
+1. A worker process killed mid-study (``kill -9``, OOM) does not fail the study: the pool is
+   rebuilt, the lost chunks are resubmitted, and the result is exactly ``squeal study``'s. After
+   the fault new studies run at once (no in-flight slot is lost).
+2. ``kill -9`` of the server leaves no orphan processes: pool workers exit when their parent dies.
+3. ``SIGTERM`` stops the server within a bounded time even while clients follow studies over
+   Server-Sent Events; each stream ends with a ``stopping`` event, and the running study resumes
+   at the next start.
+4. The per-key running-study limit holds under concurrent submissions
+   (``tests/service/test_keys.py``, SQLite and PostgreSQL).
+
+These tests are marked ``faults`` (deselect locally with ``-m "not faults"``); CI runs them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.support.servers import create_key, service_process
+
+from .conftest import SMALL, assert_points_equal_library
+from .test_server import server_env, wait_for
+
+pytestmark = [pytest.mark.service, pytest.mark.faults]
+
+
+def _processes() -> dict[int, tuple[int, str]]:
+    """``pid -> (parent pid, command line)`` of every process (from /proc)."""
+    out: dict[int, tuple[int, str]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if fields[0] == "Z":  # a zombie has exited already
+            continue
+        out[int(entry)] = (int(fields[1]), cmdline)
+    return out
+
+
+def descendants(pid: int) -> dict[int, str]:
+    """Every live process below ``pid`` (children, grandchildren...) with its command line."""
+    procs = _processes()
+    found: dict[int, str] = {}
+    frontier = [pid]
+    while frontier:
+        parent = frontier.pop()
+        for child, (ppid, cmd) in procs.items():
+            if ppid == parent and child not in found:
+                found[child] = cmd
+                frontier.append(child)
+    return found
+
+
+def pool_workers(server_pid: int) -> list[int]:
+    """The process-pool workers of a server (not its resource tracker)."""
+    return sorted(
+        pid for pid, cmd in descendants(server_pid).items() if "spawn_main" in cmd and "resource_tracker" not in cmd
+    )
+
+
+def _wait_workers(server_pid: int, n: int, exclude: set[int], timeout: float = 60.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while True:
+        workers = [w for w in pool_workers(server_pid) if w not in exclude]
+        if len(workers) >= n:
+            return workers
+        assert time.monotonic() < deadline, f"no {n} new pool workers: {descendants(server_pid)}"
+        time.sleep(0.1)
+
+
+def test_killed_worker_does_not_fail_the_study_and_new_studies_run(tmp_path: Path) -> None:
+    env = server_env(tmp_path)
+    key = create_key(env)
+    body = {
+        "params": SMALL,
+        "grid": {"mu": [0.3], "sigma_mpa": [150.0, 300.0], "patch_mm": [2.0, 4.0]},
+        "samples": 8192,
+        "seed": 9,
+    }
+    with (
+        service_process(env, tmp_path / "server.log") as server,
+        httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c,
+    ):
+        sid = c.post("/v1/studies", json=body).json()["id"]
+        killed: set[int] = set()
+        for round_ in (1, 2):  # two kills in a row, each while the study computes
+            before = wait_for(c, sid, lambda s, r=round_: s["progress"]["done"] >= 2048 * r)
+            assert before["status"] == "running", "the study must still run when its worker is killed"
+            victim = _wait_workers(server.proc.pid, 1, killed)[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.add(victim)
+        final = wait_for(c, sid, lambda s: s["status"] == "succeeded")
+        assert final["error"] is None and final["progress"]["done"] == 4 * 8192
+        assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
+        assert "replacing the process pool" in server.log_text()
+        # After the faults a new study runs at once: no chunk slot was lost with the dead workers.
+        small = {**body, "grid": {"mu": [0.3], "sigma_mpa": [150.0], "patch_mm": [2.0]}, "samples": 2048}
+        sid2 = c.post("/v1/studies", json=small).json()["id"]
+        wait_for(c, sid2, lambda s: s["status"] == "succeeded", timeout=60)
+        assert c.get("/readyz").json()["checks"] == {"database": "ok", "executor": "ok"}
+
+
+def test_kill_9_of_the_server_leaves_no_orphan_processes(tmp_path: Path) -> None:
+    env = server_env(tmp_path)
+    key = create_key(env)
+    grid = {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}
+    body = {"params": SMALL, "grid": grid, "samples": 50_000, "seed": 1}
+    with (
+        service_process(env, tmp_path / "server.log") as server,
+        httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c,
+    ):
+        sid = c.post("/v1/studies", json=body).json()["id"]
+        wait_for(c, sid, lambda s: s["progress"]["done"] > 0)
+        workers = _wait_workers(server.proc.pid, 2, set())
+        family = set(descendants(server.proc.pid))
+        assert set(workers) <= family
+        os.kill(server.proc.pid, signal.SIGKILL)  # the server alone, not its process group
+        server.proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while (alive := family & set(_processes())) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not alive, {pid: _processes().get(pid) for pid in alive}
+
+
+def _follow(url: str, key: str, sid: str, events: list[tuple[str, Any]]) -> None:
+    with (
+        httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=60) as c,
+        c.stream("GET", f"/v1/studies/{sid}/events") as stream,
+    ):
+        name = None
+        for line in stream.iter_lines():
+            if line.startswith("event: "):
+                name = line[len("event: ") :]
+            elif line.startswith("data: ") and name:
+                events.append((name, json.loads(line[len("data: ") :])))
+
+
+def test_sigterm_with_event_streams_stops_in_bounded_time_and_the_study_resumes(tmp_path: Path) -> None:
+    env = server_env(tmp_path)
+    key = create_key(env)
+    body = {
+        "params": SMALL,
+        "grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0, 4.0]},
+        "samples": 20_480,
+        "seed": 4,
+    }
+    headers = {"Authorization": f"Bearer {key}"}
+    with (
+        service_process(env, tmp_path / "server1.log") as server,
+        httpx.Client(base_url=server.url, headers=headers, timeout=30) as c,
+    ):
+        sid = c.post("/v1/studies", json=body).json()["id"]
+        wait_for(c, sid, lambda s: s["progress"]["done"] > 0)
+        streams = [[] for _ in range(3)]  # type: list[list[tuple[str, Any]]]
+        followers = [threading.Thread(target=_follow, args=(server.url, key, sid, ev)) for ev in streams]
+        for t in followers:
+            t.start()
+        deadline = time.monotonic() + 30
+        while not all(streams) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert all(streams), "every follower receives a first event"
+        start = time.monotonic()
+        server.proc.send_signal(signal.SIGTERM)
+        server.proc.wait(timeout=30)
+        stopped_in = time.monotonic() - start
+        for t in followers:
+            t.join(timeout=10)
+    assert stopped_in < 15, f"SIGTERM took {stopped_in:.1f} s"
+    for events in streams:
+        assert events[-1][0] == "stopping", events[-1]
+        assert events[-1][1]["status"] == "running"
+    with (
+        service_process(env, tmp_path / "server2.log") as server,
+        httpx.Client(base_url=server.url, headers=headers, timeout=30) as c,
+    ):
+        final = wait_for(c, sid, lambda s: s["status"] == "succeeded")
+        assert final["progress"]["done"] == 2 * 20_480
+        assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
