@@ -109,36 +109,34 @@ static int sq_check_params(const sq_params *p, char *msg) {
         {"slot_position_m", p->slot_position_m, 2},
     };
     size_t i;
+    /* the words of squeal_model._checks.real / whole, so every face says the same */
     for (i = 0; i < sizeof v / sizeof v[0]; i++) {
+        const char *name = v[i].name, *label = v[i].rule == 5 ? "length " : "";
+        double x = v[i].value;
         if (v[i].rule == 3) {
-            if (v[i].value < 2) {
-                if (msg) snprintf(msg, SQ_MSG, "%s: must be at least 2 springs, got %.0f", v[i].name, v[i].value);
-                return SQ_EPARAM;
-            }
-            if (v[i].value > 100000) {
-                if (msg) snprintf(msg, SQ_MSG, "%s: must be at most 100000 springs, got %.0f", v[i].name, v[i].value);
+            if (x < 2 || x > 100000) {
+                if (msg)
+                    snprintf(msg, SQ_MSG, "%s: number of springs must be a whole number >= 2 and <= 100000, got %.0f",
+                             name, x);
                 return SQ_EPARAM;
             }
             continue;
         }
-        if (!isfinite(v[i].value)) {
-            sq_set_msg(msg, "%s: must be finite, got %g", v[i].name, v[i].value);
+        if (!isfinite(x)) {
+            const char *rule = v[i].rule == 0 ? " and positive" : (v[i].rule == 1 || v[i].rule == 5) ? " and >= 0" : "";
+            if (msg) snprintf(msg, SQ_MSG, "%s: %smust be finite%s, got %g", name, label, rule, x);
             return SQ_EPARAM;
         }
-        if (v[i].rule == 0 && v[i].value <= 0.0) {
-            sq_set_msg(msg, "%s: must be positive, got %g", v[i].name, v[i].value);
+        if (v[i].rule == 0 && x <= 0.0) {
+            sq_set_msg(msg, "%s: must be positive, got %g", name, x);
             return SQ_EPARAM;
         }
-        if (v[i].rule == 1 && v[i].value < 0.0) {
-            sq_set_msg(msg, "%s: must not be negative, got %g", v[i].name, v[i].value);
+        if ((v[i].rule == 1 || v[i].rule == 5) && x < 0.0) {
+            if (msg) snprintf(msg, SQ_MSG, "%s: %smust be finite and >= 0, got %g", name, label, x);
             return SQ_EPARAM;
         }
-        if (v[i].rule == 4 && !(v[i].value >= 0.0 && v[i].value < 1.0)) {
-            sq_set_msg(msg, "%s: must be a damping ratio in [0, 1), got %g", v[i].name, v[i].value);
-            return SQ_EPARAM;
-        }
-        if (v[i].rule == 5 && v[i].value < 0.0) {
-            sq_set_msg(msg, "%s: length must not be negative, got %g m", v[i].name, v[i].value);
+        if (v[i].rule == 4 && !(x >= 0.0 && x < 1.0)) {
+            sq_set_msg(msg, "%s: must be a damping ratio in [0, 1), got %g", name, x);
             return SQ_EPARAM;
         }
     }
@@ -1311,7 +1309,8 @@ static int sq_build(sq_instance *in, char *msg) {
     }
     limit = in->r[SQ_SLOT_response_limit_m];
     if (!(isfinite(limit) && limit > 0.0)) {
-        snprintf(msg, SQ_MSG, "response_limit_m: must be finite and > 0, got %g m", limit);
+        snprintf(msg, SQ_MSG, "response_limit_m: must be %spositive, got %g", isfinite(limit) ? "" : "finite and ",
+                 limit);
         return SQ_EPARAM;
     }
     if (fabs(d0) > limit) {

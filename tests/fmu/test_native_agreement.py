@@ -14,7 +14,15 @@ import pytest
 from scipy.linalg import expm
 
 from fmu.native.build import compile_test_library, linux_compiler
-from squeal_model import DOF_NAMES, EquilibriumError, analyse, make_params, mass_diagonal, state_matrices
+from squeal_model import (
+    DOF_NAMES,
+    EquilibriumError,
+    InvalidParameterError,
+    analyse,
+    make_params,
+    mass_diagonal,
+    state_matrices,
+)
 from squeal_model.modes import damping_diagonal
 
 from .native_support import Case, NativeError, NativePhysics, random_cases
@@ -130,17 +138,6 @@ def test_chamfers_and_slots_match_core(native: NativePhysics, mu: float, geometr
     compare(native, make_params("paper", {"nx": 120, "nz": 10, **geometry}), mu, None)
 
 
-def test_removing_every_column_is_an_error(native: NativePhysics) -> None:
-    values = PAPER.to_dict()
-    values["chamfer_leading_m"] = 0.02
-    values["chamfer_trailing_m"] = 0.02
-    params = object.__new__(type(PAPER))
-    for key, v in values.items():
-        object.__setattr__(params, key, v)
-    with pytest.raises(NativeError, match="remove every column"):
-        native.analyse(params, 0.3)
-
-
 def test_partial_contact_from_the_leading_edge_at_high_friction(native: NativePhysics) -> None:
     got = native.analyse(PAPER, 1.0)
     ref = analyse(PAPER, mu=1.0)
@@ -154,26 +151,35 @@ def test_lift_off_is_an_error_naming_the_cause(native: NativePhysics) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "value", "message"),
+    ("name", "value"),
     [
-        ("disc_mass_kg", -1.0, "disc_mass_kg: must be positive"),
-        ("friction_arm_m", -0.01, "friction_arm_m: must not be negative"),
-        ("pad_offset_m", float("nan"), "pad_offset_m: must be finite"),
-        ("nx", 1, "nx: must be at least 2 springs"),
-        ("slot_width_m", -1e-3, "slot_width_m: length must not be negative"),
-        ("disc_damping_ratio", 1.0, "disc_damping_ratio: must be a damping ratio in"),
+        ("disc_mass_kg", -1.0),
+        ("disc_mass_kg", float("nan")),
+        ("pad_inertia_kg_m2", 0.0),
+        ("friction_arm_m", -0.01),
+        ("support_stiffness_1_n_per_m", float("inf")),
+        ("pad_offset_m", float("nan")),
+        ("nx", 1),
+        ("nz", 100_001),
+        ("slot_width_m", -1e-3),
+        ("chamfer_trailing_m", float("nan")),
+        ("disc_damping_ratio", 1.0),
+        ("tilt_damping_ratio", -0.1),
+        ("chamfer_leading_m", 0.03),
     ],
 )
-def test_bad_parameters_are_rejected_with_their_name(
-    native: NativePhysics, name: str, value: float, message: str
-) -> None:
+def test_bad_parameters_are_rejected_with_the_cores_words(native: NativePhysics, name: str, value: float) -> None:
+    """The C checks give exactly the message of ``squeal_model`` (ModelParams validation)."""
+    with pytest.raises(InvalidParameterError) as core:
+        make_params("paper", {name: value})
     values = PAPER.to_dict()
     values[name] = value
     params = object.__new__(type(PAPER))
     for key, v in values.items():
         object.__setattr__(params, key, v)
-    with pytest.raises(NativeError, match=message):
+    with pytest.raises(NativeError) as info:
         native.analyse(params, 0.3)
+    assert info.value.message == str(core.value)
 
 
 def test_bad_friction_is_rejected(native: NativePhysics) -> None:

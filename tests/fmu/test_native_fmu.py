@@ -26,7 +26,7 @@ from fmpy.validation import validate_fmu
 from fmu.adapter import SquealUnit
 from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
 from fmu.variables import FMI3_ARRAYS, OUTPUTS, VARIABLES
-from squeal_model import column_stiffness, make_params
+from squeal_model import SquealError, column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
 from .conftest import Driver
@@ -269,21 +269,44 @@ def test_field_file_matches_the_core(native: Driver, tmp_path: Path, suffix: str
 
 # -- statuses (docs/fmu.md "Status codes") ------------------------------------------------------
 @pytest.mark.parametrize(
+    "values",
+    [
+        {"disc_mass_kg": -1.0},
+        {"nx": 1},
+        {"preset": "nope"},
+        {"instability_tolerance": -1.0},
+        {"response_limit_m": 0.0},
+        {"initial_disc_displacement_m": 2.0},
+        {"disc_damping_ratio": 1.5},
+        {"slot_width_m": -1e-3},
+        {"field_file": "/nonexistent/field.csv"},
+    ],
+)
+def test_bad_parameters_fail_initialisation_with_the_pythonfmu_message(native: Driver, values: dict[str, Any]) -> None:
+    """Error from ExitInitializationMode, with the words of the pythonfmu FMUs' unit, then Error from DoStep."""
+    unit = SquealUnit(fmi3=native.version == 3)
+    for name, value in {**SMALL, **values}.items():
+        unit.set(name, value)
+    with pytest.raises(SquealError) as core:
+        unit.initialise()
+    assert_initialisation_fails(native, {**SMALL, **values}, str(core.value))
+
+
+@pytest.mark.parametrize(
     ("values", "message"),
     [
-        ({"disc_mass_kg": -1.0}, "disc_mass_kg: must be positive"),
-        ({"nx": 1}, "nx: must be at least 2 springs"),
-        ({"preset": "nope"}, "preset: unknown preset 'nope'"),
-        ({"instability_tolerance": -1.0}, "instability_tolerance: must be finite and >= 0"),
-        ({"response_limit_m": 0.0}, "response_limit_m: must be finite and > 0"),
-        ({"disc_damping_ratio": 1.5}, "disc_damping_ratio: must be a damping ratio in [0, 1)"),
         ({"field_sigma_pa": 1e8}, "field_sigma_pa: the native FMU does not generate random fields"),
-        ({"field_file": "/nonexistent/field.csv"}, "does not exist"),
         ({"support_displacement_m": -1e-4}, "lifts off the disc completely"),
     ],
 )
-def test_bad_parameters_fail_initialisation_with_error(native: Driver, values: dict[str, Any], message: str) -> None:
-    native.setup(**{**SMALL, **values})
+def test_unsupported_field_and_lift_off_fail_initialisation(
+    native: Driver, values: dict[str, Any], message: str
+) -> None:
+    assert_initialisation_fails(native, {**SMALL, **values}, message)
+
+
+def assert_initialisation_fails(native: Driver, values: dict[str, Any], message: str) -> None:
+    native.setup(**values)
     with pytest.raises(FMICallException) as info:
         native.fmu.exitInitializationMode()
     assert info.value.status == 3  # Error
