@@ -400,9 +400,14 @@ def _cmd_sensitivity(args: argparse.Namespace) -> None:
 
 def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equilibrium: Any) -> None:
     """Write ``sensitivity.csv`` and ``sensitivity.png`` (the profile over x above the pressure map) to ``out``."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise _UsageError(
+            f"squeal sensitivity --out needs the plots extra ({exc.name or exc} is missing): "
+            "pip install 'squeal[plots]'"
+        ) from None
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -415,7 +420,10 @@ def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equi
             zip(params.column_x_m, result.active, result.column_sensitivity_per_pa, strict=True)
         )
     ]
-    (out / "sensitivity.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    try:
+        (out / "sensitivity.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise _UsageError(f"--out {str(out)!r}: cannot write sensitivity.csv ({exc.strerror})") from None
     fig = Figure(figsize=(7.0, 5.5), layout="constrained")
     FigureCanvasAgg(fig)
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(1.2, 1.0))
@@ -432,7 +440,10 @@ def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equi
     fig.colorbar(image, ax=bottom, label="pressure (MPa)", location="bottom", shrink=0.6)
     bottom.set_xlabel("x (mm), leading edge left")
     bottom.set_ylabel("z (mm)")
-    fig.savefig(out / "sensitivity.png", dpi=120)
+    try:
+        fig.savefig(out / "sensitivity.png", dpi=120)
+    except OSError as exc:
+        raise _UsageError(f"--out {str(out)!r}: cannot write sensitivity.png ({exc.strerror})") from None
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:

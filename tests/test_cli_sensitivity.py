@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -122,3 +123,13 @@ def test_unwritable_out_is_a_one_line_error(capsys, tmp_path: Path) -> None:
     code, out, err = _run(capsys, "sensitivity", "--params", str(path), "--mu", "0.3", "--out", str(blocker / "x"))
     assert code == 2 and out == ""
     assert err.startswith("squeal: error: --out") and err.count("\n") == 1
+
+
+def test_out_without_matplotlib_names_the_plots_extra(capsys, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.backends.backend_agg", None)
+    path = _params_file(tmp_path, SMALL)
+    code, out, err = _run(capsys, "sensitivity", "--params", str(path), "--mu", "0.3", "--out", str(tmp_path / "o"))
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "needs the plots extra" in err and "pip install 'squeal[plots]'" in err
