@@ -22,7 +22,14 @@ from ._checks import non_negative_real
 from .contact import solve_equilibrium_batch
 from .errors import InvalidParameterError
 from .fields import column_stiffness, homogeneous_field, validate_field
-from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES, ModesBatch, complex_modes_batch, state_matrices
+from .modes import (
+    DEFAULT_INSTABILITY_TOLERANCE,
+    DOF_NAMES,
+    ModesBatch,
+    complex_modes_batch,
+    mass_diagonal,
+    state_matrices,
+)
 from .params import ModelParams
 
 __all__ = ["PAIR_SWEEP_MU", "Sensitivity", "coalescing_pair", "sensitivity", "validate_pair"]
@@ -202,7 +209,7 @@ def sensitivity(
     w = np.stack([np.ones_like(x), -np.ones_like(x), -x], axis=1)  # (nx, 3)
     g = np.stack([np.ones_like(x), -np.ones_like(x), -(x + muh)], axis=1)
     dk_de = params.dx_m * params.pad_width_m / params.pad_thickness_m
-    m = np.array([params.disc_mass_kg, params.pad_mass_kg, params.pad_inertia_kg_m2])
+    m = mass_diagonal(params)
 
     def root_derivative(rank: int) -> np.ndarray:
         r = match[rank]
