@@ -12,14 +12,18 @@ pressure map of the equilibrium, which the public analysis object does not carry
 from __future__ import annotations
 
 import asyncio
+import functools
+import gzip
+import hashlib
 import html
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter
-from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from fastapi import APIRouter, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from squeal_model import ModelParams, SquealError, analyse, preset_names
@@ -62,14 +66,34 @@ async def page_alias() -> RedirectResponse:
     return RedirectResponse("/", status_code=307)
 
 
+@dataclass(frozen=True)
+class _Asset:
+    body: bytes
+    gzipped: bytes
+    etag: str
+
+
+@functools.cache
+def _load(name: str) -> _Asset:
+    """An asset's bytes, gzip-compressed once (plotly.min.js: 4.8 MB, 1.4 MB compressed)."""
+    body = _ASSETS[name][0].read_bytes()
+    return _Asset(body=body, gzipped=gzip.compress(body, 6, mtime=0), etag=hashlib.sha256(body).hexdigest()[:32])
+
+
 @router.get("/ui/static/{name}")
-async def asset(name: str) -> FileResponse:
-    """A file of the page: its script, its style sheet, or the plotting library."""
-    found = _ASSETS.get(name)
-    if found is None:
+async def asset(name: str, request: Request) -> Response:
+    """A file of the page: its script, its style sheet, or the plotting library (gzip when accepted)."""
+    if name not in _ASSETS:
         raise ApiError(404, f"no asset {name!r}")
-    path, media_type = found
-    return FileResponse(path, media_type=media_type, headers={**_PAGE_HEADERS, "Cache-Control": "no-cache"})
+    found = await run_in_threadpool(_load, name)
+    gzipped = "gzip" in request.headers.get("accept-encoding", "")
+    etag = f'"{found.etag}{"-gz" if gzipped else ""}"'
+    headers = {**_PAGE_HEADERS, "ETag": etag, "Vary": "Accept-Encoding"}
+    if request.headers.get("if-none-match") == etag:
+        return Response(status_code=304, headers=headers)
+    if gzipped:
+        headers["Content-Encoding"] = "gzip"
+    return Response(found.gzipped if gzipped else found.body, media_type=_ASSETS[name][1], headers=headers)
 
 
 def _analysis_with_pressure(params: ModelParams, mu: float, modulus: np.ndarray | None, tolerance: float) -> Any:

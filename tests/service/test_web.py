@@ -257,6 +257,14 @@ def test_sign_in_with_a_wrong_key_shows_the_401_then_sign_in_and_out(site: Site,
     assert page.execute_script("return sessionStorage.length") == 0
     assert text(page, "#signin-error") == "Signed out."
 
+    # a key that stops working during the session (here: replaced in storage) signs the tab out with the 401
+    sign_in(page, site)
+    page.execute_script("sessionStorage.setItem('squeal.apiKey', 'sq_revoked')")
+    page.find_element(By.CSS_SELECTOR, "#studies-refresh").click()
+    wait_visible(page, "#view-signin")
+    assert text(page, "#signin-error") == "Signed out: unknown API key"
+    assert page.execute_script("return sessionStorage.length") == 0
+
 
 def test_validation_errors_of_the_api_appear_next_to_their_fields(site: Site, page: WebDriver) -> None:
     before = len(all_studies(site))

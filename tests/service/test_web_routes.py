@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from importlib import resources
+from pathlib import Path
+
 import pytest
 
 from squeal_model import preset_names
@@ -9,6 +12,8 @@ from squeal_model import preset_names
 from .conftest import SMALL, Api
 
 pytestmark = pytest.mark.service
+
+PLOTLY = Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
 
 
 async def test_the_page_its_assets_and_no_other_origin(api: Api) -> None:
@@ -24,8 +29,15 @@ async def test_the_page_its_assets_and_no_other_origin(api: Api) -> None:
             r = await c.get(f"/ui/static/{name}")
             assert r.status_code == 200 and r.headers["content-type"].startswith(media_type)
             assert f"/ui/static/{name}" in page.text
-        plotly = await c.get("/ui/static/plotly.min.js")
-        assert plotly.status_code == 200 and len(plotly.content) > 1_000_000
+        plotly = await c.get("/ui/static/plotly.min.js")  # httpx asks for gzip and decodes it
+        assert plotly.status_code == 200 and plotly.headers["content-encoding"] == "gzip"
+        assert plotly.content == PLOTLY.read_bytes()
+        assert int(plotly.headers["content-length"]) < len(plotly.content) / 2
+        plain = await c.get("/ui/static/plotly.min.js", headers={"Accept-Encoding": "identity"})
+        assert "content-encoding" not in plain.headers and plain.content == plotly.content
+        assert plain.headers["etag"] != plotly.headers["etag"]
+        again = await c.get("/ui/static/plotly.min.js", headers={"If-None-Match": plotly.headers["etag"]})
+        assert again.status_code == 304 and again.content == b""
         missing = await c.get("/ui/static/../app.py")
         assert missing.status_code == 404
         assert (await c.get("/ui/static/index.html")).status_code == 404

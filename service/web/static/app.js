@@ -331,8 +331,30 @@ function gridText(grid) {
   return `μ ${grid.mu.join(", ")} × σ ${grid.sigma_mpa.join(", ")} MPa × patch ${grid.patch_mm.join(", ")} mm`;
 }
 
-function plotlyReady() {
-  return typeof window.Plotly !== "undefined";
+// The plotting library (4.8 MB) loads in the background, so that the page is usable before it has arrived.
+let plotlyLoading = null;
+function plotly() {
+  if (!plotlyLoading) {
+    plotlyLoading = new Promise((resolve, reject) => {
+      document.head.append(el("script", {
+        src: "/ui/static/plotly.min.js",
+        onload: () => resolve(window.Plotly),
+        onerror: () => {
+          plotlyLoading = null;
+          reject(new Error("the plotting library did not load"));
+        },
+      }));
+    });
+  }
+  return plotlyLoading;
+}
+
+async function plot(id, traces, layout) {
+  try {
+    await (await plotly()).react(id, traces, layout, PLOT_CONFIG);
+  } catch (err) {
+    notice(`Could not draw the plot: ${err.message}`);
+  }
 }
 
 const PLOT_CONFIG = { displaylogo: false, responsive: true };
@@ -586,7 +608,6 @@ const AXES = {
 };
 
 function drawStudyPlot() {
-  if (!plotlyReady()) return;
   const x = $("#plot-x").value;
   const others = Object.keys(AXES).filter((k) => k !== x);
   const groups = new Map();
@@ -619,7 +640,7 @@ function drawStudyPlot() {
     legend: { orientation: "h", y: -0.25 },
     showlegend: true,
   };
-  window.Plotly.react("study-plot", traces, layout, PLOT_CONFIG);
+  return plot("study-plot", traces, layout);
 }
 
 function renderFreqTable(points) {
@@ -728,9 +749,8 @@ function renderAnalysis(data) {
     el("td", { class: "num", text: fmt(m.participation.disc, 3) }),
     el("td", { class: "num", text: fmt(m.participation.pad_translation, 3) }),
     el("td", { class: "num", text: fmt(m.participation.pad_tilt, 3) }))));
-  if (!plotlyReady()) return;
   const p = data.pressure;
-  window.Plotly.react("pressure-plot", [{
+  plot("pressure-plot", [{
     type: "heatmap",
     x: p.x_mm,
     y: p.z_mm,
@@ -742,7 +762,7 @@ function renderAnalysis(data) {
     margin: { t: 20, r: 10, b: 50, l: 60 },
     xaxis: { title: { text: "x from the pad centre (mm; leading edge left)" }, constrain: "domain" },
     yaxis: { title: { text: "z (mm)" }, scaleanchor: "x", constrain: "domain" },
-  }, PLOT_CONFIG);
+  });
 }
 
 function submitSweep(event) {
@@ -787,9 +807,8 @@ function renderSweep(s) {
     el("td", { class: "num", text: `${w.open_start ? "≤ " : ""}${fmt(w.mu_start, 5)}` }),
     el("td", { class: "num", text: `${w.open_end ? "≥ " : ""}${fmt(w.mu_end, 5)}` }),
     el("td", { text: w.modes.join(" + ") }))));
-  if (!plotlyReady()) return;
-  window.Plotly.react("sweep-freq-plot", branch("frequency_hz"), layout("frequency (Hz)"), PLOT_CONFIG);
-  window.Plotly.react("sweep-growth-plot", branch("growth_rate_per_s"), layout("growth rate (1/s)"), PLOT_CONFIG);
+  plot("sweep-freq-plot", branch("frequency_hz"), layout("frequency (Hz)"));
+  plot("sweep-growth-plot", branch("growth_rate_per_s"), layout("growth rate (1/s)"));
 }
 
 // ---------------------------------------------------------------- views
@@ -881,6 +900,7 @@ function init() {
   for (const b of $$("#downloads button")) b.addEventListener("click", () => download(b.dataset.download));
   window.addEventListener("hashchange", route);
   route();
+  plotly().catch(() => {}); // start loading now; a plot that needs it reports a failure
 }
 
 document.addEventListener("DOMContentLoaded", init);
