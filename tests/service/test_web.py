@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.support.servers import ServiceProcess, create_key, service_process
+from tests.support.servers import ServiceProcess, create_key, service_process, venv_bin
 
 pytestmark = [pytest.mark.service, pytest.mark.browser]
 
@@ -50,6 +51,7 @@ class Site:
     """The server, its API key, a signed-in API client and the artefact and download directories."""
 
     server: ServiceProcess
+    env: dict[str, str]
     key: str
     api: httpx.Client
     artefacts: Path
@@ -80,7 +82,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
         service_process(env, tmp / "server.log") as server,
         httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=60) as api,
     ):
-        yield Site(server=server, key=key, api=api, artefacts=artefacts, downloads=tmp / "downloads")
+        yield Site(server=server, env=env, key=key, api=api, artefacts=artefacts, downloads=tmp / "downloads")
 
 
 @pytest.fixture(scope="module")
@@ -153,6 +155,18 @@ def fill(driver: WebDriver, css: str, value: str) -> None:
     field = driver.find_element(By.CSS_SELECTOR, css)
     field.clear()
     field.send_keys(value)
+
+
+def run_cli(site: Site, *args: str) -> str:
+    done = subprocess.run(
+        [venv_bin("squeal-service"), *args],
+        env={**os.environ, **site.env},
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    )
+    return done.stdout
 
 
 def shows(css: str, value: str) -> Callable[[WebDriver], bool]:
@@ -257,12 +271,20 @@ def test_sign_in_with_a_wrong_key_shows_the_401_then_sign_in_and_out(site: Site,
     assert page.execute_script("return sessionStorage.length") == 0
     assert text(page, "#signin-error") == "Signed out."
 
-    # a key that stops working during the session (here: replaced in storage) signs the tab out with the 401
-    sign_in(page, site)
-    page.execute_script("sessionStorage.setItem('squeal.apiKey', 'sq_revoked')")
+    # a key revoked during the session (`squeal-service keys revoke`) signs the tab out with the API's 401
+    other = create_key(site.env, "revoked-during-session")
+    fill(page, "#signin-key", other)
+    page.find_element(By.CSS_SELECTOR, "#signin-submit").click()
+    wait_visible(page, "#view-studies")
+    listing = run_cli(site, "keys", "list").splitlines()
+    key_id = next(line.split("\t")[0] for line in listing if "\trevoked-during-session\t" in line)
+    run_cli(site, "keys", "revoke", key_id)
+    time.sleep(2.5)  # the server's key cache lives 2 s
     page.find_element(By.CSS_SELECTOR, "#studies-refresh").click()
     wait_visible(page, "#view-signin")
-    assert text(page, "#signin-error") == "Signed out: unknown API key"
+    refused = httpx.get(f"{site.url}/v1/studies", headers={"Authorization": f"Bearer {other}"})
+    assert refused.status_code == 401
+    assert text(page, "#signin-error") == f"Signed out: {refused.json()['detail']}"
     assert page.execute_script("return sessionStorage.length") == 0
 
 
