@@ -409,28 +409,25 @@ _FRESH = textwrap.dedent(
     try:
         r = simulate_fmu({path!r}, stop_time=1e-3, output_interval=1e-4, start_values={{"nx": 30, "nz": 20}},
                          debug_logging=True, output=["normal_force_n"],
-                         logger=lambda *args: messages.append(args[-1].decode()) if {v} == 2 else None)
+                         logger=lambda *args: messages.append(args[-1].decode()))
         ok = True
     except Exception as exc:
         ok = False
         messages.append(str(exc))
     core = sys.modules.get("squeal_model")
     print(json.dumps({{"ok": ok, "core": getattr(core, "__file__", None), "messages": messages}}), flush=True)
-    # After fmpy has freed the FMI 3.0 instance and unloaded its library, pythonfmu3's native wrapper
-    # sometimes corrupts the heap while this interpreter finalises ("corrupted double-linked list",
-    # about 1 exit in 4 here; upstream NTNU-IHB/PythonFMU#228). Leave without finalising, so that this
-    # test judges what ran; docs/fmu.md lists the upstream issue.
-    os._exit(0)
     """
-)
+)  # and the interpreter exits normally (tests/fmu/test_exit.py repeats that under MALLOC_PERTURB_)
 
 
 def _fresh(path: Path, v: int, block_scipy: bool, cwd: Path) -> dict[str, Any]:
     repo = str(Path(__file__).resolve().parents[2])
     code = _FRESH.format(repo=repo, block_scipy=block_scipy, path=str(path), v=v)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=120)
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    assert out.returncode == 0, out.stderr  # FMI 3.0 with scipy missing used to end with a segmentation fault
+    report: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    report["output"] = out.stdout + out.stderr  # fmpy prints an FMI 3.0 FMU's log messages
+    return report
 
 
 @pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
@@ -440,11 +437,12 @@ def test_core_travels_inside_the_fmu(fmu_paths: dict[int, Path], v: int, tmp_pat
     assert "/resources/squeal_model/" in report["core"]
 
 
-def test_missing_scipy_is_named_at_instantiation(fmu_paths: dict[int, Path], tmp_path: Path) -> None:
-    report = _fresh(fmu_paths[2], 2, block_scipy=True, cwd=tmp_path)
+@pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
+def test_missing_scipy_fails_instantiation_in_fmpy(fmu_paths: dict[int, Path], v: int, tmp_path: Path) -> None:
+    report = _fresh(fmu_paths[v], v, block_scipy=True, cwd=tmp_path)
     assert not report["ok"]
-    text = "\n".join(report["messages"])
-    assert "cannot import 'scipy'" in text and "needs numpy and scipy" in text
+    text = "\n".join([*report["messages"], report["output"]])
+    assert "cannot import 'scipy'" in text and "needs numpy and scipy" in text, text
 
 
 # -- model description (units, limits, experiment, structure) -------------------------------------
