@@ -4,6 +4,9 @@ A disc (1 DOF) and a rigid pad (translation + tilt) joined by a grid of contact
 springs whose stiffness comes from a heterogeneous Young-modulus field; static
 equilibrium with sliding friction and unilateral contact; complex eigenvalue
 analysis for mode lock-in; Monte-Carlo studies over random stiffness fields.
+
+"Spec section N" in the docstrings is section N of ``docs/model.md`` in the repository
+(the model page of the documentation site), which states the equations implemented here.
 """
 
 from __future__ import annotations
