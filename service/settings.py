@@ -32,6 +32,12 @@ class Settings(BaseSettings):
     chunk_samples
         Samples per worker task, a multiple of the core's batch of 1024 samples so that every
         point is bitwise what ``squeal study`` computes.
+    max_sweep_cost
+        Friction coefficients x cells (nx * nz) of one sweep. A sweep keeps every point's
+        contact-pressure field while it runs (8 bytes per cell and point, measured), so this bounds
+        its memory: 25 million is about 200 MB (416 points at the paper's 300 x 200 cells).
+    max_study_cost
+        Samples x cells of one study (its computing time; memory is bounded per chunk).
     """
 
     model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
@@ -52,6 +58,9 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(default=30, ge=1)
     max_sweep_points: int = Field(default=2001, ge=1)
     max_cells: int = Field(default=1_000_000, ge=4)
+    # Work of one request by its real cost (issue 10): the limits above bound each factor alone.
+    max_sweep_cost: int = Field(default=25_000_000, ge=1)  # friction coefficients x cells of a sweep
+    max_study_cost: int = Field(default=60_000_000_000, ge=1)  # samples x cells of a study
     shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)
 
     def runner_kind(self) -> Literal["process", "dask", "inline"]:

@@ -134,6 +134,13 @@ async def create_sweep(
             "(SQUEAL_MAX_SWEEP_POINTS)",
         )
     params, modulus = await run_in_threadpool(_prepare, body, settings)
+    cost = mus.size * params.nx * params.nz
+    if cost > settings.max_sweep_cost:
+        raise RequestInvalidError(
+            ("body", "mu_step"),
+            f"the sweep has {mus.size} friction coefficients x {params.nx * params.nz} cells = {cost}; the limit is "
+            f"{settings.max_sweep_cost} (SQUEAL_MAX_SWEEP_COST): use a larger mu_step or fewer cells",
+        )
     return await _run(
         manager.runner, sweep, params, mus, modulus_pa=modulus, tolerance=body.tolerance, precision=body.precision
     )

@@ -90,6 +90,13 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
             f"{n_points} grid points x {body.samples} samples = {n_points * body.samples} samples exceeds the "
             f"limit of {settings.max_total_samples} per study (SQUEAL_MAX_TOTAL_SAMPLES)",
         )
+    cells = params.nx * params.nz
+    if n_points * body.samples * cells > settings.max_study_cost:
+        raise RequestInvalidError(
+            ("body", "samples"),
+            f"{n_points} grid points x {body.samples} samples x {cells} cells = {n_points * body.samples * cells} "
+            f"exceeds the limit of {settings.max_study_cost} per study (SQUEAL_MAX_STUDY_COST)",
+        )
     try:
         for mu in grid.mu:
             for sigma in grid.sigma_mpa:

@@ -172,3 +172,37 @@ async def test_metrics_under_concurrent_load_never_500(api: Api) -> None:
 
         results = await asyncio.gather(feed(), *(c.get("/metrics") for _ in range(30)))
         assert all(r.status_code == 200 for r in results[1:]), [r.status_code for r in results[1:]]
+
+
+async def test_interactive_docs_load_nothing_from_the_internet(api: Api) -> None:
+    import re
+
+    async with api.client(auth=False) as c:
+        r = await c.get("/docs")
+        assert r.status_code == 200
+        urls = re.findall(r"""(?:src|href)=["']([^"']+)["']""", r.text) + re.findall(r"url: ?'([^']+)'", r.text)
+        assert urls, r.text
+        for url in urls:
+            assert url.startswith("/"), f"/docs loads {url} from elsewhere"
+            assert (await c.get(url)).status_code == 200, url
+
+
+async def test_the_work_of_a_request_is_limited_by_its_real_cost(api: Api) -> None:
+    async with api.client() as c:
+        # Within every single limit, but 2001 points x 1e6 cells: it once drove a worker to 23.6 GB.
+        body = {
+            "mu_start": 0,
+            "mu_stop": 1,
+            "mu_step": 0.0005,
+            "params": {"nx": 1000, "nz": 1000},
+            "field": {"sigma_mpa": 300, "patch_mm": 0.1, "seed": 1},
+        }
+        r = await c.post("/v1/sweeps", json=body)
+        assert r.status_code == 422, r.text
+        [error] = r.json()["detail"]
+        assert error["loc"] == ["body", "mu_step"]
+        assert "2001 friction coefficients x 1000000 cells" in error["msg"] and "SQUEAL_MAX_SWEEP_COST" in error["msg"]
+        study = {**STUDY, "params": {"nx": 1000, "nz": 1000}, "samples": 100_000}
+        r = await c.post("/v1/studies", json=study)
+        assert r.status_code == 422, r.text
+        assert "SQUEAL_MAX_STUDY_COST" in r.json()["detail"][0]["msg"]
