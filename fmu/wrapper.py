@@ -11,8 +11,8 @@ the wrapper itself from the sources in the installed packages (``pythonfmu/pytho
     destroyed. Upstream they are static objects, which the C++ runtime destroys at exit or
     ``dlclose`` *before* the library's ``__attribute__((destructor))`` assigns ``nullptr`` to the
     pointer: a read of freed memory on every run, and heap corruption ("corrupted double-linked
-    list") in about 1 exit in 20 (FMI 3.0) under ``MALLOC_PERTURB_``. Reported upstream as
-    NTNU-IHB/PythonFMU#228.
+    list") in about 1 exit in 20 (FMI 3.0) under ``MALLOC_PERTURB_``. The symptom is the open
+    upstream issue NTNU-IHB/PythonFMU#228.
 ``finalize``
     When the wrapper itself started the interpreter (a host that is not Python), it no longer
     calls ``Py_Finalize`` when the library is unloaded or the process exits; the interpreter is
@@ -95,25 +95,33 @@ _NO_FINALIZE = Patch(
     r"\1(void)mainPyThread;\n",
 )
 
+
+def _state_and_errors(state: tuple[str, str], fatal: tuple[str, str]) -> tuple[Patch, ...]:
+    """The changes ``state``, ``finalize`` and ``errors``, which differ between the versions only in these texts."""
+    source = "pythonfmu/PySlaveInstance.cpp"
+    return (
+        Patch("state", source, state[0], _NEVER_DESTROYED + state[1]),
+        _NO_FINALIZE,
+        Patch("errors", source, *_KEEP_OBJECTS),
+        Patch("errors", source, _FETCH, _MESSAGE),
+        Patch("errors", source, fatal[0], fatal[1]),
+    )
+
+
 #: The changes, per FMI version (see the module docstring).
 PATCHES: dict[int, tuple[Patch, ...]] = {
     2: (
-        Patch(
-            "state",
-            "pythonfmu/PySlaveInstance.cpp",
-            r"std::mutex pyStateMutex\{\};\nstd::shared_ptr<PyState> pyState\{\};\n",
-            _NEVER_DESTROYED + "std::mutex& pyStateMutex = *new std::mutex{};\n"
-            "std::shared_ptr<PyState>& pyState = *new std::shared_ptr<PyState>{};\n",
-        ),
-        _NO_FINALIZE,
-        Patch("errors", "pythonfmu/PySlaveInstance.cpp", *_KEEP_OBJECTS),
-        Patch("errors", "pythonfmu/PySlaveInstance.cpp", _FETCH, _MESSAGE),
-        Patch(
-            "errors",
-            "pythonfmu/PySlaveInstance.cpp",
-            r"throw fatal_error\(oss\.str\(\)\);",
-            "if (pInstance_ == nullptr) throw fatal_error(oss.str());  // squeal: no instance: fatal\n"
-            "            throw std::runtime_error(squealMessage);  // squeal: a live instance: error",
+        *_state_and_errors(
+            (
+                r"std::mutex pyStateMutex\{\};\nstd::shared_ptr<PyState> pyState\{\};\n",
+                "std::mutex& pyStateMutex = *new std::mutex{};\n"
+                "std::shared_ptr<PyState>& pyState = *new std::shared_ptr<PyState>{};\n",
+            ),
+            (
+                r"throw fatal_error\(oss\.str\(\)\);",
+                "if (pInstance_ == nullptr) throw fatal_error(oss.str());  // squeal: no instance: fatal\n"
+                "            throw std::runtime_error(squealMessage);  // squeal: a live instance: error",
+            ),
         ),
         Patch(
             "discard",
@@ -123,22 +131,17 @@ PATCHES: dict[int, tuple[Patch, ...]] = {
         ),
     ),
     3: (
-        Patch(
-            "state",
-            "pythonfmu/PySlaveInstance.cpp",
-            r"std::mutex pyStateMutex\{\};\n    std::shared_ptr<pythonfmu::PyState> pyState\{\};\n",
-            _NEVER_DESTROYED + "    std::mutex& pyStateMutex = *new std::mutex{};\n"
-            "    std::shared_ptr<pythonfmu::PyState>& pyState = *new std::shared_ptr<pythonfmu::PyState>{};\n",
-        ),
-        _NO_FINALIZE,
-        Patch("errors", "pythonfmu/PySlaveInstance.cpp", *_KEEP_OBJECTS),
-        Patch("errors", "pythonfmu/PySlaveInstance.cpp", _FETCH, _MESSAGE),
-        Patch(
-            "errors",
-            "pythonfmu/PySlaveInstance.cpp",
-            r"throw cppfmu::FatalError\(msg\.c_str\(\)\);",
-            "if (pInstance_ == nullptr) throw cppfmu::FatalError(msg.c_str());  // squeal: no instance: fatal\n"
-            "        throw std::runtime_error(squealMessage);  // squeal: a live instance: error",
+        *_state_and_errors(
+            (
+                r"std::mutex pyStateMutex\{\};\n    std::shared_ptr<pythonfmu::PyState> pyState\{\};\n",
+                "    std::mutex& pyStateMutex = *new std::mutex{};\n"
+                "    std::shared_ptr<pythonfmu::PyState>& pyState = *new std::shared_ptr<pythonfmu::PyState>{};\n",
+            ),
+            (
+                r"throw cppfmu::FatalError\(msg\.c_str\(\)\);",
+                "if (pInstance_ == nullptr) throw cppfmu::FatalError(msg.c_str());  // squeal: no instance: fatal\n"
+                "        throw std::runtime_error(squealMessage);  // squeal: a live instance: error",
+            ),
         ),
         Patch(
             "counts",
