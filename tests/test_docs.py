@@ -94,6 +94,11 @@ def test_relative_link_resolves(page: Path, target: str) -> None:
     path = (page.parent / name).resolve() if name else page
     assert path.exists(), f"{page.relative_to(ROOT)} links to {target!r}: no file {path}"
     assert path.is_relative_to(ROOT), f"{page.relative_to(ROOT)} links outside the repository: {target!r}"
+    if page.is_relative_to(ROOT / "docs"):
+        # the site holds docs/ only: a link out of it breaks there (and fails `mkdocs build --strict`)
+        assert path.is_relative_to(ROOT / "docs"), (
+            f"{page.relative_to(ROOT)} links to {target!r} outside docs/; name the file in `code` instead of linking it"
+        )
     if anchor and path.suffix == ".md":
         assert anchor in _anchors(path), f"{page.relative_to(ROOT)} links to {target!r}: no heading with that anchor"
 
