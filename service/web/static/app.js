@@ -118,7 +118,7 @@ class Follower {
     this.abort.signal.addEventListener("abort", stopStream);
     let timer = setTimeout(stopStream, STREAM_SILENCE_MS);
     try {
-      const r = await api(`/v1/studies/${this.id}/events`, {
+      const r = await api(studyUrl(this.id, "/events"), {
         signal: silence.signal,
         headers: { Accept: "text/event-stream" },
       });
@@ -165,7 +165,7 @@ class Follower {
     let delay = 1000;
     while (!this.stopped) {
       try {
-        const status = await apiJson(`/v1/studies/${this.id}`, { signal: this.abort.signal });
+        const status = await apiJson(studyUrl(this.id), { signal: this.abort.signal });
         this.onStatus(status, this.mode);
         if (TERMINAL.has(status.status)) return;
         delay = 1000;
@@ -190,6 +190,10 @@ function stopFollowing() {
 }
 
 // ---------------------------------------------------------------- small helpers
+function studyUrl(id, tail = "") {
+  return `/v1/studies/${encodeURIComponent(id)}${tail}`;
+}
+
 function el(tag, attrs = {}, ...children) {
   const e = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
@@ -430,7 +434,7 @@ function updateRow(row, study) {
 
 async function cancelStudy(id) {
   try {
-    const study = await apiJson(`/v1/studies/${id}`, { method: "DELETE" });
+    const study = await apiJson(studyUrl(id), { method: "DELETE" });
     notice(`Study ${id} cancelled (${study.points.done} of ${study.points.total} grid points finished).`);
     return study;
   } catch (err) {
@@ -567,7 +571,7 @@ async function showStudy(id) {
   $("#study-result").hidden = true;
   $("#study-progress-text").textContent = "";
   try {
-    const study = await apiJson(`/v1/studies/${id}`);
+    const study = await apiJson(studyUrl(id));
     renderStudyStatus(study);
     if (!TERMINAL.has(study.status)) follow(id, renderStudyStatus);
   } catch (err) {
@@ -583,7 +587,7 @@ async function loadResult(study) {
   resultLoadedFor = study.id;
   if (study.points.done === 0) return;
   try {
-    const result = await apiJson(`/v1/studies/${study.id}/result`);
+    const result = await apiJson(studyUrl(study.id, "/result"));
     resultPoints = result.points;
   } catch (err) {
     resultLoadedFor = null;
@@ -666,7 +670,7 @@ async function loadFigure(id, name) {
   const img = $(`#fig-${name}`);
   img.removeAttribute("src");
   try {
-    const blob = await (await api(`/v1/studies/${id}/figures/${name}.png`)).blob();
+    const blob = await (await api(studyUrl(id, `/figures/${name}.png`))).blob();
     img.src = URL.createObjectURL(blob);
   } catch (err) {
     img.alt = `${name}: ${err.message}`;
@@ -677,10 +681,10 @@ async function download(kind) {
   const id = currentStudy && currentStudy.id;
   if (!id) return;
   const spec = {
-    csv: [`/v1/studies/${id}/result.csv`, `study-${id}.csv`],
-    json: [`/v1/studies/${id}/result`, `study-${id}.json`],
-    "unstable-vs-sigma": [`/v1/studies/${id}/figures/unstable-vs-sigma.png`, `study-${id}-unstable-vs-sigma.png`],
-    "unstable-vs-patch": [`/v1/studies/${id}/figures/unstable-vs-patch.png`, `study-${id}-unstable-vs-patch.png`],
+    csv: [studyUrl(id, "/result.csv"), `study-${id}.csv`],
+    json: [studyUrl(id, "/result"), `study-${id}.json`],
+    "unstable-vs-sigma": [studyUrl(id, "/figures/unstable-vs-sigma.png"), `study-${id}-unstable-vs-sigma.png`],
+    "unstable-vs-patch": [studyUrl(id, "/figures/unstable-vs-patch.png"), `study-${id}-unstable-vs-patch.png`],
   }[kind];
   try {
     const blob = await (await api(spec[0])).blob();
