@@ -11,7 +11,6 @@ pressure map of the equilibrium, which the public analysis object does not carry
 
 from __future__ import annotations
 
-import asyncio
 import functools
 import gzip
 import hashlib
@@ -26,11 +25,11 @@ from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
-from squeal_model import ModelParams, SquealError, analyse, preset_names
+from squeal_model import ModelParams, analyse, preset_names
 
 from ..api import analyses
 from ..api.deps import CurrentKey, ManagerDep, SettingsDep
-from ..errors import ApiError, RequestInvalidError, from_core
+from ..errors import ApiError
 from ..schemas import AnalysisCreate
 
 __all__ = ["router"]
@@ -101,28 +100,39 @@ async def asset(name: str, request: Request) -> Response:
     return Response(found.gzipped if gzipped else found.body, media_type=_ASSETS[name][1], headers=headers)
 
 
-def _analysis_with_pressure(params: ModelParams, mu: float, modulus: np.ndarray | None, tolerance: float) -> Any:
-    """The analysis object and its pressure map (MPa, rows z, columns x); runs on a worker."""
-    result = analyse(params, mu=mu, modulus_pa=modulus, tolerance=tolerance)
-    pressure = result.equilibrium.pressure_pa / 1e6
-    return result.to_dict(), {
+@dataclass(frozen=True)
+class _AnalysisWithPressure:
+    """An analysis object and its pressure map; ``to_dict`` as the service's results have."""
+
+    analysis: dict[str, Any]
+    pressure: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"analysis": self.analysis, "pressure": self.pressure}
+
+
+def _analysis_with_pressure(
+    params: ModelParams, *, mu: float, modulus_pa: np.ndarray | None, tolerance: float
+) -> _AnalysisWithPressure:
+    """The analysis and its contact pressure map (MPa, rows along z, columns along x); runs on a worker."""
+    result = analyse(params, mu=mu, modulus_pa=modulus_pa, tolerance=tolerance)
+    pressure = {
         "x_mm": (params.column_x_m * 1e3).round(6).tolist(),
         "z_mm": ((np.arange(params.nz) + 0.5) * params.dz_m * 1e3).round(6).tolist(),
-        "pressure_mpa": np.round(pressure, 6).tolist(),
+        "pressure_mpa": np.round(result.equilibrium.pressure_pa / 1e6, 6).tolist(),
     }
+    return _AnalysisWithPressure(analysis=result.to_dict(), pressure=pressure)
 
 
 @router.post("/ui/api/analysis")
 async def analysis_with_map(
     body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
 ) -> dict[str, Any]:
-    """``POST /v1/analyses`` and the contact pressure map of its equilibrium (the page's analysis view)."""
+    """``POST /v1/analyses`` and the contact pressure map of its equilibrium (the page's analysis view).
+
+    The same preparation, worker call and error handling as ``POST /v1/analyses``.
+    """
     params, modulus = await run_in_threadpool(analyses._prepare, body, settings)
-    try:
-        future = manager.runner.submit(_analysis_with_pressure, params, body.mu, modulus, body.tolerance)
-        result, pressure = await asyncio.wrap_future(future)
-    except SquealError as exc:
-        raise from_core(exc) from None
-    if not (analyses._all_finite(result) and np.isfinite(pressure["pressure_mpa"]).all()):
-        raise RequestInvalidError(("body", "params"), "the model gives non-finite results for these parameters")
-    return {"analysis": result, "pressure": pressure}
+    return await analyses._run(
+        manager.runner, _analysis_with_pressure, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance
+    )
