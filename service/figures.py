@@ -37,12 +37,24 @@ def _panels(points: list[dict[str, Any]], x_key: str, line_key: str, x_label: st
     return buf.getvalue()
 
 
+def _size(points: list[dict[str, Any]]) -> tuple[str, str]:
+    """The size coordinate's key and label: patch edge, or correlation length (spec section 11)."""
+    if points and points[0].get("patch_mm") is None:
+        p = points[0]
+        return "correlation_mm", f"correlation length l, {p['kernel']} kernel, {p['marginal']} (mm)"
+    return "patch_mm", "patch size (mm)"
+
+
 def _vs_patch(points: list[dict[str, Any]]) -> bytes:
-    return _panels(points, "patch_mm", "sigma_mpa", "patch size (mm)", "sigma (MPa)")
+    key, label = _size(points)
+    return _panels(points, key, "sigma_mpa", label, "sigma (MPa)")
 
 
 def _vs_sigma(points: list[dict[str, Any]]) -> bytes:
-    return _panels(points, "sigma_mpa", "patch_mm", "standard deviation sigma (MPa)", "patch (mm)")
+    key, _ = _size(points)
+    return _panels(
+        points, "sigma_mpa", key, "standard deviation sigma (MPa)", "l (mm)" if key != "patch_mm" else "patch (mm)"
+    )
 
 
 FIGURES: dict[str, Callable[[list[dict[str, Any]]], bytes]] = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 __all__ = [
     "AnalysisCreate",
@@ -34,6 +34,11 @@ PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Mu = Annotated[float, Field(ge=0, le=10, allow_inf_nan=False, description="friction coefficient (0..10)")]
 SigmaMpa = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False, description="standard deviation (MPa)")]
 PatchMm = Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)")]
+CorrelationMm = Annotated[
+    float, Field(ge=1e-6, le=1e6, allow_inf_nan=False, description="correlation length l (mm, spec section 11)")
+]
+Kernel = Literal["exponential", "squared-exponential"]
+Marginal = Literal["truncnormal", "lognormal"]
 ParamValue = Annotated[float, Field(allow_inf_nan=False)] | int
 
 _PARAMS_DOC = 'overrides of the preset, spec section 7 names in SI units (e.g. {"nx": 100})'
@@ -45,22 +50,54 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
-def _unique_sorted(values: list[float]) -> list[float]:
-    if len(set(values)) != len(values):
+def _unique_sorted(values: list[float] | None) -> list[float] | None:
+    if values is not None and len(set(values)) != len(values):
         raise ValueError("values must be distinct")
     return values
 
 
 class GridSpec(_Strict):
-    """The study grid: every combination of the three lists is one grid point."""
+    """The study grid: every combination of the three lists is one grid point.
+
+    The third list is ``patch_mm`` (the paper's patch fields) or, with a ``kernel``,
+    ``correlation_mm`` (correlated fields, spec section 11).
+    """
 
     mu: list[Mu] = Field(min_length=1, max_length=10_000, description="friction coefficients")
     sigma_mpa: list[SigmaMpa] = Field(
         min_length=1, max_length=10_000, description="standard deviations of the patch modulus (MPa)"
     )
-    patch_mm: list[PatchMm] = Field(min_length=1, max_length=10_000, description="patch edges (mm)")
+    patch_mm: list[PatchMm] | None = Field(
+        default=None, min_length=1, max_length=10_000, description="patch edges (mm); or give correlation_mm"
+    )
+    # -- correlated fields (spec section 11) --
+    correlation_mm: list[CorrelationMm] | None = Field(
+        default=None, min_length=1, max_length=10_000, description="correlation lengths (mm), with a kernel"
+    )
+    kernel: Kernel | None = Field(default=None, description="kernel of a correlated field (with correlation_mm)")
+    marginal: Marginal = Field(default="truncnormal", description="law of the modulus (lognormal: correlated only)")
 
-    _distinct = field_validator("mu", "sigma_mpa", "patch_mm")(_unique_sorted)
+    _distinct = field_validator("mu", "sigma_mpa", "patch_mm", "correlation_mm")(_unique_sorted)
+
+    @model_validator(mode="after")
+    def _one_field_kind(self) -> GridSpec:
+        if (self.patch_mm is None) == (self.correlation_mm is None):
+            raise ValueError("give patch_mm (patch fields) or correlation_mm with a kernel (correlated fields)")
+        if self.correlation_mm is not None and self.kernel is None:
+            raise ValueError("correlation_mm needs a kernel (exponential or squared-exponential)")
+        if self.patch_mm is not None and (self.kernel is not None or self.marginal != "truncnormal"):
+            raise ValueError("patch fields take no kernel and only the truncnormal marginal")
+        return self
+
+    def sizes(self) -> list[float]:
+        """The third coordinate of the grid: patch edges or correlation lengths (mm)."""
+        sizes = self.patch_mm if self.patch_mm is not None else self.correlation_mm
+        assert sizes is not None
+        return sizes
+
+    def stored(self) -> dict[str, Any]:
+        """The grid as stored with a study (only the keys of its field kind)."""
+        return self.model_dump(exclude_none=True, exclude={"marginal"} if self.patch_mm is not None else set())
 
 
 class StudyCreate(_Strict):
@@ -129,12 +166,16 @@ class PointPublic(BaseModel):
 
     mu: float
     sigma_mpa: float
-    patch_mm: float
+    patch_mm: float | None = Field(description="patch edge (mm); null for a correlated field")
     samples: int
     unstable: int
     unstable_fraction: float
     ci95: list[float]
     modes: list[ModeStatsPublic]
+    # -- correlated fields (spec section 11) --
+    correlation_mm: float | None = Field(default=None, description="correlation length (mm); null for patches")
+    kernel: str | None = Field(default=None, description="kernel of a correlated field; null for patches")
+    marginal: str = Field(default="truncnormal", description="law of the modulus")
 
 
 class StudyResultPublic(BaseModel):

@@ -219,8 +219,16 @@ async def _finished_points(sessions: store.Sessions, study: store.StudyRecord) -
     return await run_in_threadpool(store.point_results, sessions, study.id)
 
 
-def _point_dict(p: PointResult) -> dict[str, Any]:
-    return {"mu": p.mu, "sigma_mpa": p.sigma_mpa, "patch_mm": p.patch_mm, **p.result}
+def _field_kind(grid: dict[str, Any], size_mm: float) -> dict[str, Any]:
+    """A point's field by name: patch edge, or correlation length, kernel and marginal (spec section 11)."""
+    if "correlation_mm" in grid:
+        return {"patch_mm": None, "correlation_mm": size_mm, "kernel": grid["kernel"], "marginal": grid["marginal"]}
+    return {"patch_mm": size_mm, "correlation_mm": None, "kernel": None, "marginal": "truncnormal"}
+
+
+def _point_dict(p: PointResult, grid: dict[str, Any]) -> dict[str, Any]:
+    # point_results.patch_mm holds the grid's size coordinate (store.grid_points)
+    return {"mu": p.mu, "sigma_mpa": p.sigma_mpa, **_field_kind(grid, p.patch_mm), **p.result}
 
 
 _RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the study has not ended yet"}}
@@ -234,23 +242,28 @@ async def study_result(study_id: str, key: CurrentKey, sessions: SessionsDep, re
     """
     study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
-    return {"points": [_point_dict(p) for p in points]}
+    return {"points": [_point_dict(p, study.grid) for p in points]}
 
 
 _STATS = ("min", "max", "mean", "p05", "p50", "p95")
 
 
-def _csv(points: list[PointResult]) -> str:
+_FIELD_COLUMNS = ("correlation_mm", "kernel", "marginal")
+
+
+def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     header = ["mu", "sigma_mpa", "patch_mm", "samples", "unstable", "unstable_fraction", "ci95_low", "ci95_high"]
     header += [f"mode{m}_frequency_hz_{s}" for m in (1, 2, 3) for s in _STATS]
-    writer.writerow(header)
+    writer.writerow([*header, *_FIELD_COLUMNS])
     for p in points:
         r = p.result
-        row: list[Any] = [p.mu, p.sigma_mpa, p.patch_mm, r["samples"], r["unstable"], r["unstable_fraction"]]
+        kind = _field_kind(grid, p.patch_mm)
+        row: list[Any] = [p.mu, p.sigma_mpa, kind["patch_mm"], r["samples"], r["unstable"], r["unstable_fraction"]]
         row += list(r["ci95"])
         row += [mode["frequency_hz"][s] for mode in r["modes"] for s in _STATS]
+        row += [kind[c] for c in _FIELD_COLUMNS]
         writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
     return buf.getvalue()
 
@@ -266,7 +279,7 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
     return Response(
-        _csv(points),
+        _csv(points, study.grid),
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="study-{study.id}.csv"'},
     )
@@ -286,5 +299,5 @@ async def study_figure(study_id: str, name: str, key: CurrentKey, sessions: Sess
     points = await _finished_points(sessions, study)
     if not points:
         raise ApiError(409, f"study {study.id} has no finished grid points to plot")
-    png = await run_in_threadpool(render_figure, name, [_point_dict(p) for p in points])
+    png = await run_in_threadpool(render_figure, name, [_point_dict(p, study.grid) for p in points])
     return Response(png, media_type="image/png")

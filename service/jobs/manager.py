@@ -36,6 +36,7 @@ from squeal_model import SquealError, StudyPoint, make_params
 
 from . import store
 from .runners import Runner
+from .specs import study_point
 from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
 
 __all__ = ["JobManager", "error_message"]
@@ -315,9 +316,7 @@ class JobManager:
             for index, (mu, sigma_mpa, patch_mm) in enumerate(grid):
                 if index in done_points:
                     continue
-                point = StudyPoint(
-                    mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=n, seed=int(study.seed)
-                )
+                point = study_point(study.grid, mu, sigma_mpa, patch_mm, n, int(study.seed))
                 stored = await self._db(store.chunk_ranges, self._sessions, study_id, index)
                 missing = [a for a in range(0, n, size) if a not in stored]
                 state = {"remaining": len(missing)}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +18,32 @@ from ..schemas import StudyCreate
 from ..settings import Settings
 from .store import StudySpec
 
-__all__ = ["NUMERIC_ERRORS", "model_params", "numerics_error", "probe_numerics", "request_hash", "study_spec"]
+__all__ = [
+    "NUMERIC_ERRORS",
+    "model_params",
+    "numerics_error",
+    "probe_numerics",
+    "request_hash",
+    "study_point",
+    "study_spec",
+]
+
+
+def study_point(
+    grid: Mapping[str, Any], mu: float, sigma_mpa: float, size_mm: float, n_samples: int, seed: int
+) -> StudyPoint:
+    """The core's study point of one grid point (``size_mm``: patch edge or correlation length)."""
+    if "correlation_mm" in grid:  # correlated fields (spec section 11)
+        return StudyPoint(
+            mu=mu,
+            sigma_pa=sigma_mpa * 1e6,
+            kernel=grid["kernel"],
+            correlation_m=size_mm * 1e-3,
+            marginal=grid.get("marginal", "truncnormal"),
+            n_samples=n_samples,
+            seed=seed,
+        )
+    return StudyPoint(mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=size_mm * 1e-3, n_samples=n_samples, seed=seed)
 
 
 def model_params(preset: str, overrides: dict[str, float | int], settings: Settings) -> ModelParams:
@@ -71,7 +98,7 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
     """Check a study request against the core and the limits; return what to store."""
     params = model_params(body.preset, body.params, settings)
     grid = body.grid
-    n_points = len(grid.mu) * len(grid.sigma_mpa) * len(grid.patch_mm)
+    n_points = len(grid.mu) * len(grid.sigma_mpa) * len(grid.sizes())
     if body.samples > settings.max_samples_per_point:
         raise RequestInvalidError(
             ("body", "samples"),
@@ -81,7 +108,7 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
     if n_points > settings.max_grid_points:
         raise RequestInvalidError(
             ("body", "grid"),
-            f"the grid has {len(grid.mu)} x {len(grid.sigma_mpa)} x {len(grid.patch_mm)} = {n_points} points; "
+            f"the grid has {len(grid.mu)} x {len(grid.sigma_mpa)} x {len(grid.sizes())} = {n_points} points; "
             f"the limit is {settings.max_grid_points} (SQUEAL_MAX_GRID_POINTS)",
         )
     if n_points * body.samples > settings.max_total_samples:
@@ -97,13 +124,12 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
             f"{n_points} grid points x {body.samples} samples x {cells} cells = {n_points * body.samples * cells} "
             f"exceeds the limit of {settings.max_study_cost} per study (SQUEAL_MAX_STUDY_COST)",
         )
+    stored = grid.stored()
     try:
         for mu in grid.mu:
             for sigma in grid.sigma_mpa:
-                for patch in grid.patch_mm:
-                    StudyPoint(
-                        mu=mu, sigma_pa=sigma * 1e6, patch_m=patch * 1e-3, n_samples=body.samples, seed=body.seed
-                    ).validate(params)
+                for size in grid.sizes():
+                    study_point(stored, mu, sigma, size, body.samples, body.seed).validate(params)
     except SquealError as exc:
         raise from_core(exc) from None
     # The homogeneous model at every friction coefficient: cheap next to the study.
@@ -111,7 +137,7 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
     return StudySpec(
         preset=body.preset,
         params=dict(body.params),
-        grid={"mu": list(grid.mu), "sigma_mpa": list(grid.sigma_mpa), "patch_mm": list(grid.patch_mm)},
+        grid=stored,
         samples=body.samples,
         seed=body.seed,
         tolerance=body.tolerance,

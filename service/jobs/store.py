@@ -10,7 +10,7 @@ import hashlib
 import itertools
 import secrets
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from datetime import datetime
 from typing import Any, cast
@@ -41,6 +41,7 @@ __all__ = [
     "finished_points",
     "get_study",
     "grid_points",
+    "grid_sizes",
     "list_keys",
     "list_studies",
     "load_chunks",
@@ -80,7 +81,7 @@ class StudySpec:
 
     preset: str
     params: dict[str, Any]
-    grid: dict[str, list[float]]
+    grid: dict[str, Any]
     samples: int
     seed: int
     tolerance: float
@@ -124,9 +125,19 @@ class ChunkData:
     data: bytes
 
 
-def grid_points(grid: dict[str, Sequence[float]]) -> list[tuple[float, float, float]]:
-    """Grid points ``(mu, sigma_mpa, patch_mm)`` in storage order (mu slowest, patch fastest)."""
-    return list(itertools.product(grid["mu"], grid["sigma_mpa"], grid["patch_mm"]))
+def grid_sizes(grid: Mapping[str, Any]) -> Sequence[float]:
+    """The grid's third coordinate: patch edges, or correlation lengths of correlated fields (mm)."""
+    sizes: Sequence[float] = grid["patch_mm"] if "patch_mm" in grid else grid["correlation_mm"]
+    return sizes
+
+
+def grid_points(grid: Mapping[str, Any]) -> list[tuple[float, float, float]]:
+    """Grid points ``(mu, sigma_mpa, size_mm)`` in storage order (mu slowest, size fastest).
+
+    ``size_mm`` is the patch edge, or the correlation length of a correlated grid (the
+    ``point_results.patch_mm`` column holds it; the API names it by the grid's kind).
+    """
+    return list(itertools.product(grid["mu"], grid["sigma_mpa"], grid_sizes(grid)))
 
 
 def _hash_key(key: str) -> str:
@@ -211,7 +222,7 @@ def create_study(
                 f"this key already has {active} unfinished studies (limit {max_active}, SQUEAL_MAX_RUNNING_PER_KEY)"
                 "; wait for one to finish or cancel one"
             )
-        n_points = len(spec.grid["mu"]) * len(spec.grid["sigma_mpa"]) * len(spec.grid["patch_mm"])
+        n_points = len(spec.grid["mu"]) * len(spec.grid["sigma_mpa"]) * len(grid_sizes(spec.grid))
         study = Study(
             id=uuid.uuid4().hex,
             key_id=key_id,

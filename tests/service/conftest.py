@@ -76,7 +76,9 @@ def assert_points_equal_library(body: dict[str, Any], result: dict[str, Any]) ->
     assert [(p["mu"], p["sigma_mpa"], p["patch_mm"]) for p in result["points"]] == expected
     for point in result["points"]:
         coords = {k: point[k] for k in ("mu", "sigma_mpa", "patch_mm")}
-        got = {k: v for k, v in point.items() if k not in coords}
+        # a patch grid's rows name their field kind too (spec section 11: correlated grids)
+        assert (point["correlation_mm"], point["kernel"], point["marginal"]) == (None, None, "truncnormal")
+        got = {k: v for k, v in point.items() if k not in (*coords, "correlation_mm", "kernel", "marginal")}
         want = reference_point(params, **coords, n=body["samples"], seed=body["seed"])
         assert got == want, (coords, _differences(got, want))
 

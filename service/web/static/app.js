@@ -332,7 +332,10 @@ function downloadBlob(blob, name) {
 }
 
 function gridText(grid) {
-  return `μ ${grid.mu.join(", ")} × σ ${grid.sigma_mpa.join(", ")} MPa × patch ${grid.patch_mm.join(", ")} mm`;
+  const size = grid.patch_mm
+    ? `patch ${grid.patch_mm.join(", ")} mm`
+    : `l ${grid.correlation_mm.join(", ")} mm (${grid.kernel}, ${grid.marginal})`; // correlated grid (spec 11)
+  return `μ ${grid.mu.join(", ")} × σ ${grid.sigma_mpa.join(", ")} MPa × ${size}`;
 }
 
 // The plotting library (4.8 MB) loads in the background, so that the page is usable before it has arrived.
@@ -596,7 +599,7 @@ async function loadResult(study) {
   }
   $("#study-result").hidden = false;
   const g = study.grid;
-  const counts = { sigma_mpa: g.sigma_mpa.length, patch_mm: g.patch_mm.length, mu: g.mu.length };
+  const counts = { sigma_mpa: g.sigma_mpa.length, patch_mm: (g.patch_mm || []).length, mu: g.mu.length };
   const best = Object.keys(counts).reduce((a, b) => (counts[b] > counts[a] ? b : a), "sigma_mpa");
   $("#plot-x").value = best;
   $("#plot-logx").checked = best !== "mu" && Math.max(...g[best]) / Math.min(...g[best]) >= 20;
