@@ -331,11 +331,23 @@ function downloadBlob(blob, name) {
   setTimeout(() => URL.revokeObjectURL(url), 60000);
 }
 
+// The grid's coordinates: the lists of the study's grid that the page knows how to name, in grid order.
+const AXES = {
+  mu: { title: "friction coefficient μ", label: (v) => `μ = ${v}`, short: "μ", unit: "" },
+  sigma_mpa: { title: "standard deviation σ (MPa)", label: (v) => `σ = ${v} MPa`, short: "σ", unit: " MPa" },
+  patch_mm: { title: "patch size (mm)", label: (v) => `patch ${v} mm`, short: "patch", unit: " mm" },
+  correlation_mm: {
+    title: "correlation length (mm)", label: (v) => `correlation ${v} mm`, short: "correlation", unit: " mm",
+  },
+};
+
+function gridAxes(grid) {
+  return Object.keys(AXES).filter((k) => Array.isArray(grid[k]));
+}
+
 function gridText(grid) {
-  const size = grid.patch_mm
-    ? `patch ${grid.patch_mm.join(", ")} mm`
-    : `l ${grid.correlation_mm.join(", ")} mm (${grid.kernel}, ${grid.marginal})`; // correlated grid (spec 11)
-  return `μ ${grid.mu.join(", ")} × σ ${grid.sigma_mpa.join(", ")} MPa × ${size}`;
+  const text = gridAxes(grid).map((k) => `${AXES[k].short} ${grid[k].join(", ")}${AXES[k].unit}`).join(" × ");
+  return grid.kernel ? `${text} (${grid.kernel} kernel, ${grid.marginal} marginal)` : text; // correlated (spec 11)
 }
 
 // The plotting library (4.8 MB) loads in the background, so that the page is usable before it has arrived.
@@ -599,8 +611,9 @@ async function loadResult(study) {
   }
   $("#study-result").hidden = false;
   const g = study.grid;
-  const counts = { sigma_mpa: g.sigma_mpa.length, patch_mm: (g.patch_mm || []).length, mu: g.mu.length };
-  const best = Object.keys(counts).reduce((a, b) => (counts[b] > counts[a] ? b : a), "sigma_mpa");
+  plotAxes = gridAxes(g);
+  for (const option of $$("#plot-x option")) option.hidden = !plotAxes.includes(option.value);
+  const best = plotAxes.reduce((a, b) => (g[b].length > g[a].length ? b : a), plotAxes.includes("sigma_mpa") ? "sigma_mpa" : plotAxes[0]);
   $("#plot-x").value = best;
   $("#plot-logx").checked = best !== "mu" && Math.max(...g[best]) / Math.min(...g[best]) >= 20;
   drawStudyPlot();
@@ -608,15 +621,11 @@ async function loadResult(study) {
   for (const name of ["unstable-vs-sigma", "unstable-vs-patch"]) loadFigure(study.id, name);
 }
 
-const AXES = {
-  mu: { title: "friction coefficient μ", label: (v) => `μ = ${v}` },
-  sigma_mpa: { title: "standard deviation σ (MPa)", label: (v) => `σ = ${v} MPa` },
-  patch_mm: { title: "patch size (mm)", label: (v) => `patch ${v} mm` },
-};
+let plotAxes = [];
 
 function drawStudyPlot() {
   const x = $("#plot-x").value;
-  const others = Object.keys(AXES).filter((k) => k !== x);
+  const others = plotAxes.filter((k) => k !== x);
   const groups = new Map();
   for (const p of resultPoints) {
     const key = others.map((k) => p[k]).join("|");
@@ -650,7 +659,12 @@ function drawStudyPlot() {
   return plot("study-plot", traces, layout);
 }
 
+const STATS = ["min", "p05", "p50", "mean", "p95", "max"];
+
 function renderFreqTable(points) {
+  const head = [...plotAxes.map((k) => `${AXES[k].short}${AXES[k].unit ? ` (${AXES[k].unit.trim()})` : ""}`),
+    "unstable", "95 % interval", "mode", ...STATS];
+  $("#freq-table thead").replaceChildren(el("tr", {}, ...head.map((h) => el("th", { scope: "col", text: h }))));
   const tbody = $("#freq-table tbody");
   tbody.replaceChildren();
   for (const p of points) {
@@ -658,13 +672,11 @@ function renderFreqTable(points) {
       const f = m.frequency_hz;
       const first = i === 0;
       tbody.append(el("tr", { class: first ? "group-start" : undefined },
-        el("td", { class: "num", text: first ? fmt(p.mu) : "" }),
-        el("td", { class: "num", text: first ? fmt(p.sigma_mpa) : "" }),
-        el("td", { class: "num", text: first ? fmt(p.patch_mm) : "" }),
+        ...plotAxes.map((k) => el("td", { class: "num", text: first ? fmt(p[k]) : "" })),
         el("td", { class: "num", text: first ? `${p.unstable} / ${p.samples}` : "" }),
         el("td", { class: "num", text: first ? `${fmt(p.ci95[0], 3)} – ${fmt(p.ci95[1], 3)}` : "" }),
         el("td", { class: "num", text: String(i + 1) }),
-        ...["min", "p05", "p50", "mean", "p95", "max"].map((s) => el("td", { class: "num", text: fmt(f[s], 6) }))));
+        ...STATS.map((s) => el("td", { class: "num", text: fmt(f[s], 6) }))));
     });
   }
 }
