@@ -18,7 +18,7 @@ import html
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from fastapi import APIRouter, Request
@@ -30,7 +30,7 @@ from squeal_model import ModelParams, analyse, preset_names
 from ..api import analyses
 from ..api.deps import CurrentKey, ManagerDep, SettingsDep
 from ..errors import ApiError
-from ..schemas import AnalysisCreate
+from ..schemas import AnalysisCreate, Kernel, Marginal
 
 __all__ = ["router"]
 
@@ -58,10 +58,11 @@ _PAGE_HEADERS = {
 
 @router.get("/", response_class=HTMLResponse)
 async def page() -> Response:
-    """The web page (one HTML document; the views are client-side)."""
+    """The web page (one HTML document; the views are client-side); its choices come from the API's own lists."""
     text = (_STATIC / "index.html").read_text(encoding="utf-8")
-    options = "".join(f"<option>{html.escape(name)}</option>" for name in preset_names())
-    return HTMLResponse(text.replace("<!--PRESETS-->", options), headers=_PAGE_HEADERS)
+    for slot, names in (("PRESETS", preset_names()), ("KERNELS", get_args(Kernel)), ("MARGINALS", get_args(Marginal))):
+        text = text.replace(f"<!--{slot}-->", "".join(f"<option>{html.escape(name)}</option>" for name in names))
+    return HTMLResponse(text, headers=_PAGE_HEADERS)
 
 
 @router.get("/ui")

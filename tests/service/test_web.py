@@ -395,6 +395,44 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
     wait(page, lambda d: png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", what="PNG downloaded")
 
 
+def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
+    sign_in(page, site)
+    page.get(f"{site.url}/#/new")
+    wait_visible(page, "#study-form")
+    assert not page.find_element(By.CSS_SELECTOR, "#study-correlation").is_displayed()
+    assert not page.find_element(By.CSS_SELECTOR, "#study-kernel").is_enabled()
+    Select(page.find_element(By.CSS_SELECTOR, "#study-kind")).select_by_value("correlated")
+    assert not page.find_element(By.CSS_SELECTOR, "#study-patch").is_displayed()
+    Select(page.find_element(By.CSS_SELECTOR, "#study-kernel")).select_by_visible_text("exponential")
+    Select(page.find_element(By.CSS_SELECTOR, "#study-marginal")).select_by_visible_text("lognormal")
+    fill(page, "#study-params", "nx = 30\nnz = 20")
+    fill(page, "#study-mu", "0.3")
+    fill(page, "#study-sigma", "500")
+    fill(page, "#study-correlation", "1, 0")
+    fill(page, "#study-samples", "64")
+    fill(page, "#study-seed", "5")
+    page.find_element(By.CSS_SELECTOR, "#study-submit").click()
+    wait(page, lambda d: text(d, "#study-correlation-error") != "", what="correlation error")
+    assert text(page, "#study-correlation-error") == "item 2: Input should be greater than or equal to 0.000001"
+
+    fill(page, "#study-correlation", "1, 3")
+    page.find_element(By.CSS_SELECTOR, "#study-submit").click()
+    wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
+    sid = page.current_url.rsplit("/", 1)[1]
+    wait(page, shows("#study-status", "succeeded"), timeout=180, what="correlated study finished")
+    study = site.api.get(f"/v1/studies/{sid}").json()
+    assert study["grid"]["correlation_mm"] == [1.0, 3.0] and study["grid"]["kernel"] == "exponential"
+    assert "correlation 1, 3 mm (exponential kernel, lognormal marginal)" in text(page, "#study-facts")
+    result = site.api.get(f"/v1/studies/{sid}/result").json()["points"]
+    traces = "return document.querySelectorAll('#study-plot .scatterlayer .trace').length"
+    wait(page, lambda d: d.execute_script(traces), what="plot drawn")
+    plot = page.execute_script("return document.getElementById('study-plot').data.map(t => [t.x, t.y])")
+    assert plot == [[[1.0, 3.0], [p["unstable_fraction"] for p in result]]]  # against the correlation length
+    head = [h.text for h in page.find_elements(By.CSS_SELECTOR, "#freq-table thead th")]
+    assert head[:3] == ["μ", "σ (MPa)", "correlation (mm)"]
+    assert text(page, "[data-download='unstable-vs-patch']") == "PNG: vs correlation length"
+
+
 def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> None:
     sid = submit_api(site, 200_000, params={})  # paper resolution: minutes of work
     sign_in(page, site)

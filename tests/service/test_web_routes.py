@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import get_args
 
 import pytest
 
+from service.schemas import Kernel, Marginal
 from squeal_model import preset_names
 
 from .conftest import SMALL, Api
@@ -22,7 +24,7 @@ async def test_the_page_its_assets_and_no_other_origin(api: Api) -> None:
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         csp = page.headers["content-security-policy"]
         assert "default-src 'self'" in csp and "connect-src 'self'" in csp and "script-src 'self'" in csp
-        for name in preset_names():
+        for name in (*preset_names(), *get_args(Kernel), *get_args(Marginal)):
             assert f"<option>{name}</option>" in page.text
         assert (await c.get("/ui", follow_redirects=True)).text == page.text
         for name, media_type in (("app.js", "text/javascript"), ("style.css", "text/css")):

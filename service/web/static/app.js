@@ -514,11 +514,28 @@ function studyBody() {
   return omitUndefined({
     preset: f.preset.value,
     params: parseParams(f.params.value),
-    grid: { mu: listToken(f.mu.value), sigma_mpa: listToken(f.sigma_mpa.value), patch_mm: listToken(f.patch_mm.value) },
+    grid: f.kind.value === "correlated"
+      ? {
+        mu: listToken(f.mu.value),
+        sigma_mpa: listToken(f.sigma_mpa.value),
+        correlation_mm: listToken(f.correlation_mm.value),
+        kernel: f.kernel.value,
+        marginal: f.marginal.value,
+      }
+      : { mu: listToken(f.mu.value), sigma_mpa: listToken(f.sigma_mpa.value), patch_mm: listToken(f.patch_mm.value) },
     samples: integerToken(f.samples.value),
     seed: integerToken(f.seed.value),
     tolerance: token(f.tolerance.value),
   });
+}
+
+// Patch fields take a list of patch sizes; correlated fields a list of correlation lengths, a kernel, a marginal.
+function syncKind() {
+  const f = $("#study-form");
+  const kind = f.kind.value;
+  for (const e of $$("[data-kind]", f)) e.hidden = e.dataset.kind !== kind;
+  f.kernel.disabled = kind !== "correlated";
+  f.marginal.disabled = kind !== "correlated";
 }
 
 async function submitStudy(event) {
@@ -616,6 +633,8 @@ async function loadResult(study) {
   const best = plotAxes.reduce((a, b) => (g[b].length > g[a].length ? b : a), plotAxes.includes("sigma_mpa") ? "sigma_mpa" : plotAxes[0]);
   $("#plot-x").value = best;
   $("#plot-logx").checked = best !== "mu" && Math.max(...g[best]) / Math.min(...g[best]) >= 20;
+  $("[data-download='unstable-vs-patch']").textContent =
+    `PNG: vs ${g.correlation_mm ? "correlation length" : "patch"}`;
   drawStudyPlot();
   renderFreqTable(resultPoints);
   for (const name of ["unstable-vs-sigma", "unstable-vs-patch"]) loadFigure(study.id, name);
@@ -894,6 +913,8 @@ function init() {
   $("#signin-form").addEventListener("submit", signIn);
   $("#sign-out").addEventListener("click", () => signOut("Signed out."));
   $("#study-form").addEventListener("submit", submitStudy);
+  $("#study-kind").addEventListener("change", syncKind);
+  syncKind();
   // a new Idempotency-Key for every new submission: when the form's content changes
   $("#study-form").addEventListener("input", () => { studyIdempotencyKey = idempotencyKey(); });
   $("#analysis-form").addEventListener("submit", submitAnalysis);
