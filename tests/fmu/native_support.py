@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +14,11 @@ from squeal_model import ModelParams, make_params
 ANALYSIS_SIZE = 40
 PAPER_LENGTH = make_params("paper").pad_length_m
 NAMES = ModelParams.names()
+
+
+def missing(tool_absent: bool) -> bool:
+    """Skip for a missing tool only outside CI: ``.ci/run`` installs every tool, so in CI the test runs and fails."""
+    return tool_absent and not os.environ.get("CI")
 
 
 class NativeError(Exception):

@@ -25,11 +25,13 @@ from squeal_model import (
 )
 from squeal_model.modes import damping_diagonal
 
-from .native_support import Case, NativeError, NativePhysics, random_cases
+from .native_support import Case, NativeError, NativePhysics, missing, random_cases
 
 pytestmark = [
     pytest.mark.fmu,
-    pytest.mark.skipif(linux_compiler() is None, reason="no C compiler (gcc/cc) to build the native FMU physics"),
+    pytest.mark.skipif(
+        missing(linux_compiler() is None), reason="no C compiler (gcc/cc) to build the native FMU physics"
+    ),
 ]
 
 RTOL = 1e-9

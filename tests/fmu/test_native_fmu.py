@@ -30,11 +30,12 @@ from squeal_model import SquealError, column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
 from .conftest import Driver
+from .native_support import missing
 from .test_fmu import expected_outputs as expected
 
 pytestmark = [
     pytest.mark.fmu,
-    pytest.mark.skipif(linux_compiler() is None, reason="no C compiler (gcc/cc) to build the native FMUs"),
+    pytest.mark.skipif(missing(linux_compiler() is None), reason="no C compiler (gcc/cc) to build the native FMUs"),
 ]
 
 RTOL = 1e-9
@@ -95,8 +96,9 @@ def test_squeal_fmu_build_writes_the_native_fmus_too(tmp_path: Path) -> None:
 
 def test_linux_binary_needs_no_python(native_unzipped: dict[int, Path], version: int) -> None:
     readelf = shutil.which("readelf")
-    if readelf is None:
+    if missing(readelf is None):
         pytest.skip("readelf (binutils) is not installed")
+    assert readelf is not None, "readelf (binutils) is missing in CI"
     binary = ExtractedFmu(native_unzipped[version]).binary
     dynamic = subprocess.run([readelf, "-d", str(binary)], capture_output=True, text=True, check=True).stdout
     needed = {line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line}
@@ -522,7 +524,7 @@ def test_outputs_equal_squeal_analyse_json(
 def test_no_memory_error_or_leak_under_valgrind(
     c_harness: Path, native_unzipped: dict[int, Path], version: int
 ) -> None:
-    if shutil.which("valgrind") is None:
+    if missing(shutil.which("valgrind") is None):
         pytest.skip("valgrind is not installed (.ci/run installs it)")
     fmu = ExtractedFmu(native_unzipped[version])
     set_real = "set_real" if version == 2 else "set_float64"

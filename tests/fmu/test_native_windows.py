@@ -14,10 +14,12 @@ import pytest
 from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, fmi_headers_dir, linux_compiler, windows_compiler
 from squeal_model import analyse, make_params
 
+from .native_support import missing
+
 pytestmark = [
     pytest.mark.fmu,
     pytest.mark.skipif(
-        linux_compiler() is None or windows_compiler() is None or shutil.which("objdump") is None,
+        missing(linux_compiler() is None or windows_compiler() is None or shutil.which("objdump") is None),
         reason="needs gcc, Debian's gcc-mingw-w64-x86-64 and objdump (.ci/run installs them)",
     ),
 ]
@@ -88,7 +90,9 @@ def win_harness(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return exe
 
 
-@pytest.mark.skipif(shutil.which("wine") is None, reason="Debian's wine is not installed (.ci/run installs it)")
+@pytest.mark.skipif(
+    missing(shutil.which("wine") is None), reason="Debian's wine is not installed (.ci/run installs it)"
+)
 @pytest.mark.parametrize("version", [2, 3])
 def test_dll_runs_in_a_windows_importer_under_wine(
     dlls: dict[int, Path], win_harness: Path, version: int, tmp_path_factory: pytest.TempPathFactory
