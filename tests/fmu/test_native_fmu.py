@@ -162,6 +162,31 @@ def test_variables_are_those_of_the_pythonfmu_fmu(
             assert float(attrs["min"]) == spec.minimum, name
 
 
+def _structure(unzipdir: Path) -> dict[str, Any]:
+    root = ElementTree.parse(unzipdir / "modelDescription.xml").getroot()
+    experiment = root.find("DefaultExperiment")
+    units = {u.attrib["name"]: {b.tag: dict(b.attrib) for b in u} for u in root.iter("Unit")}
+    structure = root.find("ModelStructure")
+    assert structure is not None
+    outputs = {
+        (e.tag, e.attrib.get("index", e.attrib.get("valueReference")), e.attrib.get("dependencies"))
+        for e in structure.iter()
+        if e is not structure
+    }
+    return {"experiment": None if experiment is None else dict(experiment.attrib), "units": units, "outputs": outputs}
+
+
+def test_units_experiment_and_structure_are_those_of_the_pythonfmu_fmu(
+    native_unzipped: dict[int, Path], unzipped: dict[int, Path], version: int
+) -> None:
+    native, python = _structure(native_unzipped[version]), _structure(unzipped[version])
+    assert native["units"] == python["units"]
+    assert {k: float(v) for k, v in native["experiment"].items()} == {
+        k: float(v) for k, v in python["experiment"].items()
+    }
+    assert native["outputs"] == python["outputs"]
+
+
 def test_model_description_has_units_experiment_and_no_feedthrough(
     native_unzipped: dict[int, Path], version: int
 ) -> None:
