@@ -173,6 +173,11 @@ def shows(css: str, value: str) -> Callable[[WebDriver], bool]:
     return lambda d: text(d, css) == value
 
 
+def fill_all(driver: WebDriver, values: dict[str, str]) -> None:
+    for css, value in values.items():
+        fill(driver, css, value)
+
+
 def sign_in(driver: WebDriver, site: Site) -> None:
     fill(driver, "#signin-key", site.key)
     driver.find_element(By.CSS_SELECTOR, "#signin-submit").click()
@@ -293,9 +298,14 @@ def test_validation_errors_of_the_api_appear_next_to_their_fields(site: Site, pa
     sign_in(page, site)
     page.get(f"{site.url}/#/new")
     wait_visible(page, "#study-form")
-    fill(page, "#study-mu", "0.3, abc")
-    fill(page, "#study-samples", "0")
-    fill(page, "#study-params", "nx = 30\nno_such_parameter = 1")
+    fill_all(
+        page,
+        {
+            "#study-mu": "0.3, abc",
+            "#study-samples": "0",
+            "#study-params": "nx = 30\nno_such_parameter = 1",
+        },
+    )
     page.find_element(By.CSS_SELECTOR, "#study-submit").click()
     wait(page, lambda d: text(d, "#study-samples-error") != "", what="samples error")
     # the API's own messages (pydantic's), next to the field they name
@@ -322,12 +332,17 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
     page.get(f"{site.url}/#/new")
     wait_visible(page, "#study-form")
     # paper resolution, 2 points x 4096 samples (8 chunks of 1024 on 2 workers: a few seconds)
-    fill(page, "#study-params", "")
-    fill(page, "#study-mu", "0.3")
-    fill(page, "#study-sigma", "300 1000")
-    fill(page, "#study-patch", "2")
-    fill(page, "#study-samples", "4096")
-    fill(page, "#study-seed", "7")
+    fill_all(
+        page,
+        {
+            "#study-params": "",
+            "#study-mu": "0.3",
+            "#study-sigma": "300 1000",
+            "#study-patch": "2",
+            "#study-samples": "4096",
+            "#study-seed": "7",
+        },
+    )
     ActionChains(page).double_click(page.find_element(By.CSS_SELECTOR, "#study-submit")).perform()
     wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
     sid = page.current_url.rsplit("/", 1)[1]
@@ -405,12 +420,17 @@ def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
     assert not page.find_element(By.CSS_SELECTOR, "#study-patch").is_displayed()
     Select(page.find_element(By.CSS_SELECTOR, "#study-kernel")).select_by_visible_text("exponential")
     Select(page.find_element(By.CSS_SELECTOR, "#study-marginal")).select_by_visible_text("lognormal")
-    fill(page, "#study-params", "nx = 30\nnz = 20")
-    fill(page, "#study-mu", "0.3")
-    fill(page, "#study-sigma", "500")
-    fill(page, "#study-correlation", "1, 0")
-    fill(page, "#study-samples", "64")
-    fill(page, "#study-seed", "5")
+    fill_all(
+        page,
+        {
+            "#study-params": "nx = 30\nnz = 20",
+            "#study-mu": "0.3",
+            "#study-sigma": "500",
+            "#study-correlation": "1, 0",
+            "#study-samples": "64",
+            "#study-seed": "5",
+        },
+    )
     page.find_element(By.CSS_SELECTOR, "#study-submit").click()
     wait(page, lambda d: text(d, "#study-correlation-error") != "", what="correlation error")
     assert text(page, "#study-correlation-error") == "item 2: Input should be greater than or equal to 0.000001"
@@ -523,9 +543,14 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     fill(page, "#analysis-mu", "0.3")
     fill(page, "#analysis-params", "nx = 60\nnz = 40")
     page.find_element(By.CSS_SELECTOR, "#analysis-random").click()
-    fill(page, "#analysis-sigma", "1000")
-    fill(page, "#analysis-patch", "2")
-    fill(page, "#analysis-seed", "4")
+    fill_all(
+        page,
+        {
+            "#analysis-sigma": "1000",
+            "#analysis-patch": "2",
+            "#analysis-seed": "4",
+        },
+    )
     page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
     wait_visible(page, "#analysis-result")
     body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "field": {"sigma_mpa": 1000, "patch_mm": 2, "seed": 4}}
@@ -555,10 +580,15 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     sign_in(page, site)
     page.find_element(By.CSS_SELECTOR, "nav a[data-view='sweep']").click()
     wait_visible(page, "#sweep-form")
-    fill(page, "#sweep-start", "0.1")
-    fill(page, "#sweep-stop", "0.6")
-    fill(page, "#sweep-step", "0.02")
-    fill(page, "#sweep-params", "nx = 60\nnz = 40")
+    fill_all(
+        page,
+        {
+            "#sweep-start": "0.1",
+            "#sweep-stop": "0.6",
+            "#sweep-step": "0.02",
+            "#sweep-params": "nx = 60\nnz = 40",
+        },
+    )
     page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
     wait_visible(page, "#sweep-result")
     body = {"mu_start": 0.1, "mu_stop": 0.6, "mu_step": 0.02, "params": {"nx": 60, "nz": 40}}
