@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 __all__ = [
     "AnalysisCreate",
     "AnalysisPublic",
+    "BranchPublic",
     "ErrorPublic",
     "GridSpec",
     "HealthPublic",
@@ -255,10 +256,18 @@ class LockInPublic(BaseModel):
     open_end: bool
 
 
+class BranchPublic(BaseModel):
+    """A tracked mode branch of a sweep (spec section 14): its name and its mode at every point."""
+
+    name: str
+    mode_index: list[int] = Field(description="index of the branch's mode (frequency order) at each point")
+
+
 class SweepPublic(BaseModel):
     """The ``squeal sweep --json`` object."""
 
     points: list[AnalysisPublic]
+    branches: list[BranchPublic]
     lock_in: list[LockInPublic]
 
 

@@ -1,20 +1,29 @@
-"""Single analyses and friction sweeps with lock-in location (spec sections 3, 4)."""
+"""Single analyses and friction sweeps with tracked branches and lock-in location (spec sections 3, 4, 14)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ._checks import non_negative_real
-from .contact import solve_equilibrium_batch
+from ._checks import non_negative_real, real
+from .contact import EquilibriumBatch, solve_equilibrium_batch
 from .errors import InvalidParameterError
 from .fields import column_stiffness, homogeneous_field, validate_field
-from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES, complex_modes_batch
+from .modes import (
+    DEFAULT_INSTABILITY_TOLERANCE,
+    DOF_NAMES,
+    ModesBatch,
+    complex_modes_batch,
+    mass_diagonal,
+    validate_tolerance,
+)
 from .params import ModelParams
 from .results import Analysis, Equilibrium, LockInWindow, Mode, Sweep
+from .tracking import branch_names, match_modes
 
-__all__ = ["analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
+__all__ = ["SWEEP_CHUNK", "analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
 
 
 def _validate_mu(mu: float) -> float:
@@ -133,16 +142,65 @@ def mu_grid(start: float, stop: float, step: float) -> np.ndarray:
     return np.round(start + step * np.arange(count), 12)
 
 
-def _coalescing_modes(point: Analysis) -> tuple[str, ...]:
-    """Names (dominant DOF) of the two modes closest in frequency."""
-    f = [m.frequency_hz for m in point.modes]
-    gaps = [abs(f[1] - f[0]), abs(f[2] - f[1])]
-    i = int(np.argmin(gaps))
-    pair = (point.modes[i], point.modes[i + 1])
-    names = [m.dominant_dof for m in pair]
-    if names[0] == names[1]:
-        names = [f"mode{i + 1}", f"mode{i + 2}"]
-    return tuple(sorted(names, key=DOF_NAMES.index) if all(n in DOF_NAMES for n in names) else names)
+def _lattice_index(x: float, precision: float, *, up: bool) -> int:
+    """Index of the multiple of ``precision`` at ``x`` (within round-off), else the next one up or down."""
+    r = x / precision
+    n = round(r)
+    if abs(r - n) <= 1e-6:
+        return int(n)
+    return math.ceil(r) if up else math.floor(r)
+
+
+def _lattice_edge(unstable_at: Callable[[float], bool], stable: float, unstable: float, precision: float) -> float:
+    """The unstable multiple of ``precision`` next to the stable side, bisected on that lattice.
+
+    The result depends only on where the stability changes, not on the bracket it starts
+    from, so window edges do not depend on a sweep's step.
+    """
+    if unstable > stable:
+        lo, hi = _lattice_index(stable, precision, up=False), _lattice_index(unstable, precision, up=True)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if unstable_at(mid * precision):
+                hi = mid
+            else:
+                lo = mid
+        return round(hi * precision, 12)
+    lo, hi = _lattice_index(unstable, precision, up=False), _lattice_index(stable, precision, up=True)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if unstable_at(mid * precision):
+            lo = mid
+        else:
+            hi = mid
+    return round(lo * precision, 12)
+
+
+def _validate_precision(precision: float) -> float:
+    value = real("precision", precision)
+    if value < 1e-12:
+        raise InvalidParameterError("precision", f"must be at least 1e-12, got {value:g}")
+    return value
+
+
+class _Stability:
+    """Stability and eigenvectors of one field at any friction coefficient (no pressure maps)."""
+
+    def __init__(self, params: ModelParams, k: np.ndarray, tolerance: float) -> None:
+        self.params, self.k, self.tolerance = params, k, tolerance
+
+    def modes(self, mus: np.ndarray, *, vectors: bool) -> tuple[EquilibriumBatch, ModesBatch]:
+        mus = np.asarray(mus, dtype=float)
+        eq = solve_equilibrium_batch(self.params, np.broadcast_to(self.k, (mus.size, self.params.nx)), mus)
+        return eq, complex_modes_batch(self.params, eq.stiffness, tolerance=self.tolerance, vectors=vectors)
+
+    def unstable_at(self, mu: float) -> bool:
+        return bool(self.modes(np.array([mu]), vectors=False)[1].system_unstable[0])
+
+    def vectors_at(self, mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        modes = self.modes(mus, vectors=True)[1]
+        assert modes.vectors is not None
+        return modes.vectors, modes.frequency_hz
 
 
 def locate_lock_in(
@@ -154,22 +212,31 @@ def locate_lock_in(
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
     precision: float = 1e-4,
 ) -> float:
-    """Bisect the critical friction coefficient between a stable and an unstable ``mu``.
+    """The critical friction coefficient between a stable and an unstable ``mu``.
 
-    Returns the unstable end of the final bracket, whose width is below ``precision``.
+    Returns the unstable multiple of ``precision`` next to the stable side (found by
+    bisection on the multiples of ``precision``), so that the result does not depend
+    on the bracket given.
     """
-    if not (np.isfinite(precision) and precision >= 1e-12):
-        raise InvalidParameterError("precision", f"must be at least 1e-12, got {precision:g}")
-    lo, hi = float(mu_stable), float(mu_unstable)
-    for _ in range(200):
-        if abs(hi - lo) <= precision:
-            break
-        mid = 0.5 * (lo + hi)
-        if analyse(params, mu=mid, modulus_pa=modulus_pa, tolerance=tolerance).unstable:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    p = _validate_precision(precision)
+    E = homogeneous_field(params) if modulus_pa is None else validate_field(modulus_pa, params)
+    check = _Stability(params, column_stiffness(params, E), validate_tolerance(tolerance))
+    return _lattice_edge(check.unstable_at, float(mu_stable), float(mu_unstable), p)
+
+
+#: Friction coefficients analysed per batch of a sweep (bounds its working memory).
+SWEEP_CHUNK = 2048
+
+
+def _validate_mus(mu: Sequence[float] | np.ndarray) -> np.ndarray:
+    try:
+        mus = np.asarray(mu, dtype=float).ravel()
+    except (TypeError, ValueError):
+        mus = np.array([_validate_mu(m) for m in mu], dtype=float)  # names the bad value
+    bad = np.flatnonzero(~(np.isfinite(mus) & (mus >= 0)))
+    if bad.size:
+        _validate_mu(float(mus[bad[0]]))
+    return mus
 
 
 def sweep(
@@ -179,8 +246,9 @@ def sweep(
     modulus_pa: np.ndarray | None = None,
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
     precision: float = 1e-4,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Sweep:
-    """Analyse a friction sweep and locate its lock-in windows.
+    """Analyse a friction sweep, track its mode branches and locate its lock-in windows.
 
     Parameters
     ----------
@@ -193,53 +261,114 @@ def sweep(
     tolerance
         Instability tolerance.
     precision
-        Width of the bisection bracket at each critical friction coefficient.
+        Lattice of the window edges: each edge is the first (or last) unstable multiple
+        of ``precision``.
+    progress
+        Called as ``progress(done, total)`` after each batch of :data:`SWEEP_CHUNK` points.
 
     Returns
     -------
     Sweep
-        The analyses and each lock-in window ``[mu_start, mu_end]``, whose edges are
-        the critical friction coefficients to ``precision``.
+        Per-point arrays (no pressure maps: a sweep keeps only what it reports), the
+        branches of spec section 14 and each lock-in window ``[mu_start, mu_end]``.
     """
-    if not (np.isfinite(precision) and precision >= 1e-12):
-        raise InvalidParameterError("precision", f"must be at least 1e-12, got {precision:g}")
-    mus = np.asarray(mu, dtype=float)
+    p = _validate_precision(precision)
+    tol = validate_tolerance(tolerance)
+    mus = _validate_mus(mu)
     if mus.size == 0:
         raise InvalidParameterError("mu", "the sweep needs at least one friction coefficient")
     if np.any(np.diff(mus) <= 0):
         raise InvalidParameterError("mu", "friction coefficients of a sweep must increase")
-    points = analyse_many(params, mus, modulus_pa=modulus_pa, tolerance=tolerance)
-    flags = [p.unstable for p in points]
+    E = homogeneous_field(params) if modulus_pa is None else validate_field(modulus_pa, params)
+    k = column_stiffness(params, E)
+    column_max = E.max(axis=0) * params.spring_columns / params.pad_thickness_m
+    check = _Stability(params, k, tol)
+    n = mus.size
+    out = {
+        "unstable": np.empty(n, dtype=bool),
+        "normal_force_n": np.empty(n),
+        "contact_length_m": np.empty(n),
+        "max_pressure_pa": np.empty(n),
+        "active_start": np.empty(n, dtype=np.int64),
+        "active_stop": np.empty(n, dtype=np.int64),
+        "frequency_hz": np.empty((n, 3)),
+        "growth_rate_per_s": np.empty((n, 3)),
+        "damping_ratio": np.empty((n, 3)),
+        "mode_unstable": np.empty((n, 3), dtype=bool),
+        "participation": np.empty((n, 3, 3)),
+    }
+    vectors = np.empty((n, 3, 3), dtype=complex)
+    x = params.column_x_m
+    columns = np.arange(params.nx)
+    for a in range(0, n, SWEEP_CHUNK):
+        b = min(n, a + SWEEP_CHUNK)
+        eq, modes = check.modes(mus[a:b], vectors=True)
+        assert modes.participation is not None and modes.vectors is not None
+        delta = eq.q[:, :1] - eq.q[:, 1:2] - x[None, :] * eq.q[:, 2:3]
+        active = (columns >= eq.start[:, None]) & (columns < eq.stop[:, None])
+        out["max_pressure_pa"][a:b] = np.maximum(np.where(active, column_max * delta, 0.0).max(axis=1), 0.0)
+        out["unstable"][a:b] = modes.system_unstable
+        out["normal_force_n"][a:b] = eq.normal_force_n
+        out["contact_length_m"][a:b] = eq.contact_columns(params) * params.dx_m
+        out["active_start"][a:b] = eq.start
+        out["active_stop"][a:b] = eq.stop
+        out["frequency_hz"][a:b] = modes.frequency_hz
+        out["growth_rate_per_s"][a:b] = modes.growth_rate_per_s
+        out["damping_ratio"][a:b] = modes.damping_ratio
+        out["mode_unstable"][a:b] = modes.unstable
+        out["participation"][a:b] = modes.participation
+        vectors[a:b] = modes.vectors
+        if progress is not None:
+            progress(b, n)
+    perm = match_modes(mass_diagonal(params), mus, vectors, out["frequency_hz"], check.vectors_at)
+    del vectors
+    branch_mode = np.empty((n, 3), dtype=np.int64)
+    current = [0, 1, 2]
+    branch_mode[0] = current
+    for t, row in enumerate(perm.tolist(), start=1):
+        current = [row[c] for c in current]
+        branch_mode[t] = current
+    names = branch_names(out["participation"][0])
+    windows = _windows(mus, out, branch_mode, names, check, p)
+    return Sweep(mu=mus, branch_names=names, branch_mode=branch_mode, lock_in=tuple(windows), **out)
+
+
+def _coalescing_branches(
+    i: int, out: dict[str, np.ndarray], branch_mode: np.ndarray, names: tuple[str, ...]
+) -> tuple[str, ...]:
+    """The two branches locked at unstable point ``i``: the fastest-growing mode and its nearest in frequency."""
+    f, g = out["frequency_hz"][i], out["growth_rate_per_s"][i]
+    u = int(np.argmax(g))
+    partner = min((k for k in range(3) if k != u), key=lambda k: (abs(f[k] - f[u]), k))
+    branch_of_mode = {int(branch_mode[i, b]): name for b, name in enumerate(names)}
+    pair = {branch_of_mode[u], branch_of_mode[partner]}
+    return tuple(n for n in DOF_NAMES if n in pair)
+
+
+def _windows(
+    mus: np.ndarray,
+    out: dict[str, np.ndarray],
+    branch_mode: np.ndarray,
+    names: tuple[str, ...],
+    check: _Stability,
+    precision: float,
+) -> list[LockInWindow]:
+    flags = out["unstable"]
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], flags, [False]]).astype(np.int8)))
     windows = []
-    i = 0
-    while i < len(points):
-        if not flags[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < len(points) and flags[j + 1]:
-            j += 1
-
-        def edge(stable: float, unstable: float) -> float:
-            return locate_lock_in(
-                params, stable, unstable, modulus_pa=modulus_pa, tolerance=tolerance, precision=precision
-            )
-
-        if i > 0:
-            start = edge(mus[i - 1], mus[i])
-            names = _coalescing_modes(points[i - 1])
-        else:
-            start = float(mus[i])
-            names = _coalescing_modes(points[j + 1]) if j + 1 < len(points) else _coalescing_modes(points[i])
-        end = edge(mus[j + 1], mus[j]) if j + 1 < len(points) else float(mus[j])
+    n = mus.size
+    for i, stop in zip(edges[::2], edges[1::2], strict=True):
+        j = int(stop) - 1
+        i = int(i)
+        start = float(mus[i]) if i == 0 else _lattice_edge(check.unstable_at, mus[i - 1], mus[i], precision)
+        end = float(mus[j]) if j + 1 == n else _lattice_edge(check.unstable_at, mus[j + 1], mus[j], precision)
         windows.append(
             LockInWindow(
                 mu_start=start,
                 mu_end=end,
-                modes=names,
+                modes=_coalescing_branches(i, out, branch_mode, names),
                 open_start=i == 0,
-                open_end=j + 1 == len(points),
+                open_end=j + 1 == n,
             )
         )
-        i = j + 1
-    return Sweep(points=tuple(points), lock_in=tuple(windows))
+    return windows

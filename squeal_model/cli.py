@@ -27,9 +27,10 @@ from .analysis import analyse, mu_grid, sweep
 from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
 from .field_source import FieldSpec, FileField, PatchField, resolve_field
-from .modes import DEFAULT_INSTABILITY_TOLERANCE
+from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES
 from .montecarlo import StudyPoint, run_study, sample_cells
 from .params import ModelParams, make_params, preset_names
+from .results import Sweep
 from .sensitivity import Sensitivity, sensitivity
 
 __all__ = ["COMMAND_GROUP", "main"]
@@ -139,7 +140,10 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mu-start", type=_finite, required=True)
     p.add_argument("--mu-stop", type=_finite, required=True)
     p.add_argument("--mu-step", type=_finite, required=True)
-    p.add_argument("--precision", type=_finite, default=1e-4, help="bisection precision of critical mu (1e-4)")
+    p.add_argument(
+        "--precision", type=_finite, default=1e-4, help="window edges on the multiples of PRECISION (default 1e-4)"
+    )
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar of long sweeps")
     _add_field_args(p)
 
     p = sub.add_parser("study", help="Monte-Carlo study over random stiffness fields")
@@ -266,13 +270,16 @@ def _print_analysis(d: dict[str, Any]) -> None:
     print(f"  normal force   {d['normal_force_n']:10.2f} N")
     print(f"  contact length {d['contact_length_m'] * 1e3:10.2f} mm")
     print(f"  max pressure   {d['max_pressure_pa'] / 1e6:10.3f} MPa")
-    print("  mode  frequency_Hz  growth_1/s  damping    disc  pad_tr  pad_tilt")
+    print("                                               participation (fraction of kinetic energy)")
+    print("  mode  frequency_Hz  growth_1/s   damping       disc  pad_tr  pad_tilt")
     for i, m in enumerate(d["modes"], start=1):
         p = m["participation"]
         flag = "  unstable" if m["unstable"] else ""
+        growth = _no_negative_zero(m["growth_rate_per_s"])
+        damping = m["damping_ratio"] if abs(m["damping_ratio"]) >= 5e-15 else 0.0
         print(
-            f"  {i:4d}  {m['frequency_hz']:12.2f}  {m['growth_rate_per_s']:10.3f}  {m['damping_ratio']:+.2e}"
-            f"  {p['disc']:6.3f}  {p['pad_translation']:6.3f}  {p['pad_tilt']:8.3f}{flag}"
+            f"  {i:4d}  {m['frequency_hz']:12.2f}  {growth:10.3f}  {damping:+.2e}"
+            f"    {p['disc']:6.3f}  {p['pad_translation']:6.3f}  {p['pad_tilt']:8.3f}{flag}"
         )
 
 
@@ -285,25 +292,64 @@ def _cmd_analyse(args: argparse.Namespace) -> None:
         _print_analysis(result)
 
 
+#: Sweeps with more points than this show a progress bar (unless --no-progress).
+_SWEEP_PROGRESS_POINTS = 20_000
+
+
 def _cmd_sweep(args: argparse.Namespace) -> None:
     params = _load_params(args)
     mus = mu_grid(args.mu_start, args.mu_stop, args.mu_step)
-    result = sweep(
-        params, mus, modulus_pa=_field(args, params), tolerance=args.tolerance, precision=args.precision
-    ).to_dict()
+    modulus = _field(args, params)
+    bar = None if args.no_progress or mus.size < _SWEEP_PROGRESS_POINTS else _progress_bar(mus.size, "point")
+    try:
+        result = sweep(
+            params,
+            mus,
+            modulus_pa=modulus,
+            tolerance=args.tolerance,
+            precision=args.precision,
+            progress=None if bar is None else (lambda done, total: bar.update(done - bar.n)),
+        )
+    except MemoryError:
+        raise _UsageError(
+            f"a sweep of {mus.size} friction coefficients does not fit in this machine's memory; use a larger --mu-step"
+        ) from None
+    finally:
+        if bar is not None:
+            bar.close()
     if args.json:
-        print(json.dumps(result))
+        _print_sweep_json(result)
         return
-    print("      mu  state     f1_Hz     f2_Hz     f3_Hz  max_growth_1/s")
-    for pt in result["points"]:
-        f = [m["frequency_hz"] for m in pt["modes"]]
-        g = max(m["growth_rate_per_s"] for m in pt["modes"])
-        state = "UNSTABLE" if pt["unstable"] else "stable"
-        print(f"  {pt['mu']:6.3f}  {state:8s} {f[0]:9.1f} {f[1]:9.1f} {f[2]:9.1f}  {g:14.3f}")
-    if not result["lock_in"]:
+    names = [n for n in DOF_NAMES if n in result.branch_names]
+    freq = [result.branch(n, result.frequency_hz) for n in names]
+    growth = result.growth_rate_per_s.max(axis=1)
+    print("      mu  state    " + "".join(f"{'f_' + n + '_Hz':>20s}" for n in names) + "  max_growth_1/s")
+    for i in range(len(result)):
+        state = "UNSTABLE" if result.unstable[i] else "stable"
+        columns = "".join(f"{f[i]:20.1f}" for f in freq)
+        print(f"  {result.mu[i]:6.4f}  {state:8s}{columns}  {_no_negative_zero(growth[i]):14.3f}")
+    if not result.lock_in:
         print("no mode lock-in in this range")
-    for w in result["lock_in"]:
-        print(f"lock-in for {w['mu_start']:.4f} <= mu <= {w['mu_end']:.4f}: {' + '.join(w['modes'])}")
+    for w in result.lock_in:
+        print(f"lock-in for {w.mu_start:.4f} <= mu <= {w.mu_end:.4f}: {' + '.join(w.modes)}")
+
+
+def _no_negative_zero(value: float) -> float:
+    """``value`` with ``-0.0`` (and what prints as ``-0.000``) turned into ``0.0``."""
+    return 0.0 if abs(value) < 5e-4 else value
+
+
+def _print_sweep_json(result: Sweep) -> None:
+    """The ``sweep --json`` object, written point by point (a long sweep never becomes one big string)."""
+    out = sys.stdout
+    out.write('{"points": [')
+    for i, point in enumerate(result.points):
+        out.write((", " if i else "") + json.dumps(point.to_dict()))
+    branches = [
+        {"name": name, "mode_index": result.branch_mode[:, b].tolist()} for b, name in enumerate(result.branch_names)
+    ]
+    out.write('], "branches": ' + json.dumps(branches))
+    out.write(', "lock_in": ' + json.dumps([w.to_dict() for w in result.lock_in]) + "}\n")
 
 
 def _cmd_study(args: argparse.Namespace) -> None:

@@ -227,6 +227,11 @@ def _enumerate_runs(
     return int(starts[hits[0]]), int(stops[hits[0]])
 
 
+def _which(i: int, n: int) -> str:
+    """``"sample i: "`` in the message of a batch of several samples, nothing for a single one."""
+    return f"sample {i}: " if n > 1 else ""
+
+
 def solve_equilibrium_batch(
     params: ModelParams,
     column_stiffness: np.ndarray,
@@ -314,11 +319,11 @@ def solve_equilibrium_batch(
             K_all = assemble_stiffness(params, *_run_sums(k[i : i + 1], X, *everything), mu_arr[i : i + 1])
             if _solve(K_all, f)[1][0]:
                 raise SingularSystemError(
-                    f"sample {i}: the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
+                    f"{_which(int(i), n)}the static stiffness matrix is singular at mu = {mu_arr[i]:g}; "
                     "check the support stiffnesses and the disc stiffness"
                 )
             raise NoContactError(
-                f"sample {i}: no consistent contact at mu = {mu_arr[i]:g} "
+                f"{_which(int(i), n)}no consistent contact at mu = {mu_arr[i]:g} "
                 f"(support displacement {params.support_displacement_m:g} m): the pad lifts off the disc "
                 "completely; push the supports towards the disc (support_displacement_m > 0) "
                 "or lower the friction coefficient"
@@ -333,7 +338,7 @@ def solve_equilibrium_batch(
     if singular.any():
         bad = int(np.flatnonzero(singular)[0])
         raise SingularSystemError(
-            f"sample {bad}: the static stiffness matrix is singular at mu = {mu_arr[bad]:g}; "
+            f"{_which(bad, n)}the static stiffness matrix is singular at mu = {mu_arr[bad]:g}; "
             "check the support stiffnesses and the disc stiffness"
         )
     normal = S_out[:, 0] * (q[:, 0] - q[:, 1]) - S_out[:, 1] * q[:, 2]

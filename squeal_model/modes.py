@@ -55,6 +55,10 @@ class ModesBatch:
     participation
         ``(n, 3, 3)`` kinetic-energy share of each DOF (disc, pad translation, pad tilt)
         in each mode, or ``None`` when eigenvectors were not requested.
+    vectors
+        ``(n, 3, 3)`` complex displacement eigenvectors ``v[:, dof, mode]`` in the modes'
+        order (not normalised), or ``None`` when not requested; mode tracking compares
+        them (spec section 14).
     """
 
     frequency_hz: np.ndarray
@@ -62,6 +66,7 @@ class ModesBatch:
     damping_ratio: np.ndarray
     unstable: np.ndarray
     participation: np.ndarray | None
+    vectors: np.ndarray | None = None
 
     @property
     def system_unstable(self) -> np.ndarray:
@@ -187,14 +192,17 @@ def complex_modes_batch(
     with np.errstate(invalid="ignore", divide="ignore"):
         damping = np.where(modulus > 0, -a / np.where(modulus > 0, modulus, 1.0), 0.0)
     participation = None
+    sorted_vectors = None
     if v is not None:
         energy = m[None, :, None] * np.abs(v) ** 2  # (n, dof, mode)
         share = energy / energy.sum(axis=1, keepdims=True)
         participation = np.take_along_axis(share.transpose(0, 2, 1), order[..., None], axis=1)
+        sorted_vectors = np.take_along_axis(v, order[:, None, :], axis=2)
     return ModesBatch(
         frequency_hz=omega / (2 * np.pi),
-        growth_rate_per_s=a,
-        damping_ratio=damping,
+        growth_rate_per_s=a + 0.0,  # + 0.0: no negative zero in any output
+        damping_ratio=damping + 0.0,
         unstable=a > tol * modulus,
         participation=participation,
+        vectors=sorted_vectors,
     )

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
+
+from .modes import DOF_NAMES
 
 __all__ = [
     "Analysis",
@@ -15,6 +18,7 @@ __all__ = [
     "Mode",
     "StudyResult",
     "Sweep",
+    "SweepPoint",
 ]
 
 
@@ -110,10 +114,12 @@ class Analysis:
 class LockInWindow:
     """A friction interval of mode lock-in.
 
-    ``mu_start`` and ``mu_end`` are the critical friction coefficients (located by
-    bisection); ``modes`` names the two modes that coalesce, by their dominant DOF
-    just outside the window. ``open_start`` / ``open_end`` tell that the window
-    reaches the edge of the swept range (not bisected there).
+    ``mu_start`` and ``mu_end`` are the first and the last unstable friction
+    coefficients on the lattice of multiples of the sweep's ``precision`` (located by
+    bisection on that lattice, so they do not depend on the sweep's step); ``modes``
+    names the two tracked branches that coalesce (spec section 14). ``open_start`` /
+    ``open_end`` tell that the window reaches the edge of the swept range (not
+    bisected there).
     """
 
     mu_start: float
@@ -134,16 +140,156 @@ class LockInWindow:
 
 
 @dataclass(frozen=True, slots=True)
-class Sweep:
-    """A friction sweep: one analysis per ``mu`` and the lock-in windows."""
+class SweepPoint:
+    """What a sweep keeps of one friction coefficient (no pressure map: see :func:`squeal_model.analyse`).
 
-    points: tuple[Analysis, ...]
-    lock_in: tuple[LockInWindow, ...]
+    ``modes`` are sorted by frequency; ``branches[k]`` is the name of the tracked branch
+    (spec section 14) that mode ``k`` belongs to here.
+    """
+
+    mu: float
+    unstable: bool
+    normal_force_n: float
+    contact_length_m: float
+    max_pressure_pa: float
+    active_start: int
+    active_stop: int
+    modes: tuple[Mode, ...]
+    branches: tuple[str, ...]
+
+    def mode(self, branch: str) -> Mode:
+        """The mode of branch ``branch`` (``"disc"``, ``"pad_translation"``, ``"pad_tilt"``) at this point."""
+        return self.modes[self.branches.index(branch)]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready mapping, the ``squeal sweep --json`` contract."""
+        """JSON-ready mapping, the keys of :meth:`Analysis.to_dict`."""
+        return {
+            "mu": self.mu,
+            "unstable": self.unstable,
+            "normal_force_n": self.normal_force_n,
+            "contact_length_m": self.contact_length_m,
+            "max_pressure_pa": self.max_pressure_pa,
+            "modes": [m.to_dict() for m in self.modes],
+        }
+
+
+class _SweepPoints(Sequence[SweepPoint]):
+    """The points of a :class:`Sweep`, made on access from its arrays."""
+
+    __slots__ = ("_sweep",)
+
+    def __init__(self, sweep: Sweep) -> None:
+        self._sweep = sweep
+
+    def __len__(self) -> int:
+        return int(self._sweep.mu.size)
+
+    @overload
+    def __getitem__(self, index: int) -> SweepPoint: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[SweepPoint]: ...
+    def __getitem__(self, index: int | slice) -> SweepPoint | list[SweepPoint]:
+        if isinstance(index, slice):
+            return [self._sweep.point(i) for i in range(*index.indices(len(self)))]
+        return self._sweep.point(index)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Sweep:
+    """A friction sweep: per-point arrays, the tracked branches and the lock-in windows.
+
+    Attributes
+    ----------
+    mu
+        ``(n,)`` friction coefficients.
+    unstable
+        ``(n,)`` whether any mode is unstable.
+    normal_force_n, contact_length_m, max_pressure_pa
+        ``(n,)`` equilibrium summaries (N, m, Pa).
+    active_start, active_stop
+        ``(n,)`` contact run ``active_start <= j < active_stop``.
+    frequency_hz, growth_rate_per_s, damping_ratio, mode_unstable
+        ``(n, 3)`` modes sorted by frequency.
+    participation
+        ``(n, 3, 3)`` kinetic-energy share ``[point, mode, dof]``.
+    branch_names
+        Names of the three branches (spec section 14), each given once at the first point.
+    branch_mode
+        ``(n, 3)`` index of the sorted mode that branch ``b`` is at each point.
+    lock_in
+        The lock-in windows.
+    """
+
+    mu: np.ndarray
+    unstable: np.ndarray
+    normal_force_n: np.ndarray
+    contact_length_m: np.ndarray
+    max_pressure_pa: np.ndarray
+    active_start: np.ndarray
+    active_stop: np.ndarray
+    frequency_hz: np.ndarray
+    growth_rate_per_s: np.ndarray
+    damping_ratio: np.ndarray
+    mode_unstable: np.ndarray
+    participation: np.ndarray
+    branch_names: tuple[str, ...]
+    branch_mode: np.ndarray
+    lock_in: tuple[LockInWindow, ...]
+
+    @property
+    def points(self) -> Sequence[SweepPoint]:
+        """The points, in order (made on access)."""
+        return _SweepPoints(self)
+
+    def __len__(self) -> int:
+        return int(self.mu.size)
+
+    def point(self, i: int) -> SweepPoint:
+        """Point ``i`` of the sweep."""
+        i = range(self.mu.size)[i]
+        modes = tuple(
+            Mode(
+                frequency_hz=float(self.frequency_hz[i, k]),
+                growth_rate_per_s=float(self.growth_rate_per_s[i, k]),
+                damping_ratio=float(self.damping_ratio[i, k]),
+                unstable=bool(self.mode_unstable[i, k]),
+                participation={name: float(self.participation[i, k, d]) for d, name in enumerate(DOF_NAMES)},
+            )
+            for k in range(3)
+        )
+        names = [""] * 3
+        for b, name in enumerate(self.branch_names):
+            names[int(self.branch_mode[i, b])] = name
+        return SweepPoint(
+            mu=float(self.mu[i]),
+            unstable=bool(self.unstable[i]),
+            normal_force_n=float(self.normal_force_n[i]),
+            contact_length_m=float(self.contact_length_m[i]),
+            max_pressure_pa=float(self.max_pressure_pa[i]),
+            active_start=int(self.active_start[i]),
+            active_stop=int(self.active_stop[i]),
+            modes=modes,
+            branches=tuple(names),
+        )
+
+    def branch(self, name: str, values: np.ndarray) -> np.ndarray:
+        """``(n,)`` the ``(n, 3)`` per-mode ``values`` (e.g. :attr:`frequency_hz`) along branch ``name``."""
+        b = self.branch_names.index(name)
+        picked: np.ndarray = np.take_along_axis(values, self.branch_mode[:, b : b + 1], axis=1)[:, 0]
+        return picked
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping, the ``squeal sweep --json`` contract.
+
+        ``branches`` lists each tracked branch with the index of its mode (in the
+        point's frequency order) at every point.
+        """
         return {
             "points": [p.to_dict() for p in self.points],
+            "branches": [
+                {"name": name, "mode_index": [int(v) for v in self.branch_mode[:, b]]}
+                for b, name in enumerate(self.branch_names)
+            ],
             "lock_in": [w.to_dict() for w in self.lock_in],
         }
 

@@ -107,7 +107,9 @@ def test_analyse_random_field_from_a_seed(capsys, small_json: Path) -> None:
 
 def test_sweep_json(capsys) -> None:
     d = run_json(capsys, "sweep", "--mu-start", "0.1", "--mu-stop", "0.6", "--mu-step", "0.1", "--json")
-    assert list(d) == ["points", "lock_in"]
+    assert list(d) == ["points", "branches", "lock_in"]
+    assert [b["name"] for b in d["branches"]] == ["disc", "pad_tilt", "pad_translation"]
+    assert all(len(b["mode_index"]) == len(d["points"]) for b in d["branches"])
     assert [round(pt["mu"], 12) for pt in d["points"]] == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
     for pt in d["points"]:
         check_analysis_object(pt)

@@ -16,6 +16,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
+import numpy as np
+
 from .._checks import whole
 from ..analysis import analyse, mu_grid, sweep
 from ..errors import InvalidParameterError
@@ -42,6 +44,7 @@ __all__ = [
     "StudyCache",
     "StudyKey",
     "campaign_keys",
+    "figure3_sweep",
     "homogeneous_analysis",
     "homogeneous_sweep",
     "patch_sweep_keys",
@@ -221,6 +224,28 @@ def homogeneous_analysis(params: ModelParams, mu: float = REFERENCE_MU) -> Analy
 def homogeneous_sweep(params: ModelParams) -> Sweep:
     """Homogeneous friction sweep ``mu = 0.1, 0.11, ..., 1`` with its lock-in windows (figure 3)."""
     return sweep(params, mu_grid(*SWEEP_MU))
+
+
+#: Step of the refined friction grid of figure 3 near each lock-in edge.
+FIG3_DETAIL_STEP = 2e-4
+#: Half-width of that refined grid around each edge.
+FIG3_DETAIL_HALF_WIDTH = 0.01
+
+
+def figure3_sweep(params: ModelParams, coarse: Sweep) -> Sweep:
+    """The homogeneous sweep of figure 3: the 0.01 grid, refined near every lock-in edge.
+
+    Where two modes lock in the growth rate rises like a square root from the edge: on the
+    0.01 grid alone its peak would be a triangle. The refined points resolve it.
+    """
+    mus = [coarse.mu]
+    for w in coarse.lock_in:
+        for edge in (w.mu_start, w.mu_end):
+            lo, hi = max(SWEEP_MU[0], edge - FIG3_DETAIL_HALF_WIDTH), min(SWEEP_MU[1], edge + FIG3_DETAIL_HALF_WIDTH)
+            mus.append(mu_grid(lo, hi, FIG3_DETAIL_STEP))
+        mus.append(np.array([w.mu_start, w.mu_end]))
+    grid = np.unique(np.round(np.concatenate(mus), 9))
+    return sweep(params, grid)
 
 
 def pressure_map(

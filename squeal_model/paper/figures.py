@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -47,6 +48,7 @@ __all__ = [
     "save_figure",
 ]
 
+
 #: Figure number -> what it shows (spec section 9).
 FIGURES: dict[int, str] = {
     2: "pressure map, homogeneous pad, mu = 0.3",
@@ -60,8 +62,28 @@ FIGURES: dict[int, str] = {
     10: "unstable fraction vs patch size for mu = 0.2 and mu = 0.6",
 }
 
-#: Resolution of the PNG files.
-DPI = 100
+#: Resolution of the PNG files (a journal's minimum for line art and halftones).
+DPI = 300
+#: Width of a figure that fits one journal column (inches, 85 mm).
+SINGLE_COLUMN_IN = 85 / 25.4
+#: Width of a figure spanning both columns (inches, 175 mm).
+DOUBLE_COLUMN_IN = 175 / 25.4
+#: Fonts, lines and markers sized for print at those widths.
+STYLE: dict[str, Any] = {
+    "font.size": 7.5,
+    "axes.titlesize": 7.5,
+    "axes.labelsize": 7.5,
+    "legend.fontsize": 6.5,
+    "xtick.labelsize": 6.5,
+    "ytick.labelsize": 6.5,
+    "lines.linewidth": 1.0,
+    "lines.markersize": 3.0,
+    "axes.linewidth": 0.6,
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.02,
+}
+#: The formats every figure is written in: a 300 dpi raster and a vector file.
+FORMATS = ("png", "pdf")
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,12 +96,15 @@ class PressureMap:
     analysis: Analysis
 
 
-def save_figure(fig: Figure, stem: Path) -> list[Path]:
-    """Write ``fig`` as ``stem.png``; return the files written (raises OSError)."""
+def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` (300 dpi) and ``stem.pdf`` (vector); return the files written (raises OSError)."""
     FigureCanvasAgg(fig)
-    path = stem.with_suffix(".png")
-    fig.savefig(path, dpi=DPI)
-    return [path]
+    paths = []
+    for fmt in formats:
+        path = stem.with_suffix(f".{fmt}")
+        fig.savefig(path, dpi=DPI, metadata={"CreationDate": None} if fmt == "pdf" else None)
+        paths.append(path)
+    return paths
 
 
 _MAP_WIDTH_IN = 6.0
@@ -119,29 +144,30 @@ def fig2(params: ModelParams, m: PressureMap) -> Figure:
     return fig
 
 
+#: Colour of each tracked branch (spec section 14), the same in every figure.
+BRANCH_COLOURS = {"disc": "tab:blue", "pad_translation": "tab:green", "pad_tilt": "tab:orange"}
+#: Label of each branch.
+BRANCH_LABELS = {"disc": "disc", "pad_translation": "pad translation", "pad_tilt": "pad tilt"}
+
+
 def fig3(s: Sweep) -> Figure:
-    """Figure 3: frequencies and growth rates of the homogeneous pad over the friction sweep."""
-    mu = np.array([p.mu for p in s.points])
-    f = np.array([[m.frequency_hz for m in p.modes] for p in s.points])
-    g = np.array([[m.growth_rate_per_s for m in p.modes] for p in s.points])
-    fig = Figure(figsize=(7.0, 6.0))
-    ax_f, ax_g = fig.subplots(2, 1, sharex=True)
-    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.09, top=0.93, hspace=0.08)
-    colors = ("tab:orange", "tab:blue", "tab:red")
-    for k in range(3):
-        ax_f.plot(mu, f[:, k] / 1e3, ".-", ms=3, lw=1, color=colors[k], label=f"mode {k + 1}")
-        ax_g.plot(mu, g[:, k], ".-", ms=3, lw=1, color=colors[k], label=f"mode {k + 1}")
+    """Figure 3: frequencies and growth rates of the homogeneous pad over the sweep, by tracked branch."""
+    fig = Figure(figsize=(SINGLE_COLUMN_IN, 4.6), layout="constrained")
+    ax_f, ax_g = fig.subplots(2, 1, sharex=True, height_ratios=(1.4, 1.0))
     for i, w in enumerate(s.lock_in):
         for ax in (ax_f, ax_g):
-            ax.axvspan(w.mu_start, w.mu_end, color="0.85", label="lock-in" if i == 0 else None)
-    ax_f.plot([REFERENCE_MU] * 2, [7.714, 4.326], "kx", ms=8, label="paper, µ = 0.3")
+            ax.axvspan(w.mu_start, w.mu_end, color="0.88", lw=0, label="lock-in" if i == 0 else None)
+    for name in s.branch_names:
+        colour, label = BRANCH_COLOURS[name], BRANCH_LABELS[name]
+        ax_f.plot(s.mu, s.branch(name, s.frequency_hz) / 1e3, "-", lw=1.2, color=colour, label=label)
+        ax_g.plot(s.mu, s.branch(name, s.growth_rate_per_s), "-", lw=1.2, color=colour, label=label)
+    ax_f.plot([REFERENCE_MU] * 2, [7.714, 4.326], "kx", ms=6, mew=1.2, label="paper, µ = 0.3")
     ax_f.set_ylabel("frequency (kHz)")
-    ax_f.legend(fontsize=8, ncol=2)
-    ax_g.axhline(0.0, color="0.5", lw=0.8)
-    ax_g.set_ylabel("growth rate Re(s) (1/s)")
-    ax_g.set_xlabel("friction coefficient µ (–)")
-    ax_g.legend(fontsize=8)
-    fig.suptitle("Fig. 3 — modes of the homogeneous pad vs µ (sorted by frequency)")
+    ax_f.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax_g.axhline(0.0, color="0.5", lw=0.6)
+    ax_g.set_ylabel("growth rate (1/s)")
+    ax_g.set_xlabel("friction coefficient µ")
+    ax_g.set_xlim(float(s.mu[0]), float(s.mu[-1]))
     return fig
 
 

@@ -16,9 +16,12 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from ..errors import OutputError
@@ -33,13 +36,14 @@ from .campaign import (
     SIGMA_SWEEP_PATCH_MM,
     StudyCache,
     campaign_keys,
+    figure3_sweep,
     homogeneous_analysis,
     homogeneous_sweep,
     patch_sweep_keys,
     pressure_map,
     sigma_sweep_keys,
 )
-from .figures import FIGURES, PressureMap, save_figure
+from .figures import FIGURES, STYLE, PressureMap, save_figure
 from .report import report_text
 from .tables import (
     FIG7_COLUMNS,
@@ -151,17 +155,19 @@ def reproduce(
     t = time.perf_counter()
     files: list[tuple[int, str, list[str]]] = []
 
-    def figure(n: int, fig: Figure, *data: str) -> None:
-        written = save_figure(fig, out_dir / f"fig{n}")
+    def figure(n: int, build: Callable[[], Figure], *data: str) -> None:
+        with rc_context(cast(Any, STYLE)):
+            written = save_figure(build(), out_dir / f"fig{n}")
         files.append((n, FIGURES[n], [*(w.name for w in written), *data]))
 
     try:
         write_map_csv(out_dir / "fig2_pressure.csv", params, map2)
-        figure(2, figures.fig2(params, map2), "fig2_pressure.csv")
+        figure(2, lambda: figures.fig2(params, map2), "fig2_pressure.csv")
 
         write_csv(out_dir / "fig3_modes.csv", SWEEP_COLUMNS, sweep_rows(sweep_result))
         write_csv(out_dir / "fig3_lock_in.csv", LOCK_IN_COLUMNS, lock_in_rows(sweep_result))
-        figure(3, figures.fig3(sweep_result), "fig3_modes.csv", "fig3_lock_in.csv")
+        detailed = figure3_sweep(params, sweep_result)
+        figure(3, lambda: figures.fig3(detailed), "fig3_modes.csv", "fig3_lock_in.csv")
 
         e_mpa, pdf = figures.fig4_data(params)
         write_csv(
@@ -169,34 +175,34 @@ def reproduce(
             ("e_mpa", *(f"pdf_sigma_{s:g}mpa_per_mpa" for s in FIG4_SIGMAS_MPA)),
             np.column_stack([e_mpa, pdf]).tolist(),
         )
-        figure(4, figures.fig4(e_mpa, pdf), "fig4_density.csv")
+        figure(4, lambda: figures.fig4(e_mpa, pdf), "fig4_density.csv")
 
         write_csv(out_dir / "fig5_unstable_vs_sigma.csv", STUDY_COLUMNS, study_rows(cache, sigma_sweep_keys()))
-        figure(5, figures.fig5(cache), "fig5_unstable_vs_sigma.csv")
+        figure(5, lambda: figures.fig5(cache), "fig5_unstable_vs_sigma.csv")
 
         names6 = [f"fig6_pressure_sigma_{m.sigma_mpa:g}mpa.csv" for m in maps6]
         for m, name in zip(maps6, names6, strict=True):
             write_map_csv(out_dir / name, params, m)
-        figure(6, figures.fig6_9(params, maps6, "Fig. 6 — pressure for several σ, µ = 0.3"), *names6)
+        figure(6, lambda: figures.fig6_9(params, maps6, "Fig. 6 — pressure for several σ, µ = 0.3"), *names6)
 
         write_csv(out_dir / "fig7_frequencies.csv", FIG7_COLUMNS, fig7_rows(cache))
-        figure(7, figures.fig7(cache, reference), "fig7_frequencies.csv")
+        figure(7, lambda: figures.fig7(cache, reference), "fig7_frequencies.csv")
 
         write_csv(out_dir / "fig8_unstable_vs_patch.csv", STUDY_COLUMNS, study_rows(cache, patch_sweep_keys(0.3)))
-        figure(8, figures.fig8(cache), "fig8_unstable_vs_patch.csv")
+        figure(8, lambda: figures.fig8(cache), "fig8_unstable_vs_patch.csv")
 
         names9 = [f"fig9_pressure_patch_{m.patch_mm:g}mm.csv" for m in maps9]
         for m, name in zip(maps9, names9, strict=True):
             write_map_csv(out_dir / name, params, m)
         title9 = "Fig. 9 — pressure for several patch sizes, σ = 1000 MPa, µ = 0.3"
-        figure(9, figures.fig6_9(params, maps9, title9), *names9)
+        figure(9, lambda: figures.fig6_9(params, maps9, title9), *names9)
 
         write_csv(
             out_dir / "fig10_unstable_vs_patch.csv",
             STUDY_COLUMNS,
             study_rows(cache, patch_sweep_keys(0.2) + patch_sweep_keys(0.6)),
         )
-        figure(10, figures.fig10(cache), "fig10_unstable_vs_patch.csv")
+        figure(10, lambda: figures.fig10(cache), "fig10_unstable_vs_patch.csv")
         timing["figures and CSV files"] = time.perf_counter() - t
         timing["total"] = time.perf_counter() - t_start
         cpu = os.times()

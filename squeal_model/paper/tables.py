@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..modes import DOF_NAMES
 from ..params import ModelParams
 from ..results import Sweep
 from .campaign import FIG7_SIGMAS_MPA, REFERENCE_MU, SIGMA_SWEEP_PATCH_MM, StudyCache, StudyKey
@@ -105,24 +106,28 @@ SWEEP_COLUMNS: tuple[str, ...] = (
         for k in (1, 2, 3)
         for q in ("frequency_hz", "growth_rate_per_s", "unstable", "disc", "pad_translation", "pad_tilt")
     ),
+    *(f"branch_{name}_{q}" for name in DOF_NAMES for q in ("frequency_hz", "growth_rate_per_s")),
 )
 
 
 def sweep_rows(s: Sweep) -> list[list[object]]:
     """Rows of :data:`SWEEP_COLUMNS`."""
     rows: list[list[object]] = []
-    for p in s.points:
+    branches = [(s.branch(n, s.frequency_hz), s.branch(n, s.growth_rate_per_s)) for n in DOF_NAMES]
+    for i, p in enumerate(s.points):
         row: list[object] = [
             p.mu,
             p.unstable,
-            p.equilibrium.normal_force_n,
-            p.equilibrium.contact_length_m * 1e3,
-            p.equilibrium.max_pressure_pa / 1e6,
+            p.normal_force_n,
+            p.contact_length_m * 1e3,
+            p.max_pressure_pa / 1e6,
         ]
         for m in p.modes:
             part = m.participation
             row += [m.frequency_hz, m.growth_rate_per_s, m.unstable, part["disc"], part["pad_translation"]]
             row.append(part["pad_tilt"])
+        for f, g in branches:
+            row += [f[i], g[i]]
         rows.append(row)
     return rows
 

@@ -476,7 +476,7 @@ def tilt_trend_targets(params: ModelParams, *, sweep_result: Sweep | None = None
     disc_modes = [max(p.modes, key=lambda m: m.participation["disc"]) for p in free]
     disc = np.array([m.frequency_hz for m in disc_modes])
     disc_share = np.array([m.participation["disc"] for m in disc_modes])
-    free_stop = np.array([p.equilibrium.active_stop for p in free])
+    free_stop = np.array([p.active_stop for p in free])
     shortening = np.diff(free_stop) < 0
     rises = np.diff(tilt) > 1e-9 * tilt[:-1]
     bad = np.flatnonzero(rises & shortening)
@@ -497,9 +497,7 @@ def tilt_trend_targets(params: ModelParams, *, sweep_result: Sweep | None = None
         )
         + full_text
     )
-    start = np.array([p.equilibrium.active_start for p in s.points])
-    stop = np.array([p.equilibrium.active_stop for p in s.points])
-    length = np.array([p.equilibrium.contact_length_m for p in s.points])
+    start, stop, length = s.active_start, s.active_stop, s.contact_length_m
     shortens = bool(np.all(start == 0) and np.all(np.diff(stop) <= 0) and stop[-1] < stop[0])
     own = disc_share >= 0.8
     d = disc[own]

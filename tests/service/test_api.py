@@ -154,7 +154,7 @@ async def test_a_study_without_equilibrium_is_refused_at_submission_with_the_cor
         assert r.status_code == 422, r.text
         [error] = r.json()["detail"]
         assert error["loc"] == ["body"]
-        no_contact = "the model has no answer for this request: sample 0: no consistent contact at mu = 0.3"
+        no_contact = "the model has no answer for this request: no consistent contact at mu = 0.3"
         assert error["msg"].startswith(no_contact)
         assert (await c.get("/v1/studies")).json()["data"] == []
 
@@ -322,7 +322,7 @@ async def test_analyses_equal_the_library(api: Api, tmp_path: Path) -> None:
 
         r = await c.post("/v1/analyses", json={"params": {**SMALL, "support_displacement_m": -1e-3}})
         assert r.status_code == 422
-        assert r.json()["detail"][0]["msg"].startswith("the model has no answer for this request: sample 0: no")
+        assert r.json()["detail"][0]["msg"].startswith("the model has no answer for this request: no")
 
         r = await c.post("/v1/analyses", json={"mu": 0.3, "field": {"sigma_mpa": 5000.0, "patch_mm": 2.0}})
         assert r.status_code == 422
