@@ -186,11 +186,25 @@ class StudyResultPublic(BaseModel):
 
 
 class RandomField(_Strict):
-    """A random patch field as in ``squeal analyse --sigma-mpa S --patch-mm P --seed N``."""
+    """A random field as in ``squeal analyse --sigma-mpa S (--patch-mm P | --kernel K --correlation-mm L) --seed N``."""
 
     sigma_mpa: SigmaMpa
-    patch_mm: PatchMm
+    patch_mm: PatchMm | None = Field(default=None, description="patch edge (mm); or give kernel and correlation_mm")
     seed: int = Field(default=0, ge=0, le=2**63 - 1)
+    # -- correlated fields (spec section 11): sample 0 of the study with this seed --
+    kernel: Kernel | None = None
+    correlation_mm: CorrelationMm | None = None
+    marginal: Marginal = "truncnormal"
+
+    @model_validator(mode="after")
+    def _one_field_kind(self) -> RandomField:
+        if (self.patch_mm is None) == (self.correlation_mm is None) or (self.correlation_mm is None) != (
+            self.kernel is None
+        ):
+            raise ValueError("give patch_mm, or kernel and correlation_mm (a correlated field)")
+        if self.patch_mm is not None and self.marginal != "truncnormal":
+            raise ValueError("patch fields have only the truncnormal marginal")
+        return self
 
 
 class _ModelRequest(_Strict):

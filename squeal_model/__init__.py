@@ -29,7 +29,15 @@ from .errors import (
     SingularSystemError,
     SquealError,
 )
-from .field_source import ArrayField, FieldSpec, FileField, HomogeneousField, PatchField, resolve_field
+from .field_source import (
+    ArrayField,
+    CorrelatedField,
+    FieldSpec,
+    FileField,
+    HomogeneousField,
+    PatchField,
+    resolve_field,
+)
 from .fields import (
     PatchSampler,
     column_stiffness,
@@ -68,6 +76,7 @@ __all__ = [
     "ArrayField",
     "CalibrationError",
     "CancelledError",
+    "CorrelatedField",
     "Equilibrium",
     "EquilibriumBatch",
     "EquilibriumError",

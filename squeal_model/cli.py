@@ -26,7 +26,7 @@ import numpy as np
 from .analysis import analyse, mu_grid, sweep
 from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
-from .field_source import FieldSpec, FileField, PatchField, resolve_field
+from .field_source import CorrelatedField, FieldSpec, FileField, PatchField, resolve_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES
 from .montecarlo import StudyPoint, run_study, sample_cells
 from .params import ModelParams, make_params, preset_names
@@ -248,10 +248,11 @@ def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
             raise _UsageError("--field cannot be combined with --kernel/--correlation-mm/--marginal")
         if args.sigma_mpa is None:
             raise _UsageError("a correlated field needs --sigma-mpa")
+        point = _random_point(args, mu=0.0, samples=1, seed=args.seed or 0)  # checks the combination
+        assert point.kernel is not None and point.correlation_m is not None
         # sample 0 of the study with this seed (squeal field writes the same)
-        point = _random_point(args, mu=0.0, samples=1, seed=args.seed or 0)
-        field: np.ndarray = sample_cells(params, point, 0, 1)[0]
-        return field
+        spec = CorrelatedField(point.sigma_pa, point.kernel, point.correlation_m, point.marginal, point.seed)
+        return resolve_field(params, spec)
     return resolve_field(params, _field_spec(args))
 
 

@@ -9,7 +9,9 @@ configuration; :func:`resolve_field` turns it into the array the analyses take
 - :class:`FileField`: a ``.npy`` or CSV file (:func:`squeal_model.io.read_field`);
 - :class:`PatchField`: one seeded random patch field (spec section 5),
   ``sample_cell_modulus(params, sigma, patch, default_rng(SeedSequence(seed)))``, the
-  field of ``squeal analyse --sigma-mpa S --patch-mm P --seed N``.
+  field of ``squeal analyse --sigma-mpa S --patch-mm P --seed N``;
+- :class:`CorrelatedField`: sample ``i`` of a correlated random field (spec section 11),
+  exactly the field a study with that seed analyses as its sample ``i``.
 
 A new kind of field (e.g. a correlated random field) is one more frozen dataclass
 deriving from :class:`FieldSpec` with a :meth:`~FieldSpec.modulus` method; every face
@@ -30,7 +32,15 @@ from .fields import sample_cell_modulus, validate_field
 from .io import read_field
 from .params import ModelParams
 
-__all__ = ["ArrayField", "FieldSpec", "FileField", "HomogeneousField", "PatchField", "resolve_field"]
+__all__ = [
+    "ArrayField",
+    "CorrelatedField",
+    "FieldSpec",
+    "FileField",
+    "HomogeneousField",
+    "PatchField",
+    "resolve_field",
+]
 
 
 class FieldSpec(ABC):
@@ -102,6 +112,44 @@ class PatchField(FieldSpec):
         """The cell field drawn from ``default_rng(SeedSequence(seed))``."""
         rng = np.random.default_rng(np.random.SeedSequence(whole("seed", self.seed, minimum=0)))
         return sample_cell_modulus(params, self.sigma_pa, self.patch_m, rng)
+
+
+@dataclass(frozen=True, slots=True)
+class CorrelatedField(FieldSpec):
+    """Sample ``sample`` of a seeded correlated random field (spec section 11).
+
+    Attributes
+    ----------
+    sigma_pa
+        Standard deviation of the cell modulus (Pa).
+    kernel
+        ``"exponential"`` or ``"squared-exponential"``.
+    correlation_m
+        Correlation length ``l`` (m).
+    marginal
+        ``"truncnormal"`` or ``"lognormal"``.
+    seed
+        Seed of the study's streams (whole number >= 0).
+    sample
+        Index of the sample in the study (whole number >= 0; 0 for ``squeal analyse``).
+    """
+
+    sigma_pa: float
+    kernel: str
+    correlation_m: float
+    marginal: str = "truncnormal"
+    seed: int = 0
+    sample: int = 0
+
+    def modulus(self, params: ModelParams) -> np.ndarray | None:
+        """The cell field of :meth:`squeal_model.correlated.CorrelatedSampler.cells` for ``(seed, sample)``."""
+        from .correlated import CorrelatedSampler
+
+        seed = whole("seed", self.seed, minimum=0)
+        i = whole("sample", self.sample, minimum=0)
+        sampler = CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
+        field: np.ndarray = sampler.cells(seed, i, i + 1)[0]
+        return field
 
 
 def resolve_field(params: ModelParams, spec: FieldSpec | None) -> np.ndarray | None:

@@ -14,6 +14,7 @@ PUBLIC = [
     "ArrayField",
     "CalibrationError",
     "CancelledError",
+    "CorrelatedField",
     "Equilibrium",
     "EquilibriumBatch",
     "EquilibriumError",

@@ -12,7 +12,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from squeal_model import SquealError, analyse, mu_grid, sweep
-from squeal_model.field_source import PatchField, resolve_field
+from squeal_model.field_source import CorrelatedField, FieldSpec, PatchField, resolve_field
 from squeal_model.io import parse_field
 
 from ..errors import RequestInvalidError, from_core
@@ -41,10 +41,14 @@ def _prepare(
     if body.field is None:
         return params, None
     f = body.field
+    spec: FieldSpec
+    if f.patch_mm is not None:
+        spec = PatchField(sigma_pa=f.sigma_mpa * 1e6, patch_m=f.patch_mm * 1e-3, seed=f.seed)
+    else:  # correlated (spec section 11); the schema ensures kernel and correlation_mm
+        assert f.kernel is not None and f.correlation_mm is not None
+        spec = CorrelatedField(f.sigma_mpa * 1e6, f.kernel, f.correlation_mm * 1e-3, f.marginal, f.seed)
     try:
-        return params, resolve_field(
-            params, PatchField(sigma_pa=f.sigma_mpa * 1e6, patch_m=f.patch_mm * 1e-3, seed=f.seed)
-        )
+        return params, resolve_field(params, spec)
     except SquealError as exc:
         raise from_core(exc, grid_prefix=("body", "field")) from None
 

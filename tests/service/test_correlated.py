@@ -102,3 +102,21 @@ async def test_geometry_parameters_in_requests(api: Api) -> None:
         r = await c.post("/v1/analyses", json={"params": {**SMALL, "slot_width_m": -1e-3}, "mu": 0.3})
         assert r.status_code == 422
         assert "slot_width_m" in r.text
+
+
+async def test_analysis_with_a_correlated_field_is_sample_zero(api: Api) -> None:
+    from squeal_model import analyse
+    from squeal_model.correlated import CorrelatedSampler
+
+    field = {"sigma_mpa": 700.0, "kernel": "squared-exponential", "correlation_mm": 2.0, "seed": 3}
+    async with api.client() as c:
+        r = await c.post("/v1/analyses", json={"params": SMALL, "mu": 0.3, "field": field})
+        assert r.status_code == 200, r.text
+        params = make_params("paper", SMALL)
+        E = CorrelatedSampler(params, 700e6, "squared-exponential", 2e-3).cells(3, 0, 1)[0]
+        want = analyse(params, mu=0.3, modulus_pa=E).to_dict()
+        assert r.json()["modes"][0]["frequency_hz"] == want["modes"][0]["frequency_hz"]
+        assert r.json()["max_pressure_pa"] == want["max_pressure_pa"]
+        for bad in ({**field, "patch_mm": 1.0}, {"sigma_mpa": 1.0, "kernel": "exponential"}, {"sigma_mpa": 1.0}):
+            r = await c.post("/v1/analyses", json={"params": SMALL, "mu": 0.3, "field": bad})
+            assert r.status_code == 422 and "give patch_mm, or kernel and correlation_mm" in r.text, r.text
