@@ -18,6 +18,7 @@ from typing import Any
 import httpx
 import pytest
 
+from tests.support.postgres import free_port
 from tests.support.servers import ServiceProcess, create_key, service_process, venv_bin
 
 pytestmark = [pytest.mark.service, pytest.mark.browser]
@@ -510,6 +511,29 @@ def showing(number: int, rows: int) -> Callable[[WebDriver], bool]:
         return text(d, "#studies-page") == f"Page {number}" and shown == rows
 
     return check
+
+
+def test_the_study_page_rides_out_a_server_restart(
+    site: Site, browser: WebDriver, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    # kill -9 the server under a running study: the stream breaks, the page polls (backing off) until a new
+    # server on the same port and database answers, and the study resumes and finishes there
+    tmp = tmp_path_factory.mktemp("restart")
+    env = {**site.env, "SQUEAL_DATABASE_URL": f"sqlite:///{tmp / 'service.db'}"}
+    key = create_key(env, "restart")
+    port = free_port()
+    body = {"grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}, "samples": 6 * 1024, "seed": 9}
+    with service_process(env, tmp / "first.log", port=port) as first:
+        sid = httpx.post(f"{first.url}/v1/studies", json=body, headers={"Authorization": f"Bearer {key}"}).json()["id"]
+        browser.get(f"{first.url}/")
+        browser.execute_script(f"sessionStorage.setItem('squeal.apiKey', '{key}')")
+        browser.get(f"{first.url}/#/studies/{sid}")
+        wait(browser, lambda d: d.execute_script("return document.querySelector('#study-progress').value > 0"))
+        first.kill()
+    with service_process(env, tmp / "second.log", port=port):
+        wait(browser, shows("#study-status", "succeeded"), timeout=180, what="finished after the restart")
+    assert "6144 of 6144 samples" in text(browser, "#study-progress-text")
+    assert "(polling)" in text(browser, "#study-progress-text")
 
 
 def test_the_list_pages_through_the_cursor(site: Site, page: WebDriver) -> None:
