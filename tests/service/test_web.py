@@ -617,11 +617,15 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     wait_visible(page, "#sweep-result")
     body = {"mu_start": 0.1, "mu_stop": 0.6, "mu_step": 0.02, "params": {"nx": 60, "nz": 40}}
     expected = site.api.post("/v1/sweeps", json=body).json()
-    traces = page.execute_script("return document.getElementById('sweep-freq-plot').data.map(t => ({x: t.x, y: t.y}))")
+    traces = page.execute_script(
+        "return document.getElementById('sweep-freq-plot').data.map(t => ({name: t.name, x: t.x, y: t.y}))"
+    )
+    assert [t["name"] for t in traces] == [b["name"].replace("_", " ") for b in expected["branches"]]
     assert len(traces) == 3
-    for k, trace in enumerate(traces):
+    for trace, branch in zip(traces, expected["branches"], strict=True):
         assert trace["x"] == [p["mu"] for p in expected["points"]]
-        assert trace["y"] == [p["modes"][k]["frequency_hz"] for p in expected["points"]]
+        modes = [p["modes"][i] for p, i in zip(expected["points"], branch["mode_index"], strict=True)]
+        assert trace["y"] == [m["frequency_hz"] for m in modes]
     assert expected["lock_in"], "the paper preset locks in between 0.1 and 0.6"
     rows = page.find_elements(By.CSS_SELECTOR, "#lockin-table tbody tr")
     assert len(rows) == len(expected["lock_in"])

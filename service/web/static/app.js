@@ -820,13 +820,14 @@ function submitSweep(event) {
 function renderSweep(s) {
   $("#sweep-result").hidden = false;
   const mus = s.points.map((p) => p.mu);
-  const nModes = s.points.length ? s.points[0].modes.length : 0;
-  const branch = (key) => Array.from({ length: nModes }, (_, k) => ({
+  // the tracked branches (spec section 14): each branch's mode at every point, by name
+  const branches = s.branches || [];
+  const branch = (key) => branches.map((b) => ({
     type: "scatter",
     mode: "lines",
-    name: `mode ${k + 1}`,
+    name: b.name.replace(/_/g, " "),
     x: mus,
-    y: s.points.map((p) => p.modes[k][key]),
+    y: s.points.map((p, i) => p.modes[b.mode_index[i]][key]),
   }));
   const shapes = s.lock_in.map((w) => ({
     type: "rect", xref: "x", yref: "paper", x0: w.mu_start, x1: w.mu_end, y0: 0, y1: 1,
@@ -844,7 +845,7 @@ function renderSweep(s) {
   $("#lockin-table tbody").replaceChildren(...s.lock_in.map((w) => el("tr", {},
     el("td", { class: "num", text: `${w.open_start ? "≤ " : ""}${fmt(w.mu_start, 5)}` }),
     el("td", { class: "num", text: `${w.open_end ? "≥ " : ""}${fmt(w.mu_end, 5)}` }),
-    el("td", { text: w.modes.join(" + ") }))));
+    el("td", { text: w.modes.map((m) => m.replace(/_/g, " ")).join(" + ") }))));
   plot("sweep-freq-plot", branch("frequency_hz"), layout("frequency (Hz)"));
   plot("sweep-growth-plot", branch("growth_rate_per_s"), layout("growth rate (1/s)"));
 }
