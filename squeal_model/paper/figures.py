@@ -8,11 +8,13 @@ same helpers (:func:`fraction_axes`), so that both read alike.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -33,8 +35,12 @@ from .campaign import (
 )
 
 __all__ = [
+    "DOUBLE_COLUMN_IN",
     "DPI",
     "FIGURES",
+    "MARKERS",
+    "SINGLE_COLUMN_IN",
+    "STYLE",
     "PressureMap",
     "fig2",
     "fig3",
@@ -45,6 +51,8 @@ __all__ = [
     "fig7",
     "fig8",
     "fig10",
+    "fraction_axes",
+    "print_style",
     "save_figure",
 ]
 
@@ -96,6 +104,11 @@ class PressureMap:
     analysis: Analysis
 
 
+def print_style() -> AbstractContextManager[None]:
+    """Matplotlib settings of :data:`STYLE` for the figures drawn inside the ``with`` block."""
+    return rc_context(cast(Any, STYLE))
+
+
 def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> list[Path]:
     """Write ``fig`` as ``stem.png`` (300 dpi) and ``stem.pdf`` (vector); return the files written (raises OSError)."""
     FigureCanvasAgg(fig)
@@ -107,41 +120,31 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> li
     return paths
 
 
-_MAP_WIDTH_IN = 6.0
-_MAP_PANEL_IN = 2.95
-_MAP_MARGINS_IN = (0.55, 0.55)
-
-
-def _map_figure(n: int) -> Figure:
-    """An empty figure sized for ``n`` stacked pressure maps of the pad."""
-    return Figure(figsize=(_MAP_WIDTH_IN, sum(_MAP_MARGINS_IN) + n * _MAP_PANEL_IN))
-
-
-def _pressure_axes(fig: Figure, params: ModelParams, maps: Sequence[PressureMap], title: str) -> None:
-    height = fig.get_figheight()
-    top, bottom = 1.0 - _MAP_MARGINS_IN[0] / height, _MAP_MARGINS_IN[1] / height
+def _pressure_maps(params: ModelParams, maps: Sequence[PressureMap]) -> Figure:
+    """Pressure maps stacked under one colour scale, its bar beside the whole stack (single column)."""
+    aspect = params.pad_width_m / params.pad_length_m
+    panel_h = 0.62 * SINGLE_COLUMN_IN * aspect + 0.32
+    fig = Figure(figsize=(SINGLE_COLUMN_IN, 0.45 + panel_h * len(maps)), layout="constrained")
     axes = fig.subplots(len(maps), 1, sharex=True, squeeze=False)[:, 0]
-    fig.subplots_adjust(left=0.12, right=0.84, bottom=bottom, top=top, hspace=0.3)
-    cax = fig.add_axes((0.87, bottom, 0.03, top - bottom))
     vmax = max(m.analysis.equilibrium.max_pressure_pa for m in maps) / 1e6
     extent = (0.0, params.pad_length_m * 1e3, 0.0, params.pad_width_m * 1e3)
+    image = None
     for ax, m in zip(axes, maps, strict=True):
         p = m.analysis.equilibrium.pressure_pa / 1e6
         image = ax.imshow(
             p, origin="lower", extent=extent, vmin=0.0, vmax=vmax, cmap="viridis", interpolation="nearest"
         )
-        ax.set_title(f"{m.label}: max {p.max():.2f} MPa", fontsize=9)
+        ax.set_title(f"{m.label}: max {p.max():.2f} MPa", loc="left")
         ax.set_ylabel("z (mm)")
-    axes[-1].set_xlabel("x from the leading edge (mm); sliding towards +x")
-    fig.colorbar(image, cax=cax, label="contact pressure (MPa)")
-    fig.suptitle(title)
+    axes[-1].set_xlabel("x from the leading edge (mm)")
+    assert image is not None
+    fig.colorbar(image, ax=list(axes), label="contact pressure (MPa)", fraction=0.05, aspect=12 * len(maps), pad=0.02)
+    return fig
 
 
 def fig2(params: ModelParams, m: PressureMap) -> Figure:
     """Figure 2: the pressure map of the homogeneous pad at mu = 0.3."""
-    fig = _map_figure(1)
-    _pressure_axes(fig, params, [m], "Fig. 2 — pressure, homogeneous pad, µ = 0.3")
-    return fig
+    return _pressure_maps(params, [m])
 
 
 #: Colour of each tracked branch (spec section 14), the same in every figure.
@@ -181,113 +184,150 @@ def fig4_data(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:
 
 def fig4(e_mpa: np.ndarray, pdf: np.ndarray) -> Figure:
     """Figure 4: the truncated Gaussian of the patch modulus for several sigma."""
-    fig = Figure(figsize=(7.0, 4.2))
+    fig = Figure(figsize=(SINGLE_COLUMN_IN, 2.4), layout="constrained")
     ax = fig.subplots()
-    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
     for k, s in enumerate(FIG4_SIGMAS_MPA):
-        ax.plot(e_mpa, pdf[:, k], lw=1.2, label=f"σ = {s:g} MPa")
+        ax.plot(e_mpa / 1e3, pdf[:, k], label=f"{s:g}")
     ax.set_yscale("log")
     ax.set_ylim(1e-5, None)
-    ax.set_xlabel("patch Young modulus E (MPa)")
-    ax.set_ylabel("probability density (1/MPa)")
-    ax.legend(fontsize=8)
-    ax.set_title("Fig. 4 — N(3000 MPa, σ²) truncated to ±3σ")
+    ax.set_xlabel("patch Young modulus E (GPa)")
+    ax.set_ylabel("density (1/MPa)")
+    ax.legend(title="σ (MPa)", loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
 
 
-def fraction_axes(ax: Axes, x: np.ndarray, results: Sequence[StudyResult], *, label: str) -> None:
-    frac = np.array([r.unstable_fraction for r in results]) * 100
-    lo = np.array([r.ci95[0] for r in results]) * 100
-    hi = np.array([r.ci95[1] for r in results]) * 100
-    yerr = (np.clip(frac - lo, 0.0, None), np.clip(hi - frac, 0.0, None))
-    ax.errorbar(x, frac, yerr=yerr, fmt=".-", ms=4, lw=1, capsize=2, label=label)
+#: Marker of each standard deviation in the fraction plots (readable without colour).
+MARKERS = ("o", "s", "^", "v", "D", "P", "X")
+
+
+def fraction_axes(
+    ax: Axes,
+    x: np.ndarray,
+    fraction: np.ndarray,
+    ci95: np.ndarray,
+    *,
+    label: str,
+    marker: str = "o",
+    colour: str | None = None,
+    dodge: float = 1.0,
+    bars_at_zero: bool = True,
+) -> None:
+    """Unstable fraction in % with its 95 % interval (``fraction`` in [0, 1], ``ci95`` ``(n, 2)``).
+
+    ``dodge`` multiplies ``x`` so that curves lying on each other (all at 0 %) part.
+    The service's figures draw their curves with it too.
+    """
+    frac = 100 * np.asarray(fraction, dtype=float)
+    ci = 100 * np.asarray(ci95, dtype=float).reshape(-1, 2)
+    yerr = np.array([np.clip(frac - ci[:, 0], 0.0, None), np.clip(ci[:, 1] - frac, 0.0, None)])
+    if not bars_at_zero:
+        yerr[:, frac == 0] = 0.0
+    ax.errorbar(
+        np.asarray(x, dtype=float) * dodge, frac, yerr=yerr, fmt="-", marker=marker, ms=3, lw=0.8,
+        elinewidth=0.6, capsize=1.5, mfc="white", mew=0.8, color=colour, label=label,
+    )  # fmt: skip
+
+
+def _study_fractions(results: Sequence[StudyResult]) -> tuple[np.ndarray, np.ndarray]:
+    return np.array([r.unstable_fraction for r in results]), np.array([r.ci95 for r in results])
 
 
 def fig5(cache: StudyCache) -> Figure:
     """Figure 5: unstable fraction vs sigma, patch 1.5 mm, mu = 0.3."""
     keys = sigma_sweep_keys()
-    fig = Figure(figsize=(7.0, 4.2))
+    fig = Figure(figsize=(SINGLE_COLUMN_IN, 2.4), layout="constrained")
     ax = fig.subplots()
-    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
-    fraction_axes(ax, np.array([k[1] for k in keys]), cache.results(keys), label="this model (95 % CI)")
-    ax.plot([1000.0], [30.0], "kx", ms=8, label="paper: 30 % at 1000 MPa")
-    ax.axvline(60.0, color="0.6", ls="--", lw=0.8, label="paper: stable cases from ~60 MPa")
+    fraction_axes(
+        ax, np.array([k[1] for k in keys]), *_study_fractions(cache.results(keys)), label="this model (95 % CI)"
+    )
+    ax.plot([1000.0], [30.0], "kx", ms=5, mew=1.2, label="paper: 30 % at 1000 MPa")
+    ax.axvline(60.0, color="0.5", ls="--", lw=0.7, label="paper: stable cases from ~60 MPa")
     ax.set_xscale("log")
     ax.set_ylim(-2, 102)
     ax.set_xlabel("standard deviation σ (MPa)")
     ax.set_ylabel("unstable samples (%)")
-    ax.legend(fontsize=8)
-    ax.set_title(f"Fig. 5 — patch {SIGMA_SWEEP_PATCH_MM:g} mm, µ = 0.3, {cache.samples} samples per point")
+    ax.legend(loc="lower left", frameon=False)
     return fig
 
 
-def fig6_9(params: ModelParams, maps: Sequence[PressureMap], title: str) -> Figure:
-    """Figures 6 and 9: stacked pressure maps under one colour scale."""
-    fig = _map_figure(len(maps))
-    _pressure_axes(fig, params, maps, title)
-    return fig
+def fig6_9(params: ModelParams, maps: Sequence[PressureMap], title: str = "") -> Figure:
+    """Figures 6 and 9: stacked pressure maps under one colour scale (``title`` is the caption's, not drawn)."""
+    return _pressure_maps(params, maps)
 
 
 def fig7(cache: StudyCache, reference: Analysis) -> Figure:
-    """Figure 7: the frequencies of every sample for sigma = 50, 500, 1000 MPa."""
+    """Figure 7: the frequencies of every sample for sigma = 50, 500, 1000 MPa (double column)."""
     ref = [m.frequency_hz for m in reference.modes]
-    fig = Figure(figsize=(10.0, 6.0))
-    axes = fig.subplots(2, len(FIG7_SIGMAS_MPA), sharey="row")
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.9, wspace=0.08, hspace=0.2)
+    fig = Figure(figsize=(DOUBLE_COLUMN_IN, 3.6), layout="constrained")
+    axes = fig.subplots(2, len(FIG7_SIGMAS_MPA), sharey="row", sharex=True)
+    style = {"ls": "none", "ms": 1.6, "alpha": 0.75, "mew": 0}
     for c, s in enumerate(FIG7_SIGMAS_MPA):
         r = cache.result(REFERENCE_MU, s, SIGMA_SWEEP_PATCH_MM)
         idx = np.arange(r.samples)
         u = r.unstable_mask
         top, bottom = axes[0, c], axes[1, c]
-        top.plot(idx[u], r.frequency_hz[u, 2], ".", ms=2, color="tab:red", label="unstable sample")
-        top.plot(idx[~u], r.frequency_hz[~u, 2], ".", ms=2, color="tab:blue", label="stable sample")
-        top.axhline(ref[2], color="k", lw=0.8, label="homogeneous")
-        for k, marker in ((0, "v"), (1, "^")):
-            bottom.plot(idx[u], r.frequency_hz[u, k], marker, ms=2, color="tab:red", label=f"mode {k + 1}, unstable")
-            bottom.plot(idx[~u], r.frequency_hz[~u, k], marker, ms=2, color="tab:blue", label=f"mode {k + 1}, stable")
-        bottom.axhline(ref[0], color="k", lw=0.8, label="homogeneous")
-        top.set_title(f"σ = {s:g} MPa: {100 * r.unstable_fraction:.1f} % unstable", fontsize=9)
+        top.plot(idx[~u], r.frequency_hz[~u, 2] / 1e3, "o", color="tab:blue", label="stable sample", **style)
+        top.plot(idx[u], r.frequency_hz[u, 2] / 1e3, "o", color="tab:red", label="unstable sample", **style)
+        top.axhline(ref[2] / 1e3, color="k", lw=0.7, label="homogeneous pad")
+        for k, marker in ((0, "o"), (1, "s")):
+            bottom.plot(idx[~u], r.frequency_hz[~u, k] / 1e3, marker, color="tab:blue", **style)
+            bottom.plot(idx[u], r.frequency_hz[u, k] / 1e3, marker, color="tab:red", **style)
+        bottom.axhline(ref[0] / 1e3, color="k", lw=0.7)
+        top.set_title(f"σ = {s:g} MPa: {100 * r.unstable_fraction:.1f} % unstable")
         bottom.set_xlabel("sample")
-    axes[0, 0].set_ylabel("mode 3 (pad translation) (Hz)")
-    axes[1, 0].set_ylabel("modes 1, 2 (tilt, disc) (Hz)")
-    axes[0, -1].legend(fontsize=7, markerscale=3)
-    axes[1, -1].legend(fontsize=7, markerscale=3)
-    fig.suptitle(f"Fig. 7 — frequencies of each sample, patch {SIGMA_SWEEP_PATCH_MM:g} mm, µ = 0.3")
+    axes[0, 0].set_ylabel("mode 3, pad translation (kHz)")
+    axes[1, 0].set_ylabel("modes 1 and 2 (kHz)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, frameon=False, markerscale=3)
     return fig
 
 
-def _patch_panel(ax: Axes, cache: StudyCache, mu: float) -> None:
+def _patch_panel(ax: Axes, cache: StudyCache, mu: float, *, dodge: bool = False) -> float:
+    """Unstable fraction vs patch edge for every sigma; returns the highest upper CI bound of a non-zero point (%)."""
     keys = patch_sweep_keys(mu)
     results = cache.results(keys)
     n = len(PATCH_GRID_MM)
+    top = 0.0
     for i, s in enumerate(PATCH_SIGMAS_MPA):
-        fraction_axes(ax, np.array(PATCH_GRID_MM), results[i * n : (i + 1) * n], label=f"σ = {s:g} MPa")
+        part = results[i * n : (i + 1) * n]
+        shift = 1.06 ** (i - (len(PATCH_SIGMAS_MPA) - 1) / 2) if dodge else 1.0
+        marker = MARKERS[i % len(MARKERS)]
+        fraction_axes(
+            ax, np.array(PATCH_GRID_MM), *_study_fractions(part), label=f"{s:g}", marker=marker, dodge=shift,
+            bars_at_zero=not dodge,
+        )  # fmt: skip
+        top = max([top, *(100 * r.ci95[1] for r in part if r.unstable)])
     ax.set_xscale("log")
-    ax.set_ylim(-2, 102)
     ax.set_xlabel("patch edge (mm)")
-    ax.set_ylabel("unstable samples (%)")
-    ax.set_title(f"µ = {mu:g}", fontsize=10)
+    ax.set_title(f"µ = {mu:g}", loc="left")
+    return top
 
 
 def fig8(cache: StudyCache) -> Figure:
     """Figure 8: unstable fraction vs patch size at mu = 0.3."""
-    fig = Figure(figsize=(7.0, 4.6))
+    fig = Figure(figsize=(SINGLE_COLUMN_IN, 2.6), layout="constrained")
     ax = fig.subplots()
-    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.87)
     _patch_panel(ax, cache, REFERENCE_MU)
-    ax.legend(fontsize=8, ncol=2)
-    fig.suptitle(f"Fig. 8 — unstable samples vs patch size, {cache.samples} samples per point")
+    ax.set_ylim(-2, 102)
+    ax.set_ylabel("unstable samples (%)")
+    ax.legend(title="σ (MPa)", loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
 
 
 def fig10(cache: StudyCache) -> Figure:
-    """Figure 10: unstable fraction vs patch size at mu = 0.2 and 0.6."""
-    fig = Figure(figsize=(11.0, 4.6))
+    """Figure 10: unstable fraction vs patch size at mu = 0.2 and 0.6, on the 0–few % scale where they lie."""
+    fig = Figure(figsize=(DOUBLE_COLUMN_IN, 2.5), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.11, top=0.87, wspace=0.05)
-    for ax, mu in zip(axes, (0.2, 0.6), strict=True):
-        _patch_panel(ax, cache, mu)
-    axes[1].set_ylabel("")
-    axes[0].legend(fontsize=8, ncol=2)
-    fig.suptitle(f"Fig. 10 — unstable samples vs patch size, {cache.samples} samples per point")
+    top = max(_patch_panel(ax, cache, mu, dodge=True) for ax, mu in zip(axes, (0.2, 0.6), strict=True))
+    upper = max(5.0, 1.1 * top)
+    zero_bound = 100 * cache.result(0.6, PATCH_SIGMAS_MPA[0], PATCH_GRID_MM[0]).ci95[1]
+    for ax in axes:
+        ax.set_ylim(-0.04 * upper, upper)
+        ax.text(
+            0.02, 0.96, f"points at 0 %: 95 % upper bound {zero_bound:.2f} % ({cache.samples} samples)",
+            transform=ax.transAxes, va="top", fontsize=6,
+        )  # fmt: skip
+    axes[0].set_ylabel("unstable samples (%)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, title="σ (MPa)", loc="outside right upper", frameon=False)
     return fig

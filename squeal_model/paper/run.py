@@ -18,10 +18,8 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
 
 import numpy as np
-from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from ..errors import OutputError
@@ -43,7 +41,7 @@ from .campaign import (
     pressure_map,
     sigma_sweep_keys,
 )
-from .figures import FIGURES, STYLE, PressureMap, save_figure
+from .figures import FIGURES, PressureMap, print_style, save_figure
 from .report import report_text
 from .tables import (
     FIG7_COLUMNS,
@@ -137,12 +135,12 @@ def reproduce(
     sweep_result = homogeneous_sweep(params)
     map2 = PressureMap("homogeneous", 0.0, 0.0, reference)
     maps6 = [
-        PressureMap(f"σ = {s:g} MPa, patch {SIGMA_SWEEP_PATCH_MM:g} mm, seed {seed}", s, SIGMA_SWEEP_PATCH_MM, a)
+        PressureMap(f"σ = {s:g} MPa", s, SIGMA_SWEEP_PATCH_MM, a)
         for s in FIG6_SIGMAS_MPA
         for a in [pressure_map(params, s, SIGMA_SWEEP_PATCH_MM, seed)]
     ]
     maps9 = [
-        PressureMap(f"σ = 1000 MPa, patch {p:g} mm, seed {seed}", 1000.0, p, a)
+        PressureMap(f"patch {p:g} mm", 1000.0, p, a)
         for p in FIG9_PATCHES_MM
         for a in [pressure_map(params, 1000.0, p, seed)]
     ]
@@ -156,7 +154,7 @@ def reproduce(
     files: list[tuple[int, str, list[str]]] = []
 
     def figure(n: int, build: Callable[[], Figure], *data: str) -> None:
-        with rc_context(cast(Any, STYLE)):
+        with print_style():
             written = save_figure(build(), out_dir / f"fig{n}")
         files.append((n, FIGURES[n], [*(w.name for w in written), *data]))
 

@@ -71,7 +71,7 @@ def _fmt(v: object) -> str:
 def write_map_csv(path: Path, params: ModelParams, m: PressureMap) -> None:
     """Write one pressure map (MPa) with a header saying its condition and layout (raises OSError)."""
     header = (
-        f"# pressure (MPa), {m.label}, mu = {m.analysis.mu:g}\n"
+        f"# pressure (MPa), sigma = {m.sigma_mpa:g} MPa, patch {m.patch_mm:g} mm, mu = {m.analysis.mu:g}\n"
         f"# {params.nz} rows along z (row 0 at z = 0), {params.nx} columns along x (column 0 at the leading edge);"
         f" cells {params.dx_m * 1e3:g} x {params.dz_m * 1e3:g} mm\n"
     )

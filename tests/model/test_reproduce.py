@@ -178,3 +178,18 @@ def test_a_file_that_cannot_be_written_is_an_output_error(tmp_path: Path) -> Non
     (tmp_path / "fig2_pressure.csv").mkdir()  # a directory where a file must go
     with pytest.raises(OutputError, match=r"cannot write '.*fig2_pressure\.csv': Is a directory"):
         reproduce(tmp_path, samples=1, progress=False)
+
+
+def test_every_figure_is_a_300_dpi_png_and_a_pdf(run: Path) -> None:
+    import struct
+
+    for n in FIGURES:
+        png, pdf = run / f"fig{n}.png", run / f"fig{n}.pdf"
+        assert pdf.read_bytes()[:5] == b"%PDF-", pdf
+        data = png.read_bytes()
+        width = struct.unpack(">I", data[16:20])[0]
+        # at least a single journal column (85 mm) at 300 dpi, allowing for tight cropping
+        assert width >= 0.9 * 85 / 25.4 * 300, (png, width)
+        chunk = data.index(b"pHYs")
+        ppm = struct.unpack(">I", data[chunk + 4 : chunk + 8])[0]
+        assert round(ppm * 0.0254) == 300, (png, ppm)
