@@ -19,6 +19,7 @@ import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
 from ._checks import non_negative_real
+from .analysis import sweep
 from .contact import solve_equilibrium_batch
 from .errors import InvalidParameterError
 from .fields import column_stiffness, homogeneous_field, validate_field
@@ -126,18 +127,23 @@ def _homogeneous_columns(params: ModelParams, n: int) -> np.ndarray:
 def coalescing_pair(params: ModelParams, *, tolerance: float = DEFAULT_INSTABILITY_TOLERANCE) -> tuple[str, str]:
     """The pair of modes that coalesces first in the homogeneous ``mu`` sweep (0 to 1, step 0.01).
 
-    The pair is the two modes closest in frequency at the last stable point before the
-    first unstable one (at ``mu = 1`` when no point is unstable), named by the DOFs other
-    than the dominant DOF of the third mode.
+    The names are those of the tracked branches of the sweep's first lock-in window
+    (spec section 14). Without a window in that range, the pair is the two modes that come
+    closest in (relative) frequency over the sweep, named by the DOFs other than the
+    dominant DOF of the third mode there.
     """
+    windows = sweep(params, PAIR_SWEEP_MU, tolerance=tolerance).lock_in
+    if windows:
+        names = windows[0].modes
+        if len(names) == 2 and len(set(names)) == 2 and all(n in DOF_NAMES for n in names):
+            return names[0], names[1]
     mus = PAIR_SWEEP_MU
     eq = solve_equilibrium_batch(params, _homogeneous_columns(params, mus.size), mus)
     modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, vectors=True)
     assert modes.participation is not None
-    unstable = np.flatnonzero(modes.system_unstable)
-    i = max(int(unstable[0]) - 1, 0) if unstable.size else mus.size - 1
-    f = modes.frequency_hz[i]
-    lo = int(np.argmin(np.diff(f)))
+    f = modes.frequency_hz
+    gaps = np.diff(f, axis=1) / f[:, 1:]  # (n, 2) relative gaps of neighbouring modes
+    i, lo = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
     other = 2 if lo == 0 else 0
     third = int(np.argmax(modes.participation[i, other]))
     a, b = (name for d, name in enumerate(DOF_NAMES) if d != third)

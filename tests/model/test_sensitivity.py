@@ -9,7 +9,15 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from squeal_model import InvalidParameterError, ModelParams, NoContactError, make_params, sample_cell_modulus
+from squeal_model import (
+    InvalidParameterError,
+    ModelParams,
+    NoContactError,
+    make_params,
+    mu_grid,
+    sample_cell_modulus,
+    sweep,
+)
 from squeal_model.sensitivity import coalescing_pair, sensitivity
 
 from .test_properties import PARAMS, _field
@@ -47,6 +55,25 @@ def _assert_matches(exact: np.ndarray, fd: np.ndarray, rtol: float) -> None:
 def test_default_pair_of_the_paper_is_disc_and_tilt(paper: ModelParams) -> None:
     assert coalescing_pair(paper) == ("disc", "pad_tilt")
     assert sensitivity(paper, mu=0.3).pair == ("disc", "pad_tilt")
+
+
+@pytest.mark.parametrize(
+    ("preset", "overrides"),
+    [("paper-as-printed", {}), ("paper", {"disc_damping_ratio": 0.01}), ("paper", {"chamfer_leading_m": 2e-3})],
+)
+def test_default_pair_is_the_tracked_branches_of_the_homogeneous_window(preset: str, overrides: dict) -> None:
+    """Spec sections 13 and 14: the pair that coalesces first in the homogeneous sweep, by branch name."""
+    p = make_params(preset, {"nx": 60, "nz": 10, **overrides})
+    window = sweep(p, mu_grid(0.0, 1.0, 0.01)).lock_in[0]
+    assert coalescing_pair(p) == window.modes
+    s = sensitivity(p, mu=round((window.mu_start + window.mu_end) / 2, 4))
+    assert s.pair == window.modes and s.quantity == "growth_rate"
+
+
+def test_default_pair_without_a_window_is_the_closest_pair(paper: ModelParams) -> None:
+    p = paper.replace(nx=60, nz=10, disc_damping_ratio=0.02, pad_damping_ratio=0.02, tilt_damping_ratio=0.02)
+    assert not sweep(p, mu_grid(0.0, 1.0, 0.01)).lock_in
+    assert coalescing_pair(p) == ("disc", "pad_tilt")
 
 
 def test_quantity_is_the_gap_outside_and_the_growth_rate_inside_the_window(paper: ModelParams) -> None:
