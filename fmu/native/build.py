@@ -49,7 +49,7 @@ FMI3_NATIVE_NAME = "SquealPinOnDisc-native-fmi3.fmu"
 MODEL_IDENTIFIER = "SquealPinOnDiscNative"
 SOURCE = Path(__file__).resolve().parent / "squeal_fmu.c"
 
-_CFLAGS = ["-std=c99", "-O2", "-shared", "-fvisibility=hidden", "-ffp-contract=off", "-Wall", "-Wextra"]
+_CFLAGS = ["-std=c99", "-O2", "-shared", "-fvisibility=hidden", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
 _LINUX_CC = ("gcc", "cc")
 _WINDOWS_CC = "x86_64-w64-mingw32-gcc"
 

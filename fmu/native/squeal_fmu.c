@@ -1125,10 +1125,10 @@ static long long sq_get_int(const sq_instance *in, int v) {
     return in->i[var->slot];
 }
 
+#if SQ_FMI_VERSION == 3
 static long long sq_nx(const sq_instance *in) { return (long long)sq_model_value(in, SQ_M_nx); }
 static long long sq_nz(const sq_instance *in) { return (long long)sq_model_value(in, SQ_M_nz); }
 
-#if SQ_FMI_VERSION == 3
 /* Number of values a variable holds now (arrays: the product of their current dimensions). */
 static size_t sq_var_size(const sq_instance *in, int v) {
     const sq_var *var = &SQ_VARS[v];
@@ -1833,6 +1833,79 @@ static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size
     return SQ_OK;
 }
 
+/* An FMU state object of either FMI version: one serialised snapshot (sq_serialize). */
+typedef struct {
+    size_t size;
+    unsigned char *bytes;
+} sq_state;
+
+/* Get the instance's state into *state (allocated when NULL); the SQ_ code. */
+static int sq_state_get(sq_instance *in, void **state, const char *fn) {
+    sq_state *st = *state != NULL ? (sq_state *)*state : (sq_state *)calloc(1, sizeof(sq_state));
+    if (st == NULL) return SQ_ENOMEM;
+    free(st->bytes);
+    st->bytes = sq_serialize(in, &st->size);
+    if (st->bytes == NULL) {
+        free(st);
+        *state = NULL;
+        sq_log(in, SQ_LOG_ERROR, "%s: %s: out of memory", in->name, fn);
+        return SQ_ENOMEM;
+    }
+    *state = st;
+    return SQ_OK;
+}
+
+static int sq_state_set(sq_instance *in, const void *state, const char *fn) {
+    const sq_state *st = (const sq_state *)state;
+    if (st == NULL) return SQ_EPARAM;
+    if (sq_deserialize(in, st->bytes, st->size, in->msg) != SQ_OK) {
+        sq_log(in, SQ_LOG_ERROR, "%s: %s: %s", in->name, fn, in->msg);
+        return SQ_EPARAM;
+    }
+    return SQ_OK;
+}
+
+static void sq_state_free(void **state) {
+    if (state != NULL && *state != NULL) {
+        free(((sq_state *)*state)->bytes);
+        free(*state);
+        *state = NULL;
+    }
+}
+
+static int sq_state_copy_out(sq_instance *in, const void *state, unsigned char *dest, size_t size, const char *fn) {
+    const sq_state *st = (const sq_state *)state;
+    if (st == NULL) return SQ_EPARAM;
+    if (size < st->size) {
+        sq_log(in, SQ_LOG_ERROR, "%s: %s: buffer of %zu bytes, the state needs %zu", in->name, fn, size, st->size);
+        return SQ_EPARAM;
+    }
+    memcpy(dest, st->bytes, st->size);
+    return SQ_OK;
+}
+
+/* A state object holding a copy of serialised bytes (checked to be this FMU's). */
+static int sq_state_from_bytes(sq_instance *in, const unsigned char *src, size_t size, void **state, const char *fn) {
+    sq_state *st;
+    size_t pos = 0;
+    unsigned int magic = 0;
+    if (sq_get(src, size, &pos, &magic, sizeof magic) || magic != SQ_STATE_MAGIC) {
+        sq_log(in, SQ_LOG_ERROR, "%s: %s: not a state of this FMU", in->name, fn);
+        return SQ_EPARAM;
+    }
+    st = (sq_state *)calloc(1, sizeof(sq_state));
+    if (st == NULL) return SQ_ENOMEM;
+    st->bytes = (unsigned char *)malloc(size ? size : 1);
+    if (st->bytes == NULL) {
+        free(st);
+        return SQ_ENOMEM;
+    }
+    memcpy(st->bytes, src, size);
+    st->size = size;
+    *state = st;
+    return SQ_OK;
+}
+
 /* ======================================================================================
  * FMI 2.0 co-simulation
  * ====================================================================================== */
@@ -2055,47 +2128,21 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 
-typedef struct {
-    size_t size;
-    unsigned char *bytes;
-} sq_state;
-
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     sq_instance *in = (sq_instance *)c;
-    sq_state *st;
     if (in == NULL || FMUstate == NULL) return fmi2Error;
-    st = *FMUstate != NULL ? (sq_state *)*FMUstate : (sq_state *)calloc(1, sizeof(sq_state));
-    if (st == NULL) return fmi2Error;
-    free(st->bytes);
-    st->bytes = sq_serialize(in, &st->size);
-    if (st->bytes == NULL) {
-        free(st);
-        *FMUstate = NULL;
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi2GetFMUstate: out of memory", in->name);
-        return fmi2Error;
-    }
-    *FMUstate = st;
-    return fmi2OK;
+    return sq_state_get(in, FMUstate, "fmi2GetFMUstate") == SQ_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     sq_instance *in = (sq_instance *)c;
-    const sq_state *st = (const sq_state *)FMUstate;
-    if (in == NULL || st == NULL) return fmi2Error;
-    if (sq_deserialize(in, st->bytes, st->size, in->msg) != SQ_OK) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi2SetFMUstate: %s", in->name, in->msg);
-        return fmi2Error;
-    }
-    return fmi2OK;
+    if (in == NULL) return fmi2Error;
+    return sq_state_set(in, FMUstate, "fmi2SetFMUstate") == SQ_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     (void)c;
-    if (FMUstate != NULL && *FMUstate != NULL) {
-        free(((sq_state *)*FMUstate)->bytes);
-        free(*FMUstate);
-        *FMUstate = NULL;
-    }
+    sq_state_free(FMUstate);
     return fmi2OK;
 }
 
@@ -2108,39 +2155,20 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     sq_instance *in = (sq_instance *)c;
-    const sq_state *st = (const sq_state *)FMUstate;
-    if (in == NULL || st == NULL) return fmi2Error;
-    if (size < st->size) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi2SerializeFMUstate: buffer of %zu bytes, the state needs %zu", in->name,
-               size, st->size);
-        return fmi2Error;
-    }
-    memcpy(serializedState, st->bytes, st->size);
-    return fmi2OK;
+    if (in == NULL) return fmi2Error;
+    return sq_state_copy_out(in, FMUstate, (unsigned char *)serializedState, size, "fmi2SerializeFMUstate") == SQ_OK
+               ? fmi2OK
+               : fmi2Error;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     sq_instance *in = (sq_instance *)c;
-    sq_state *st;
-    size_t pos = 0;
-    unsigned int magic = 0;
     if (in == NULL || FMUstate == NULL) return fmi2Error;
-    if (sq_get((const unsigned char *)serializedState, size, &pos, &magic, sizeof magic) || magic != SQ_STATE_MAGIC) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi2DeSerializeFMUstate: not a state of this FMU", in->name);
-        return fmi2Error;
-    }
-    st = (sq_state *)calloc(1, sizeof(sq_state));
-    if (st == NULL) return fmi2Error;
-    st->bytes = (unsigned char *)malloc(size);
-    if (st->bytes == NULL) {
-        free(st);
-        return fmi2Error;
-    }
-    memcpy(st->bytes, serializedState, size);
-    st->size = size;
-    *FMUstate = st;
-    return fmi2OK;
+    return sq_state_from_bytes(in, (const unsigned char *)serializedState, size, FMUstate,
+                               "fmi2DeSerializeFMUstate") == SQ_OK
+               ? fmi2OK
+               : fmi2Error;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
@@ -2625,49 +2653,22 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     return sq_unsupported3(instance, "fmi3GetVariableDependencies");
 }
 
-typedef struct {
-    size_t size;
-    unsigned char *bytes;
-} sq_state;
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     SQ_I3;
-    sq_state *st;
     SQ_NULL_CHECK;
     if (FMUState == NULL) return fmi3Error;
-    st = *FMUState != NULL ? (sq_state *)*FMUState : (sq_state *)calloc(1, sizeof(sq_state));
-    if (st == NULL) return fmi3Error;
-    free(st->bytes);
-    st->bytes = sq_serialize(in, &st->size);
-    if (st->bytes == NULL) {
-        free(st);
-        *FMUState = NULL;
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi3GetFMUState: out of memory", in->name);
-        return fmi3Error;
-    }
-    *FMUState = st;
-    return fmi3OK;
+    return sq_state_get(in, FMUState, "fmi3GetFMUState") == SQ_OK ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     SQ_I3;
-    const sq_state *st = (const sq_state *)FMUState;
     SQ_NULL_CHECK;
-    if (st == NULL) return fmi3Error;
-    if (sq_deserialize(in, st->bytes, st->size, in->msg) != SQ_OK) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi3SetFMUState: %s", in->name, in->msg);
-        return fmi3Error;
-    }
-    return fmi3OK;
+    return sq_state_set(in, FMUState, "fmi3SetFMUState") == SQ_OK ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     (void)instance;
-    if (FMUState != NULL && *FMUState != NULL) {
-        free(((sq_state *)*FMUState)->bytes);
-        free(*FMUState);
-        *FMUState = NULL;
-    }
+    sq_state_free(FMUState);
     return fmi3OK;
 }
 
@@ -2681,41 +2682,18 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
     SQ_I3;
-    const sq_state *st = (const sq_state *)FMUState;
     SQ_NULL_CHECK;
-    if (st == NULL) return fmi3Error;
-    if (size < st->size) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi3SerializeFMUState: buffer of %zu bytes, the state needs %zu", in->name,
-               size, st->size);
-        return fmi3Error;
-    }
-    memcpy(serializedState, st->bytes, st->size);
-    return fmi3OK;
+    return sq_state_copy_out(in, FMUState, serializedState, size, "fmi3SerializeFMUState") == SQ_OK ? fmi3OK
+                                                                                                   : fmi3Error;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
     SQ_I3;
-    sq_state *st;
-    size_t pos = 0;
-    unsigned int magic = 0;
     SQ_NULL_CHECK;
     if (FMUState == NULL) return fmi3Error;
-    if (sq_get((const unsigned char *)serializedState, size, &pos, &magic, sizeof magic) || magic != SQ_STATE_MAGIC) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi3DeserializeFMUState: not a state of this FMU", in->name);
-        return fmi3Error;
-    }
-    st = (sq_state *)calloc(1, sizeof(sq_state));
-    if (st == NULL) return fmi3Error;
-    st->bytes = (unsigned char *)malloc(size);
-    if (st->bytes == NULL) {
-        free(st);
-        return fmi3Error;
-    }
-    memcpy(st->bytes, serializedState, size);
-    st->size = size;
-    *FMUState = st;
-    return fmi3OK;
+    return sq_state_from_bytes(in, serializedState, size, FMUState, "fmi3DeserializeFMUState") == SQ_OK ? fmi3OK
+                                                                                                          : fmi3Error;
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
