@@ -9,14 +9,18 @@ import logging
 import threading
 import time
 from collections.abc import AsyncIterator
+from typing import Any
 
 import swagger_ui_bundle  # type: ignore[import-untyped]
 from fastapi import FastAPI
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import Request
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import squeal_model
@@ -147,6 +151,44 @@ class _Latency:
             self.metrics.latency.labels(scope["method"], path, str(status)).observe(time.perf_counter() - start)
 
 
+def _allowed_methods(app: FastAPI, scope: Scope) -> list[str]:
+    """The methods some route of ``scope``'s path answers (the ``Allow`` header of a 405)."""
+    return [
+        method
+        for method in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+        if any(route.matches({**scope, "method": method})[0] == Match.FULL for route in app.router.routes)
+    ]
+
+
+_ERROR_REF = "#/components/schemas/ErrorPublic"
+
+
+def _document_400s(app: FastAPI) -> None:
+    """Add the ``400`` that every operation with a body can answer to the OpenAPI document."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            doc = build()
+            for item in doc.get("paths", {}).values():
+                for op in item.values():
+                    if isinstance(op, dict) and "requestBody" in op:
+                        op["responses"].setdefault(
+                            "400",
+                            {
+                                "description": "undecodable body (e.g. a broken multipart form) or invalid "
+                                "Content-Length",
+                                "content": {
+                                    "application/json": {"schema": {"$ref": "#/components/schemas/ErrorPublic"}}
+                                },
+                            },
+                        )
+            app.openapi_schema = doc
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def _offline_docs(app: FastAPI) -> None:
     """``/docs``: Swagger UI from the ``swagger-ui-bundle`` package (no CDN, so it works offline)."""
     app.mount("/docs/static", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger-ui")
@@ -222,6 +264,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
         redoc_url=None,
     )
     _offline_docs(app)
+    _document_400s(app)
     app.include_router(health.router)
     app.include_router(studies.router)
     app.include_router(analyses.router)
@@ -235,6 +278,13 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     @app.exception_handler(RequestInvalidError)
     async def _invalid(request: Request, exc: RequestInvalidError) -> JSONResponse:
         return JSONResponse({"detail": [{"loc": exc.loc, "msg": exc.msg, "type": "value_error"}]}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # name the methods of every route of this path, not only of the first
+            headers["Allow"] = ", ".join(_allowed_methods(request.app, request.scope))
+        return await http_exception_handler(request, StarletteHTTPException(exc.status_code, exc.detail, headers))
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:

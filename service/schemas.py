@@ -5,7 +5,9 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from squeal_model import preset_names
 
 __all__ = [
     "AnalysisCreate",
@@ -34,12 +36,28 @@ NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Mu = Annotated[float, Field(ge=0, le=10, allow_inf_nan=False, description="friction coefficient (0..10)")]
 SigmaMpa = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False, description="standard deviation (MPa)")]
-PatchMm = Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)")]
+
+
+def _patch_in_metres(value: float) -> float:
+    if value * 1e-3 == 0.0:
+        raise ValueError(f"a patch edge of {value!r} mm is 0 m in SI units; give at least 1e-300 mm")
+    return value
+
+
+PatchMm = Annotated[
+    float, Field(gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)"), AfterValidator(_patch_in_metres)
+]
 CorrelationMm = Annotated[
     float, Field(ge=1e-6, le=1e6, allow_inf_nan=False, description="correlation length l (mm, spec section 11)")
 ]
 Kernel = Literal["exponential", "squared-exponential"]
 Marginal = Literal["truncnormal", "lognormal"]
+_PRESET = Field(
+    default="paper",
+    max_length=64,
+    description="parameter preset",
+    json_schema_extra={"enum": list(preset_names())},  # the core names an unknown preset in its 422
+)
 ParamValue = Annotated[float, Field(allow_inf_nan=False)] | int
 
 _PARAMS_DOC = 'overrides of the preset, spec section 7 names in SI units (e.g. {"nx": 100})'
@@ -104,7 +122,7 @@ class GridSpec(_Strict):
 class StudyCreate(_Strict):
     """A Monte-Carlo study over a grid; every point uses the same ``seed``."""
 
-    preset: str = Field(default="paper", max_length=64, description="parameter preset (paper, paper-as-printed)")
+    preset: str = _PRESET
     params: dict[str, ParamValue] = Field(default_factory=dict, max_length=64, description=_PARAMS_DOC)
     grid: GridSpec
     samples: int = Field(ge=1, description="random fields per grid point")
@@ -208,7 +226,7 @@ class RandomField(_Strict):
 
 
 class _ModelRequest(_Strict):
-    preset: str = Field(default="paper", max_length=64)
+    preset: str = _PRESET
     params: dict[str, ParamValue] = Field(default_factory=dict, max_length=64, description=_PARAMS_DOC)
     tolerance: PosFloat = Field(default=1e-6, le=1.0)
     field: RandomField | None = Field(default=None, description="random field; homogeneous E0 when null")

@@ -9,7 +9,7 @@ import threading
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Header, Query, Request, Response
+from fastapi import APIRouter, Header, Path, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
@@ -164,7 +164,22 @@ async def cancel_study(
 @router.get(
     "/{study_id}/events",
     summary="Follow a study (Server-Sent Events)",
-    responses={**_ERRORS, 200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}},
+    responses={
+        **_ERRORS,
+        200: {
+            "description": (
+                "Server-Sent Events, each `event: NAME` and `data: JSON` (a `StudyPublic` object): `progress` "
+                "whenever the progress changes, then one `end` (the study has ended) or `stopping` (the server "
+                "shuts down; the study resumes at its next start). Comment lines `: keep-alive` every 15 s."
+            ),
+            "content": {
+                "text/event-stream": {
+                    "schema": {"type": "string"},
+                    "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
+                }
+            },
+        },
+    },
     response_class=StreamingResponse,
 )
 async def study_events(study_id: str, request: Request, key: CurrentKey, reads: ReadsDep) -> StreamingResponse:
@@ -291,7 +306,13 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     response_class=Response,
     responses={**_RESULT_ERRORS, 200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-async def study_figure(study_id: str, name: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep) -> Response:
+async def study_figure(
+    study_id: str,
+    name: Annotated[str, Path(description="the figure", json_schema_extra={"enum": list(FIGURES)})],
+    key: CurrentKey,
+    sessions: SessionsDep,
+    reads: ReadsDep,
+) -> Response:
     """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``."""
     if name not in FIGURES:
         raise ApiError(404, f"no figure {name!r}; available: {', '.join(FIGURES)}")

@@ -206,3 +206,43 @@ async def test_the_work_of_a_request_is_limited_by_its_real_cost(api: Api) -> No
         r = await c.post("/v1/studies", json=study)
         assert r.status_code == 422, r.text
         assert "SQUEAL_MAX_STUDY_COST" in r.json()["detail"][0]["msg"]
+
+
+async def test_openapi_tells_the_truth(api: Api) -> None:
+    async with api.client(auth=False) as c:
+        doc = (await c.get("/openapi.json")).json()
+    schemas = doc["components"]["schemas"]
+    assert set(schemas["StudyCreate"]["properties"]["preset"]["enum"]) == {"paper", "paper-as-printed"}
+    figure = doc["paths"]["/v1/studies/{study_id}/figures/{name}.png"]["get"]
+    [name] = [p for p in figure["parameters"] if p["name"] == "name"]
+    assert name["schema"]["enum"] == ["unstable-vs-patch", "unstable-vs-sigma"]
+    for path, item in doc["paths"].items():
+        for method, op in item.items():
+            if "requestBody" in op:
+                assert "400" in op["responses"], (method, path)
+    events = doc["paths"]["/v1/studies/{study_id}/events"]["get"]["responses"]["200"]
+    for name in ("progress", "end", "stopping"):
+        assert f"`{name}`" in events["description"], events
+
+
+async def test_405_names_every_allowed_method(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.put("/v1/studies/abc")
+        assert r.status_code == 405
+        assert set(r.headers["allow"].replace(" ", "").split(",")) >= {"GET", "DELETE"}
+        r = await c.delete("/v1/studies")
+        assert r.status_code == 405
+        assert set(r.headers["allow"].replace(" ", "").split(",")) >= {"GET", "POST"}
+
+
+async def test_a_patch_size_that_underflows_is_rejected_in_millimetres(api: Api) -> None:
+    async with api.client() as c:
+        grid = {"mu": [0.3], "sigma_mpa": [100.0], "patch_mm": [1e-321]}
+        r = await c.post("/v1/studies", json={**STUDY, "grid": grid})
+        assert r.status_code == 422, r.text
+        [error] = r.json()["detail"]
+        assert error["loc"] == ["body", "grid", "patch_mm", 0]
+        assert "mm" in error["msg"] and "0 m" in error["msg"], error
+        r = await c.post("/v1/analyses", json={"field": {"sigma_mpa": 100.0, "patch_mm": 1e-321}})
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["loc"] == ["body", "field", "patch_mm"]
