@@ -235,7 +235,13 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
             runner = await asyncio.to_thread(stack.enter_context, open_runner(settings))
             reads = StudyReads(sessions)
             stack.callback(reads.close)
-            manager = JobManager(sessions, runner, on_write=reads.refresh)
+            manager = JobManager(
+                sessions,
+                runner,
+                on_write=reads.refresh,
+                sync_limit=settings.sync_limit(),
+                sync_timeout_s=settings.sync_timeout_s,
+            )
             metrics.watch_jobs(
                 lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
             )

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import asyncio
 import math
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, File, Form, UploadFile
+from fastapi import APIRouter, File, Form, Request, UploadFile
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
@@ -17,7 +16,8 @@ from squeal_model.io import parse_field
 
 from ..errors import RequestInvalidError, from_core
 from ..jobs import specs
-from ..jobs.runners import Runner
+from ..jobs.manager import JobManager
+from ..jobs.sync import SyncWork
 from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SensitivityCreate, SweepCreate, SweepPublic
 from ..settings import Settings
 from .deps import CurrentKey, ManagerDep, SettingsDep
@@ -28,6 +28,8 @@ router = APIRouter(prefix="/v1", tags=["analyses"])
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorPublic, "description": "missing or unknown API key"},
     413: {"model": ErrorPublic, "description": "request body too large"},
+    429: {"model": ErrorPublic, "description": "too many synchronous requests computing (see Retry-After)"},
+    504: {"model": ErrorPublic, "description": "the computation exceeded the time limit (SQUEAL_SYNC_TIMEOUT_S)"},
 }
 
 
@@ -63,9 +65,13 @@ def _all_finite(value: Any) -> bool:
     return True
 
 
-async def _run(runner: Runner, fn: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+async def _run(work: SyncWork, fn: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+    """``fn(*args, **kwargs)`` under the synchronous requests' cap and time limit (:mod:`..jobs.sync`).
+
+    Pass ``disconnected=request.is_disconnected`` to drop the work of a client that has gone.
+    """
     try:
-        result = await asyncio.wrap_future(runner.submit(fn, *args, **kwargs))
+        result = await work.run(fn, *args, **kwargs)
     except SquealError as exc:
         raise from_core(exc) from None
     except specs.NUMERIC_ERRORS as exc:
@@ -77,22 +83,30 @@ async def _run(runner: Runner, fn: Any, *args: Any, **kwargs: Any) -> dict[str, 
 
 
 async def _analyse(
-    body: AnalysisCreate, settings: Settings, runner: Runner, field: np.ndarray | None
+    body: AnalysisCreate, settings: Settings, manager: JobManager, field: np.ndarray | None, request: Request
 ) -> dict[str, Any]:
     params, modulus = await run_in_threadpool(_prepare, body, settings, field)
-    return await _run(runner, analyse, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance)
+    return await _run(
+        manager.sync,
+        analyse,
+        params,
+        mu=body.mu,
+        modulus_pa=modulus,
+        tolerance=body.tolerance,
+        disconnected=request.is_disconnected,
+    )
 
 
 @router.post("/analyses", response_model=AnalysisPublic, summary="One analysis", responses=_ERRORS)
 async def create_analysis(
-    body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+    body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep, request: Request
 ) -> dict[str, Any]:
     """Static equilibrium and complex modes (the ``squeal analyse --json`` object).
 
     The field is homogeneous (``field`` null) or random (``field``: sigma, patch, seed, exactly as
     ``squeal analyse --sigma-mpa S --patch-mm P --seed N``).
     """
-    return await _analyse(body, settings, manager.runner, None)
+    return await _analyse(body, settings, manager, None, request)
 
 
 @router.post(
@@ -104,6 +118,7 @@ async def create_analysis_upload(
     key: CurrentKey,
     settings: SettingsDep,
     manager: ManagerDep,
+    http: Request,
 ) -> dict[str, Any]:
     """Analyse a user-supplied field (multipart form: ``request`` JSON and ``field`` file)."""
     try:
@@ -119,12 +134,12 @@ async def create_analysis_upload(
         modulus = await run_in_threadpool(lambda: parse_field(data, params, name=f"uploaded field {field.filename!r}"))
     except SquealError as exc:
         raise from_core(exc) from None
-    return await _analyse(body, settings, manager.runner, modulus)
+    return await _analyse(body, settings, manager, modulus, http)
 
 
 @router.post("/sweeps", response_model=SweepPublic, summary="A friction sweep", responses=_ERRORS)
 async def create_sweep(
-    body: SweepCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+    body: SweepCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep, request: Request
 ) -> dict[str, Any]:
     """Modes over ``mu_start..mu_stop`` by ``mu_step`` with the lock-in windows (``squeal sweep --json``)."""
     try:
@@ -146,5 +161,12 @@ async def create_sweep(
             f"{settings.max_sweep_cost} (SQUEAL_MAX_SWEEP_COST): use a larger mu_step or fewer cells",
         )
     return await _run(
-        manager.runner, sweep, params, mus, modulus_pa=modulus, tolerance=body.tolerance, precision=body.precision
+        manager.sync,
+        sweep,
+        params,
+        mus,
+        modulus_pa=modulus,
+        tolerance=body.tolerance,
+        precision=body.precision,
+        disconnected=request.is_disconnected,
     )

@@ -38,7 +38,7 @@ async def create_sensitivity(
         )
     params, modulus = await run_in_threadpool(_prepare, body, settings)
     return await _run(
-        manager.runner,
+        manager.sync,
         sensitivity,
         params,
         mu=body.mu,

@@ -37,6 +37,7 @@ from squeal_model import SquealError, StudyPoint, make_params
 from . import store
 from .runners import Runner
 from .specs import study_point
+from .sync import SyncWork
 from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
 
 __all__ = ["JobManager", "error_message"]
@@ -199,16 +200,25 @@ class JobManager:
         Session factory of the service database.
     runner
         Where the sample tasks run; twice its current ``parallelism`` chunks are kept in flight.
+    sync_limit, sync_timeout_s
+        The synchronous endpoints' concurrency cap and time limit (:class:`.sync.SyncWork`).
     on_write
         Called with a study's id on the database thread after each committed write of that study
         (the app refreshes its status snapshot).
     """
 
     def __init__(
-        self, sessions: store.Sessions, runner: Runner, *, on_write: Callable[[str], None] | None = None
+        self,
+        sessions: store.Sessions,
+        runner: Runner,
+        *,
+        on_write: Callable[[str], None] | None = None,
+        sync_limit: int = 1,
+        sync_timeout_s: float = 120.0,
     ) -> None:
         self._sessions = sessions
         self.runner = runner
+        self.sync = SyncWork(runner, limit=sync_limit, timeout_s=sync_timeout_s)
         self._on_write = on_write
         self._slots = _Slots(self.chunks_in_flight_limit)
         self._tasks: dict[str, asyncio.Task[None]] = {}

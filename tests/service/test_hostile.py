@@ -5,13 +5,15 @@ from __future__ import annotations
 import asyncio
 import sys
 import threading
+from pathlib import Path
 from typing import Any
 
 import pytest
 
+from service import Settings
 from service.jobs.manager import _Rate
 
-from .conftest import SMALL, Api
+from .conftest import SMALL, Api, running_api, sqlite_url
 
 pytestmark = pytest.mark.service
 
@@ -246,3 +248,26 @@ async def test_a_patch_size_that_underflows_is_rejected_in_millimetres(api: Api)
         r = await c.post("/v1/analyses", json={"field": {"sigma_mpa": 100.0, "patch_mm": 1e-321}})
         assert r.status_code == 422, r.text
         assert r.json()["detail"][0]["loc"] == ["body", "field", "patch_mm"]
+
+
+async def test_synchronous_requests_have_a_concurrency_cap_and_a_time_limit(tmp_path: Path) -> None:
+    slow = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 0.01}  # 101 points at the paper's 300 x 200 cells
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_sync_requests=1, sync_timeout_s=60)
+    async with running_api(settings) as api, api.client() as c:
+        first = asyncio.create_task(c.post("/v1/sweeps", json=slow))
+        while api.app.state.manager.sync.running == 0:
+            await asyncio.sleep(0.01)
+        r = await c.post("/v1/analyses", json={"mu": 0.3, "params": SMALL})
+        assert r.status_code == 429, r.text
+        assert "SQUEAL_MAX_SYNC_REQUESTS" in r.json()["detail"] and r.headers["retry-after"]
+        assert (await c.get("/readyz")).status_code == 200  # studies and readiness keep their share
+        assert (await first).status_code == 200
+        assert (await c.post("/v1/analyses", json={"mu": 0.3, "params": SMALL})).status_code == 200
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", sync_timeout_s=0.2)
+    async with running_api(settings) as api, api.client() as c:
+        r = await c.post("/v1/sweeps", json=slow)
+        assert r.status_code == 504, r.text
+        assert "SQUEAL_SYNC_TIMEOUT_S" in r.json()["detail"]
+        while api.app.state.manager.sync.running:  # the slot is free once the dropped work has stopped
+            await asyncio.sleep(0.05)
+        assert (await c.post("/v1/analyses", json={"mu": 0.3, "params": SMALL})).status_code == 200
