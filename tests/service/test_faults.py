@@ -193,3 +193,34 @@ def test_sigterm_with_event_streams_stops_in_bounded_time_and_the_study_resumes(
         final = wait_for(c, sid, lambda s: s["status"] == "succeeded")
         assert final["progress"]["done"] == 2 * 20_480
         assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
+
+
+async def test_dask_runner_survives_a_killed_worker(tmp_path: Path) -> None:
+    """The same promise on a Dask cluster: the scheduler reruns a dead worker's tasks elsewhere."""
+    import asyncio
+
+    from distributed import Client
+
+    from service import Settings
+    from tests.support.servers import dask_cluster
+
+    from .conftest import running_api, sqlite_url, wait_status
+
+    body = {
+        "params": SMALL,
+        "grid": {"mu": [0.3], "sigma_mpa": [150.0, 300.0], "patch_mm": [2.0]},
+        "samples": 8192,
+        "seed": 12,
+    }
+    with dask_cluster(workers=2, log_dir=tmp_path) as address:
+        settings = Settings(database_url=sqlite_url(tmp_path), dask_scheduler=address)
+        async with running_api(settings) as api, api.client() as c:
+            sid = (await c.post("/v1/studies", json=body)).json()["id"]
+            while (await c.get(f"/v1/studies/{sid}")).json()["progress"]["done"] == 0:
+                await asyncio.sleep(0.05)
+            with Client(address, timeout=30) as client:
+                pids = client.run(os.getpid)
+            os.kill(next(iter(pids.values())), signal.SIGKILL)
+            study = await wait_status(c, sid, ("succeeded", "failed"), timeout=180)
+            assert study["status"] == "succeeded", study
+            assert_points_equal_library(body, (await c.get(f"/v1/studies/{sid}/result")).json())
