@@ -135,5 +135,5 @@ async def analysis_with_map(
     """
     params, modulus = await run_in_threadpool(analyses._prepare, body, settings)
     return await analyses._run(
-        manager.runner, _analysis_with_pressure, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance
+        manager.sync, _analysis_with_pressure, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance
     )
