@@ -599,6 +599,19 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     wait(page, lambda d: text(d, "#analysis-patch-error") != "", what="patch error")
     assert text(page, "#analysis-patch-error") == "Input should be greater than 0"
 
+    # a correlated field (spec section 11): the same modes as POST /v1/analyses with that field
+    fill(page, "#analysis-patch", "2")
+    Select(page.find_element(By.CSS_SELECTOR, "#analysis-kind")).select_by_value("correlated")
+    assert not page.find_element(By.CSS_SELECTOR, "#analysis-patch").is_displayed()
+    Select(page.find_element(By.CSS_SELECTOR, "#analysis-kernel")).select_by_visible_text("squared-exponential")
+    fill(page, "#analysis-correlation", "1.5")
+    page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    field = {"sigma_mpa": 1000, "seed": 4, "kernel": "squared-exponential", "correlation_mm": 1.5}
+    expected = site.api.post("/v1/analyses", json={**body, "field": {**field, "marginal": "truncnormal"}}).json()
+    first_mode = f"{expected['modes'][0]['frequency_hz']:.6g}"
+    wait(page, lambda d: text(d, "#modes-table tbody tr td:nth-child(2)") == first_mode, what="correlated modes")
+    assert text(page, "#analysis-patch-error") == "" and text(page, "#analysis-form-error") == ""
+
 
 def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) -> None:
     sign_in(page, site)

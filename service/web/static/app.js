@@ -529,13 +529,13 @@ function studyBody() {
   });
 }
 
-// Patch fields take a list of patch sizes; correlated fields a list of correlation lengths, a kernel, a marginal.
-function syncKind() {
-  const f = $("#study-form");
-  const kind = f.kind.value;
-  for (const e of $$("[data-kind]", f)) e.hidden = e.dataset.kind !== kind;
-  f.kernel.disabled = kind !== "correlated";
-  f.marginal.disabled = kind !== "correlated";
+// Patch fields take patch sizes; correlated fields correlation lengths, a kernel and a marginal law.
+function syncKind(form) {
+  const kind = form.kind.value;
+  const on = !form.random || form.random.checked;
+  for (const e of $$("[data-kind]", form)) e.hidden = e.dataset.kind !== kind;
+  form.kernel.disabled = !on || kind !== "correlated";
+  form.marginal.disabled = !on || kind !== "correlated";
 }
 
 async function submitStudy(event) {
@@ -732,16 +732,20 @@ async function download(kind) {
 // ---------------------------------------------------------------- analysis and sweep
 function fieldPart(form) {
   if (!form.random.checked) return undefined;
+  const common = { sigma_mpa: token(form.sigma_mpa.value), seed: integerToken(form.seed.value) };
+  if (form.kind.value !== "correlated") return omitUndefined({ ...common, patch_mm: token(form.patch_mm.value) });
   return omitUndefined({
-    sigma_mpa: token(form.sigma_mpa.value),
-    patch_mm: token(form.patch_mm.value),
-    seed: integerToken(form.seed.value),
+    ...common,
+    kernel: form.kernel.value,
+    correlation_mm: token(form.correlation_mm.value),
+    marginal: form.marginal.value,
   });
 }
 
 function syncRandom(form) {
   const on = form.random.checked;
-  $$("fieldset .field input", form).forEach((i) => { i.disabled = !on; });
+  $$("fieldset .field input, fieldset .field select", form).forEach((i) => { i.disabled = !on; });
+  syncKind(form);
 }
 
 async function runForm(form, button, path, body, onResult) {
@@ -914,8 +918,11 @@ function init() {
   $("#signin-form").addEventListener("submit", signIn);
   $("#sign-out").addEventListener("click", () => signOut("Signed out."));
   $("#study-form").addEventListener("submit", submitStudy);
-  $("#study-kind").addEventListener("change", syncKind);
-  syncKind();
+  for (const f of $$("form")) {
+    if (!f.kind) continue;
+    f.kind.addEventListener("change", () => syncKind(f));
+    syncKind(f);
+  }
   // a new Idempotency-Key for every new submission: when the form's content changes
   $("#study-form").addEventListener("input", () => { studyIdempotencyKey = idempotencyKey(); });
   $("#analysis-form").addEventListener("submit", submitAnalysis);
