@@ -573,3 +573,30 @@ def test_no_memory_error_or_leak_under_valgrind(
     wrapper = ["valgrind", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect"]
     result = run_harness(c_harness, fmu, script, preload=None, wrapper=wrapper)
     assert result.ok, result.describe()
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {"cell_young_modulus_pa": [3e9] * 600, "young_modulus_pa": 2e9},
+        {"cell_young_modulus_pa": [3e9] * 600, "field_file": "/tmp/any.csv"},
+        {"cell_young_modulus_pa": [3e9] * 599 + [-1.0]},
+    ],
+    ids=["with-E0", "with-file", "negative"],
+)
+def test_fmi3_field_sources_conflict_or_bad_values_fail_as_pythonfmu(
+    native_unzipped: dict[int, Path], values: dict[str, Any]
+) -> None:
+    unit = SquealUnit(fmi3=True)
+    for name, value in {**SMALL, **values}.items():
+        if name == "cell_young_modulus_pa":
+            unit.set_field_array(value)
+        else:
+            unit.set(name, value)
+    with pytest.raises(SquealError) as core:
+        unit.initialise()
+    d = Driver(3, native_unzipped[3])
+    try:
+        assert_initialisation_fails(d, {**SMALL, **values}, str(core.value))
+    finally:
+        d.close()
