@@ -32,8 +32,6 @@ _POSITIVE = (
 )
 _NON_NEGATIVE = ("support_stiffness_1_n_per_m", "support_stiffness_2_n_per_m", "friction_arm_m")
 _FINITE = ("support_displacement_m", "pad_offset_m")
-#: Largest friction arm ``h`` in pad lengths (docs/model-notes.md, "Parameter limits").
-PAD_ARM_LIMIT = 3.0
 # -- damping (spec section 10): viscous damping ratios, default 0 (the paper's undamped model) --
 _DAMPING_RATIOS = ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio")
 # -- pad geometry (spec section 12): chamfers and a slot remove columns of springs, default none --
@@ -148,12 +146,6 @@ class ModelParams:
                 "pad_offset_m",
                 f"{self.pad_offset_m:g} m puts the pad centre more than one pad length (L = {L:g} m) from its "
                 f"centre of mass G; use |pad_offset_m| <= {L:g} m",
-            )
-        if self.friction_arm_m > PAD_ARM_LIMIT * L:
-            raise InvalidParameterError(
-                "friction_arm_m",
-                f"{self.friction_arm_m:g} m puts G more than {PAD_ARM_LIMIT:g} pad lengths above the friction "
-                f"interface; use friction_arm_m <= {PAD_ARM_LIMIT * L:g} m",
             )
 
     # -- derived quantities --------------------------------------------------------------

@@ -151,6 +151,4 @@ def test_a_centre_of_mass_no_rig_has_is_rejected() -> None:
     # before: pad_offset_m = 1 on the 30 mm pad was accepted and gave a 530 kHz mode
     with pytest.raises(InvalidParameterError, match=r"pad_offset_m: 1 m puts the pad centre more than one pad length"):
         make_params("paper", {"pad_offset_m": 1.0})
-    with pytest.raises(InvalidParameterError, match=r"friction_arm_m: 0.2 m puts G more than 3 pad lengths"):
-        make_params("paper", {"friction_arm_m": 0.2})
-    assert make_params("paper", {"pad_offset_m": -0.03, "friction_arm_m": 0.09}).pad_offset_m == -0.03
+    assert make_params("paper", {"pad_offset_m": -0.03}).pad_offset_m == -0.03
