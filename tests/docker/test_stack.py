@@ -309,7 +309,9 @@ def test_compose_stack_runs_a_study_on_postgres_and_two_dask_workers(stack: Host
                 mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=patch_mm * 1e-3, n_samples=STUDY["samples"], seed=STUDY["seed"]
             ),
         ).to_dict()
-        got = {k: v for k, v in point.items() if k not in ("mu", "sigma_mpa", "patch_mm")}
+        assert (point["correlation_mm"], point["kernel"], point["marginal"]) == (None, None, "truncnormal")
+        coords = ("mu", "sigma_mpa", "patch_mm", "correlation_mm", "kernel", "marginal")
+        got = {k: v for k, v in point.items() if k not in coords}
         assert got == reference, (mu, sigma_mpa, patch_mm)
 
     # --- the samples ran on the Dask workers, not in the API process
