@@ -52,7 +52,7 @@ another, so a sample's field does not depend on how a study is chunked.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,7 +190,8 @@ class _Circulant:
         u, (mz, mx) = w.shape[0], self.scale.shape
         m = mz * mx
         # consecutive pairs of normals are the real and imaginary parts of the white noise
-        xi = w[:, : 2 * m].view(complex).reshape(u, mz, mx) * self.scale
+        xi = w[:, : 2 * m].view(complex).reshape(u, mz, mx)
+        xi *= self.scale  # in place: ``w`` is the sampler's scratch buffer
         # two 1-D passes: only the first nz rows are needed from the second
         y = sfft.fft(xi, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
         y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
@@ -236,6 +237,16 @@ class _Independent:
 
 
 _Plan = _Circulant | _Kronecker | _Independent
+
+
+@dataclass(frozen=True, slots=True)
+class _Cursor:
+    """Generator of block ``block`` of stream ``seed``, positioned before unit ``unit``."""
+
+    seed: int
+    block: int
+    unit: int
+    rng: np.random.Generator
 
 
 def _circulant_plan(
@@ -359,6 +370,9 @@ class CorrelatedSampler:
         s2 = math.log1p((sigma / e0) ** 2)
         self._log_s = math.sqrt(s2)
         self._log_m = math.log(e0) - s2 / 2
+        # where the last draw stopped: consecutive ranges (a study's chunks) continue one
+        # generator instead of re-seeding it and drawing the skipped units again
+        self._cursor: _Cursor | None = None
 
     # -- Gaussian field ---------------------------------------------------------------------
     def gaussian(self, seed: int, start: int, stop: int) -> np.ndarray:
@@ -369,27 +383,40 @@ class CorrelatedSampler:
             out[b0 + lo - start : b0 + lo - start + g.shape[0]] = g
         return out
 
-    def _blocks(self, seed: int, start: int, stop: int):  # type: ignore[no-untyped-def]
-        """Yield ``(block start, first sample offset, fields)`` sub-batches covering ``start..stop``."""
+    def _blocks(self, seed: int, start: int, stop: int) -> Iterator[tuple[int, int, np.ndarray]]:
+        """Yield ``(block start, first sample offset, fields)`` sub-batches covering ``start..stop``.
+
+        The fields may share memory with a scratch buffer: use each before taking the next.
+        """
         plan = self._plan
         spu, npu = plan.samples_per_unit, plan.numbers_per_unit
         per_draw = max(1, _SUB_BATCH_NUMBERS // npu)
+        buffer = np.empty((min(per_draw, -(-(stop - start) // spu) + 1), npu))
         for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
             b0 = block * RNG_BLOCK
             lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
             u_lo, u_hi = lo // spu, -(-hi // spu)
-            rng = block_generator(seed, block)
-            skip = u_lo
+            rng, skip = self._stream(seed, block, u_lo)
             while skip:  # advance the stream past the units before this range
-                k = min(skip, per_draw)
-                rng.standard_normal((k, npu))
+                k = min(skip, buffer.shape[0])
+                rng.standard_normal(out=buffer[:k])
                 skip -= k
-            for u0 in range(u_lo, u_hi, per_draw):
-                u1 = min(u_hi, u0 + per_draw)
-                g = plan.fields(rng.standard_normal((u1 - u0, npu)))
+            for u0 in range(u_lo, u_hi, buffer.shape[0]):
+                u1 = min(u_hi, u0 + buffer.shape[0])
+                w = buffer[: u1 - u0]
+                rng.standard_normal(out=w)
+                g = plan.fields(w)
                 s0, s1 = u0 * spu, u1 * spu
                 a, b = max(s0, lo), min(s1, hi)
                 yield b0, a, g[a - s0 : b - s0]
+            self._cursor = _Cursor(seed, block, u_hi, rng)
+
+    def _stream(self, seed: int, block: int, unit: int) -> tuple[np.random.Generator, int]:
+        """Generator of ``(seed, block)`` and how many units to skip to reach ``unit``."""
+        cursor, self._cursor = self._cursor, None
+        if cursor is not None and (cursor.seed, cursor.block) == (seed, block) and cursor.unit <= unit:
+            return cursor.rng, unit - cursor.unit
+        return block_generator(seed, block), unit
 
     # -- marginal ---------------------------------------------------------------------------
     def modulus(self, g: np.ndarray) -> np.ndarray:

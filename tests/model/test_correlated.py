@@ -172,6 +172,19 @@ def test_streams_do_not_depend_on_chunking(small: ModelParams, kernel: str, leng
     assert not np.array_equal(sampler.columns(10, 0, 5), whole[:5])
 
 
+@pytest.mark.parametrize(
+    ("kernel", "length"), [("exponential", 1e-6), ("exponential", 2e-3), ("squared-exponential", 0.02)]
+)
+def test_consecutive_ranges_continue_the_stream(small: ModelParams, kernel: str, length: float) -> None:
+    """A sampler that continues its generator across ranges (a study's chunks) gives a fresh sampler's samples."""
+    whole = CorrelatedSampler(small, 500e6, kernel, length).columns(9, 0, 600)
+    sampler = CorrelatedSampler(small, 500e6, kernel, length)
+    ranges = [(0, 64), (64, 128), (128, 200), (200, 256), (256, 320), (330, 400), (300, 340), (40, 90), (90, 600)]
+    for a, b in ranges:
+        np.testing.assert_array_equal(sampler.columns(9, a, b), whole[a:b], err_msg=f"samples {a}..{b}")
+    assert not np.array_equal(sampler.columns(10, 90, 95), whole[90:95])
+
+
 def test_sigma_zero_is_homogeneous(small: ModelParams) -> None:
     for marginal in ("truncnormal", "lognormal"):
         E = CorrelatedSampler(small, 0.0, "exponential", 1e-3, marginal).cells(1, 0, 3)
