@@ -33,9 +33,9 @@ class Settings(BaseSettings):
         Samples per worker task, a multiple of the core's batch of 1024 samples so that every
         point is bitwise what ``squeal study`` computes.
     max_sweep_cost
-        Friction coefficients x cells (nx * nz) of one sweep. A sweep keeps every point's
-        contact-pressure field while it runs (8 bytes per cell and point, measured), so this bounds
-        its memory: 25 million is about 200 MB (416 points at the paper's 300 x 200 cells).
+        Friction coefficients x cells (nx * nz) of one sweep: every point solves the contact of
+        every cell, so this bounds its computing time (25 million: 416 points at the paper's
+        300 x 200 cells). The core keeps only per-point summaries of a sweep.
     max_study_cost
         Samples x cells of one study (its computing time; memory is bounded per chunk).
     """
