@@ -6,6 +6,11 @@ Starts ``squeal-service serve`` (process pool, SQLite) on 127.0.0.1, submits a l
 percentiles. Run from the repository root::
 
     .venv/bin/python benchmarks/service_load.py [--clients 50] [--duration 30] [--interval 0.5] [--client raw]
+        [--mixed]
+
+``--mixed`` adds the rest of a mixed workload during the same time (a list of studies every 0.5 s,
+``/metrics`` every second, one synchronous sweep per second) and reports p50/p99 and errors of each;
+any error fails the run.
 
 Each client holds its own keep-alive HTTP/1.1 connection. ``--client raw`` (the default) speaks
 HTTP/1.1 over asyncio streams (about 0.1 ms of client CPU per request), so that the latencies are the
@@ -25,6 +30,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -103,6 +109,45 @@ async def poll_httpx(
     return latencies, errors
 
 
+async def mixed(url: str, key: str, duration: float) -> dict[str, tuple[list[float], int]]:
+    """The rest of a mixed workload, for ``duration`` seconds: a list of studies every 0.5 s, the
+    metrics every second, and one synchronous sweep per second (sequential: the next starts a second
+    after the previous one started, or when it ended if it took longer). Non-2xx answers are errors."""
+    out: dict[str, tuple[list[float], int]] = {}
+    stop = time.monotonic() + duration
+    sweep = {"mu_start": 0.1, "mu_stop": 0.5, "mu_step": 0.05}
+
+    async with httpx.AsyncClient(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=60) as c:
+
+        async def loop(name: str, period: float, call: Any) -> None:
+            latencies: list[float] = []
+            errors = 0
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                r = await call()
+                latencies.append(time.perf_counter() - t0)
+                errors += not r.is_success
+                await asyncio.sleep(max(0.0, period - (time.perf_counter() - t0)))
+            out[name] = (latencies, errors)
+
+        await asyncio.gather(
+            loop("list", 0.5, lambda: c.get("/v1/studies", params={"limit": 20})),
+            loop("metrics", 1.0, lambda: c.get("/metrics")),
+            loop("sweep", 1.0, lambda: c.post("/v1/sweeps", json=sweep)),
+        )
+    return out
+
+
+def _stats(latencies: list[float], errors: int) -> dict[str, Any]:
+    a = np.array(latencies) * 1e3
+    return {
+        "requests": int(a.size),
+        "errors": errors,
+        "p50_ms": round(float(np.percentile(a, 50)), 2) if a.size else None,
+        "p99_ms": round(float(np.percentile(a, 99)), 2) if a.size else None,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clients", type=int, default=50)
@@ -119,6 +164,11 @@ def main() -> int:
     )
     parser.add_argument(
         "--client", choices=("raw", "httpx"), default="raw", help="load generator (see the module docstring)"
+    )
+    parser.add_argument(
+        "--mixed",
+        action="store_true",
+        help="also list studies every 0.5 s, read /metrics every second and run one sync sweep per second",
     )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -141,7 +191,15 @@ def main() -> int:
                 time.sleep(0.2)
             poll = poll_raw if args.client == "raw" else poll_httpx
             load0, cpu0 = os.getloadavg()[0], time.process_time()
-            lat, errors = asyncio.run(poll(server.url, key, sid, args.clients, args.duration, args.interval))
+
+            async def run() -> tuple[tuple[list[float], int], dict[str, tuple[list[float], int]]]:
+                polling = poll(server.url, key, sid, args.clients, args.duration, args.interval)
+                if not args.mixed:
+                    return await polling, {}
+                status_, others_ = await asyncio.gather(polling, mixed(server.url, key, args.duration))
+                return status_, others_
+
+            (lat, errors), others = asyncio.run(run())
             client_cpu = time.process_time() - cpu0
             status = httpx.get(f"{server.url}/v1/studies/{sid}", headers=headers).json()
             httpx.delete(f"{server.url}/v1/studies/{sid}", headers=headers)
@@ -163,8 +221,11 @@ def main() -> int:
         "study_status_at_end": status["status"],
         "study_samples_done_at_end": status["progress"]["done"],
     }
+    if args.mixed:
+        report["mixed"] = {name: _stats(*result) for name, result in others.items()}
     print(json.dumps(report, indent=2))
-    return 0 if status["status"] == "running" and errors == 0 else 1
+    mixed_errors = sum(e for _, e in others.values())
+    return 0 if status["status"] == "running" and errors == 0 and mixed_errors == 0 else 1
 
 
 if __name__ == "__main__":

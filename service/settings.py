@@ -60,7 +60,7 @@ class Settings(BaseSettings):
     max_cells: int = Field(default=1_000_000, ge=4)
     # Work of one request by its real cost (issue 10): the limits above bound each factor alone.
     max_sweep_cost: int = Field(default=25_000_000, ge=1)  # friction coefficients x cells of a sweep
-    max_study_cost: int = Field(default=60_000_000_000, ge=1)  # samples x cells of a study
+    max_study_cost: int = Field(default=600_000_000_000, ge=1)  # samples x cells of a study
     max_sync_requests: int | None = Field(default=None, ge=1)  # default: half the workers (at least 1)
     sync_timeout_s: float = Field(default=120.0, gt=0, le=86400)
     shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)

@@ -204,7 +204,7 @@ async def test_the_work_of_a_request_is_limited_by_its_real_cost(api: Api) -> No
         [error] = r.json()["detail"]
         assert error["loc"] == ["body", "mu_step"]
         assert "2001 friction coefficients x 1000000 cells" in error["msg"] and "SQUEAL_MAX_SWEEP_COST" in error["msg"]
-        study = {**STUDY, "params": {"nx": 1000, "nz": 1000}, "samples": 100_000}
+        study = {**STUDY, "params": {"nx": 1000, "nz": 1000}, "samples": 1_000_000}
         r = await c.post("/v1/studies", json=study)
         assert r.status_code == 422, r.text
         assert "SQUEAL_MAX_STUDY_COST" in r.json()["detail"][0]["msg"]
