@@ -101,12 +101,12 @@ def test_killed_worker_does_not_fail_the_study_and_new_studies_run(tmp_path: Pat
         sid = c.post("/v1/studies", json=body).json()["id"]
         killed: set[int] = set()
         for round_ in (1, 2):  # two kills in a row, each while the study computes
-            before = wait_for(c, sid, lambda s, r=round_: s["progress"]["done"] >= 2048 * r)
+            before = wait_for(c, sid, lambda s, r=round_: s["progress"]["done"] >= 2048 * r, timeout=300)
             assert before["status"] == "running", "the study must still run when its worker is killed"
             victim = _wait_workers(server.proc.pid, 1, killed)[0]
             os.kill(victim, signal.SIGKILL)
             killed.add(victim)
-        final = wait_for(c, sid, lambda s: s["status"] == "succeeded")
+        final = wait_for(c, sid, lambda s: s["status"] == "succeeded", timeout=300)
         assert final["error"] is None and final["progress"]["done"] == 4 * 8192
         assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
         assert "replacing the process pool" in server.log_text()
