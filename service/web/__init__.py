@@ -127,13 +127,20 @@ def _analysis_with_pressure(
 
 @router.post("/ui/api/analysis")
 async def analysis_with_map(
-    body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
+    body: AnalysisCreate, request: Request, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
 ) -> dict[str, Any]:
     """``POST /v1/analyses`` and the contact pressure map of its equilibrium (the page's analysis view).
 
-    The same preparation, worker call and error handling as ``POST /v1/analyses``.
+    The same preparation, worker call, limits (concurrency cap, time limit, dropped when the client
+    has gone) and error handling as ``POST /v1/analyses``.
     """
     params, modulus = await run_in_threadpool(analyses._prepare, body, settings)
     return await analyses._run(
-        manager.sync, _analysis_with_pressure, params, mu=body.mu, modulus_pa=modulus, tolerance=body.tolerance
+        manager.sync,
+        _analysis_with_pressure,
+        params,
+        mu=body.mu,
+        modulus_pa=modulus,
+        tolerance=body.tolerance,
+        disconnected=request.is_disconnected,
     )

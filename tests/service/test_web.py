@@ -332,7 +332,7 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
     sign_in(page, site)
     page.get(f"{site.url}/#/new")
     wait_visible(page, "#study-form")
-    # paper resolution, 2 points x 4096 samples (8 chunks of 1024 on 2 workers: a few seconds)
+    # paper resolution, 2 points x 65536 samples (128 chunks of 1024 on 2 workers: some seconds)
     fill_all(
         page,
         {
@@ -340,7 +340,7 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
             "#study-mu": "0.3",
             "#study-sigma": "300 1000",
             "#study-patch": "2",
-            "#study-samples": "4096",
+            "#study-samples": "65536",
             "#study-seed": "7",
         },
     )
@@ -455,7 +455,7 @@ def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
 
 
 def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> None:
-    sid = submit_api(site, 200_000, params={})  # paper resolution: minutes of work
+    sid = submit_api(site, 500_000, params={})  # paper resolution: many seconds of work
     sign_in(page, site)
     row_css = f"tr[data-id='{sid}']"
     wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "running", what="running")
@@ -475,7 +475,7 @@ def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> No
 
 def test_seven_running_studies_leave_connections_for_cancel(site: Site, page: WebDriver) -> None:
     # a browser opens six connections to a host: a stream per study would leave none for the clicks
-    ids = [submit_api(site, 200_000, params={}) for _ in range(7)]
+    ids = [submit_api(site, 500_000, params={}) for _ in range(7)]
     sign_in(page, site)
     for sid in ids:
         wait_visible(page, f"tr[data-id='{sid}'] button.danger")
@@ -496,7 +496,7 @@ def test_cancel_from_the_study_page_and_progress_by_polling_without_the_stream(s
     assert "4096 of 4096 samples" in text(page, "#study-progress-text")
     with_network(page, blocked=[])
 
-    sid = submit_api(site, 200_000, params={})
+    sid = submit_api(site, 500_000, params={})
     page.get(f"{site.url}/#/studies/{sid}")
     wait(page, lambda d: text(d, "#study-status") == "running", what="running")
     page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
@@ -522,7 +522,7 @@ def test_the_study_page_rides_out_a_server_restart(
     env = {**site.env, "SQUEAL_DATABASE_URL": f"sqlite:///{tmp / 'service.db'}"}
     key = create_key(env, "restart")
     port = free_port()
-    body = {"grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}, "samples": 6 * 1024, "seed": 9}
+    body = {"grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}, "samples": 200 * 1024, "seed": 9}
     with service_process(env, tmp / "first.log", port=port) as first:
         sid = httpx.post(f"{first.url}/v1/studies", json=body, headers={"Authorization": f"Bearer {key}"}).json()["id"]
         browser.get(f"{first.url}/")
@@ -532,7 +532,7 @@ def test_the_study_page_rides_out_a_server_restart(
         first.kill()
     with service_process(env, tmp / "second.log", port=port):
         wait(browser, shows("#study-status", "succeeded"), timeout=180, what="finished after the restart")
-    assert "6144 of 6144 samples" in text(browser, "#study-progress-text")
+    assert "204800 of 204800 samples" in text(browser, "#study-progress-text")
     assert "(polling)" in text(browser, "#study-progress-text")
 
 
@@ -606,6 +606,8 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     Select(page.find_element(By.CSS_SELECTOR, "#analysis-kernel")).select_by_visible_text("squared-exponential")
     fill(page, "#analysis-correlation", "1.5")
     page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    # the page's request first: the service computes one synchronous request at a time here (2 workers)
+    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#analysis-submit").get_attribute("aria-busy") == "false")
     field = {"sigma_mpa": 1000, "seed": 4, "kernel": "squared-exponential", "correlation_mm": 1.5}
     expected = site.api.post("/v1/analyses", json={**body, "field": {**field, "marginal": "truncnormal"}}).json()
     first_mode = f"{expected['modes'][0]['frequency_hz']:.6g}"
