@@ -158,7 +158,7 @@ def test_sigterm_with_event_streams_stops_in_bounded_time_and_the_study_resumes(
     body = {
         "params": SMALL,
         "grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0, 4.0]},
-        "samples": 20_480,
+        "samples": 102_400,
         "seed": 4,
     }
     headers = {"Authorization": f"Bearer {key}"}
@@ -176,6 +176,7 @@ def test_sigterm_with_event_streams_stops_in_bounded_time_and_the_study_resumes(
         while not all(streams) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert all(streams), "every follower receives a first event"
+        assert c.get(f"/v1/studies/{sid}").json()["status"] == "running", "SIGTERM must come mid-study"
         start = time.monotonic()
         server.proc.send_signal(signal.SIGTERM)
         server.proc.wait(timeout=30)
@@ -190,8 +191,8 @@ def test_sigterm_with_event_streams_stops_in_bounded_time_and_the_study_resumes(
         service_process(env, tmp_path / "server2.log") as server,
         httpx.Client(base_url=server.url, headers=headers, timeout=30) as c,
     ):
-        final = wait_for(c, sid, lambda s: s["status"] == "succeeded")
-        assert final["progress"]["done"] == 2 * 20_480
+        final = wait_for(c, sid, lambda s: s["status"] == "succeeded", timeout=600)
+        assert final["progress"]["done"] == 2 * 102_400
         assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
 
 
