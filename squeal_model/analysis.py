@@ -157,23 +157,16 @@ def _lattice_edge(unstable_at: Callable[[float], bool], stable: float, unstable:
     The result depends only on where the stability changes, not on the bracket it starts
     from, so window edges do not depend on a sweep's step.
     """
-    if unstable > stable:
-        lo, hi = _lattice_index(stable, precision, up=False), _lattice_index(unstable, precision, up=True)
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if unstable_at(mid * precision):
-                hi = mid
-            else:
-                lo = mid
-        return round(hi * precision, 12)
-    lo, hi = _lattice_index(unstable, precision, up=False), _lattice_index(stable, precision, up=True)
+    rising = unstable > stable  # the unstable side is the upper end of the bracket
+    lo = _lattice_index(min(stable, unstable), precision, up=False)
+    hi = _lattice_index(max(stable, unstable), precision, up=True)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if unstable_at(mid * precision):
-            lo = mid
-        else:
+        if unstable_at(mid * precision) == rising:
             hi = mid
-    return round(lo * precision, 12)
+        else:
+            lo = mid
+    return round((hi if rising else lo) * precision, 12)
 
 
 def _validate_precision(precision: float) -> float:
