@@ -95,8 +95,72 @@ _MAX_EMBEDDING = 16_000_000
 _SUB_BATCH_NUMBERS = 4_000_000
 _PHI_LO = float(ndtr(-TRUNCATION))
 _PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
+#: ``|g|`` up to which the truncated-normal transform is a polynomial (beyond it: ``ndtr`` and ``ndtri``).
+_POLY_CUT = 2.0
+#: Degree of that polynomial (odd: the transform is odd).
+_POLY_DEGREE = 27
+#: Largest error of the polynomial against ``ndtri(Phi_lo + span ndtr(g))`` in double precision,
+#: in units of sigma (checked on a dense grid by the tests).
+TRANSFORM_ERROR = 1e-13
+#: Cells transformed per vectorised pass (a few arrays of this size stay in cache).
+_TRANSFORM_CHUNK = 16384
 _MIN_L = 1e-9
 _MAX_L = 1e3
+
+
+def _exact_truncated_unit(g: np.ndarray) -> np.ndarray:
+    """``F^-1(Phi(g))`` by ``ndtr`` and ``ndtri``, in place."""
+    ndtr(g, out=g)
+    g *= _PHI_SPAN
+    g += _PHI_LO
+    return ndtri(g, out=g)
+
+
+def _odd_transform_coefficients() -> np.ndarray:
+    """Monomial coefficients ``a_k`` of ``F^-1(Phi(g)) ~ g sum_k a_k g^(2k)`` on ``|g| <= _POLY_CUT``.
+
+    The Chebyshev interpolant of degree ``_POLY_DEGREE`` of the exact transform; its even
+    coefficients vanish to round-off (the transform is odd) and are dropped.
+    """
+    cheb = np.polynomial.Chebyshev.interpolate(
+        lambda g: _exact_truncated_unit(np.array(g, dtype=float)), _POLY_DEGREE, domain=[-_POLY_CUT, _POLY_CUT]
+    )
+    mono = cheb.convert(kind=np.polynomial.Polynomial, domain=[-_POLY_CUT, _POLY_CUT], window=[-_POLY_CUT, _POLY_CUT])
+    return np.asarray(mono.coef[1::2], dtype=float)
+
+
+_TRANSFORM_ODD = _odd_transform_coefficients()
+
+
+def truncated_unit(g: np.ndarray) -> np.ndarray:
+    """``F^-1(Phi(g))``, ``F`` the standard normal truncated to +-3 (in place if ``g`` is C-contiguous).
+
+    For ``|g| <= 2`` (95 % of the cells) an odd polynomial of degree 27, the Chebyshev
+    interpolant of ``ndtri(Phi(-3) + (Phi(3) - Phi(-3)) ndtr(g))``, within
+    :data:`TRANSFORM_ERROR` (1e-13) of that formula; beyond ``|g| = 2`` the formula itself.
+    ``Phi(g)`` is used directly: near ``Phi = 1`` its absolute precision (1e-16) moves
+    ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14), the truncation keeping every value
+    inside ``ndtri``'s well-conditioned range. The polynomial costs about a third of
+    ``ndtr`` and ``ndtri``; the result of a cell does not depend on the chunking.
+    """
+    g = np.ascontiguousarray(g, dtype=float)
+    flat = g.reshape(-1)
+    coef = _TRANSFORM_ODD
+    top, second, rest = coef[-1], coef[-2], coef[-3::-1]
+    for a in range(0, flat.size, _TRANSFORM_CHUNK):
+        x = flat[a : a + _TRANSFORM_CHUNK]
+        far = np.flatnonzero(np.abs(x) > _POLY_CUT)
+        outside = _exact_truncated_unit(x[far])
+        s = x * x
+        acc = s * top
+        acc += second
+        for c in rest:
+            acc *= s
+            acc += c
+        acc *= x
+        acc[far] = outside
+        x[...] = acc
+    return g
 
 
 def correlation(kernel: str, r_m: np.ndarray, correlation_m: float) -> np.ndarray:
@@ -433,16 +497,8 @@ class CorrelatedSampler:
 
     @staticmethod
     def _truncated_unit(g: np.ndarray) -> np.ndarray:
-        """``F^-1(Phi(g))`` in place, ``F`` the standard normal truncated to +-3.
-
-        ``Phi(g)`` is used directly: near ``Phi = 1`` its absolute precision (1e-16)
-        moves ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14), the truncation keeping
-        every value inside ``ndtri``'s well-conditioned range.
-        """
-        ndtr(g, out=g)
-        g *= _PHI_SPAN
-        g += _PHI_LO
-        return ndtri(g, out=g)
+        """``F^-1(Phi(g))`` in place (:func:`truncated_unit`)."""
+        return truncated_unit(g)
 
     # -- samples ----------------------------------------------------------------------------
     def cells(self, seed: int, start: int, stop: int) -> np.ndarray:

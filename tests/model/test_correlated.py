@@ -214,3 +214,24 @@ def test_invalid_settings_name_the_problem(small: ModelParams, kwargs: dict[str,
 def test_lognormal_allows_large_sigma(small: ModelParams) -> None:
     E = CorrelatedSampler(small, 2000e6, "exponential", 1e-3, "lognormal").cells(1, 0, 2)
     assert (E > 0).all()
+
+
+def test_transform_polynomial_meets_its_bound() -> None:
+    """The fast truncated-normal transform is within TRANSFORM_ERROR of ndtri(Phi_lo + span ndtr(g)) everywhere."""
+    from squeal_model.correlated import TRANSFORM_ERROR, _exact_truncated_unit, truncated_unit
+
+    # dense in the polynomial's range (spacing 2e-6), the switch at |g| = 2, the tails and saturation
+    g = np.concatenate([np.linspace(-2.0, 2.0, 2_000_001), np.linspace(-40.0, 40.0, 400_001)])
+    g = np.concatenate([g, np.nextafter(2.0, 0.0) * np.array([1, -1]), np.nextafter(2.0, 3.0) * np.array([1, -1])])
+    fast, exact = truncated_unit(g.copy()), _exact_truncated_unit(g.copy())
+    err = np.abs(fast - exact)
+    assert err.max() <= TRANSFORM_ERROR, err.max()
+    assert err.max() > 0  # it is an approximation: the test compares two different computations
+    assert np.all(np.diff(fast[:2_000_001]) >= 0)  # monotone on the dense grid
+    assert np.abs(fast).max() <= 3.0 + 1e-15  # saturates at the truncation (as the formula does)
+    # in place on a contiguous array, whatever the chunk boundaries (odd length, 3-D)
+    field = np.random.default_rng(0).standard_normal((3, 7, 1171))
+    ref = _exact_truncated_unit(field.copy())
+    out = truncated_unit(field)
+    assert out is field
+    np.testing.assert_allclose(out, ref, atol=TRANSFORM_ERROR, rtol=0)
