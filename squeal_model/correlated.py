@@ -43,24 +43,29 @@ largest error of any covariance entry, which comes from round-off only):
     effect is within the stated bound). Used when the minimal circulant
     embedding is not valid (long correlation); the rank is then small.
 
-Random numbers follow the studies' scheme (``squeal_model._streams``): the
-samples of block ``b`` draw consecutively from block ``b``'s generator, one
-*unit* (one sample, or a pair of samples for the circulant methods) after
-another, so a sample's field does not depend on how a study is chunked.
+Random numbers: each *unit* (one sample, or a pair of samples ``2u, 2u + 1`` for
+the circulant methods) draws its normals from its own generator,
+``SFC64(SeedSequence(seed, spawn_key=(u // 256, u % 256)))`` (:func:`unit_generator`:
+child ``u % 256`` of block ``u // 256`` of the studies' scheme, ``squeal_model._streams``).
+A sample's field therefore does not depend on how a study is chunked, and the units
+of a range are drawn and transformed on several threads (``threads``) with the same
+result. ``SFC64`` draws normals about twice as fast as ``PCG64`` here.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft as sfft
 from scipy.special import ndtr, ndtri
 
-from ._checks import real
-from ._streams import RNG_BLOCK, block_generator
+from ._checks import real, whole
+from ._streams import RNG_BLOCK
 from .errors import InvalidParameterError
 from .fields import TRUNCATION
 from .params import ModelParams
@@ -91,8 +96,10 @@ _GROWTH = (1.0, 1.5, 2.0)
 _CUTOFF_RADII = (1.2, 1.5, 2.0, 3.0)
 #: Largest periodic grid (points) of an embedding.
 _MAX_EMBEDDING = 16_000_000
-#: Numbers drawn per sub-batch (bounds memory: 8 bytes each).
-_SUB_BATCH_NUMBERS = 4_000_000
+#: Numbers drawn per sub-batch and thread (bounds memory: 8 bytes each).
+_SUB_BATCH_NUMBERS = 2_000_000
+#: Threads of a sampler by default: the machine's cores, at most 4.
+_DEFAULT_THREADS = max(1, min(4, os.cpu_count() or 1))
 _PHI_LO = float(ndtr(-TRUNCATION))
 _PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
 #: ``|g|`` up to which the truncated-normal transform is a polynomial (beyond it: ``ndtr`` and ``ndtri``).
@@ -147,19 +154,22 @@ def truncated_unit(g: np.ndarray) -> np.ndarray:
     flat = g.reshape(-1)
     coef = _TRANSFORM_ODD
     top, second, rest = coef[-1], coef[-2], coef[-3::-1]
+    size = min(flat.size, _TRANSFORM_CHUNK)
+    s_buf, acc_buf, far_buf = np.empty(size), np.empty(size), np.empty(size, dtype=bool)
     for a in range(0, flat.size, _TRANSFORM_CHUNK):
         x = flat[a : a + _TRANSFORM_CHUNK]
-        far = np.flatnonzero(np.abs(x) > _POLY_CUT)
+        s, acc, far_mask = s_buf[: x.size], acc_buf[: x.size], far_buf[: x.size]
+        np.multiply(x, x, out=s)
+        np.greater(s, _POLY_CUT * _POLY_CUT, out=far_mask)
+        far = np.flatnonzero(far_mask)
         outside = _exact_truncated_unit(x[far])
-        s = x * x
-        acc = s * top
+        np.multiply(s, top, out=acc)
         acc += second
         for c in rest:
             acc *= s
             acc += c
-        acc *= x
-        acc[far] = outside
-        x[...] = acc
+        np.multiply(acc, x, out=x)
+        x[far] = outside
     return g
 
 
@@ -303,14 +313,14 @@ class _Independent:
 _Plan = _Circulant | _Kronecker | _Independent
 
 
-@dataclass(frozen=True, slots=True)
-class _Cursor:
-    """Generator of block ``block`` of stream ``seed``, positioned before unit ``unit``."""
+def unit_generator(seed: int, unit: int) -> np.random.Generator:
+    """Generator of unit ``unit`` of stream ``seed``: ``SFC64`` seeded by child ``unit % 256`` of block ``unit // 256``.
 
-    seed: int
-    block: int
-    unit: int
-    rng: np.random.Generator
+    That is ``SeedSequence(seed, spawn_key=(unit // RNG_BLOCK, unit % RNG_BLOCK))``, the
+    ``unit % 256``-th child of the sequence of block ``unit // 256`` of :mod:`._streams`.
+    """
+    block, child = divmod(unit, RNG_BLOCK)
+    return np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(block, child))))
 
 
 def _circulant_plan(
@@ -413,6 +423,9 @@ class CorrelatedSampler:
         Correlation length ``l`` (m).
     marginal
         ``"truncnormal"`` (default) or ``"lognormal"``.
+    threads
+        Threads that draw and transform samples (default: the machine's cores, at most 4);
+        the fields do not depend on it.
     """
 
     def __init__(
@@ -422,8 +435,11 @@ class CorrelatedSampler:
         kernel: str,
         correlation_m: float,
         marginal: str = "truncnormal",
+        *,
+        threads: int | None = None,
     ) -> None:
         sigma, length = validate_correlated(params, sigma_pa, kernel, correlation_m, marginal)
+        self.threads = _DEFAULT_THREADS if threads is None else whole("threads", threads, minimum=1)
         self.params = params
         self.sigma_pa = sigma
         self.kernel = kernel
@@ -434,53 +450,53 @@ class CorrelatedSampler:
         s2 = math.log1p((sigma / e0) ** 2)
         self._log_s = math.sqrt(s2)
         self._log_m = math.log(e0) - s2 / 2
-        # where the last draw stopped: consecutive ranges (a study's chunks) continue one
-        # generator instead of re-seeding it and drawing the skipped units again
-        self._cursor: _Cursor | None = None
 
     # -- Gaussian field ---------------------------------------------------------------------
     def gaussian(self, seed: int, start: int, stop: int) -> np.ndarray:
         """Standard Gaussian fields ``g`` of samples ``start <= i < stop`` of stream ``seed``, ``(m, nz, nx)``."""
         p = self.params
         out = np.empty((stop - start, p.nz, p.nx))
-        for b0, lo, g in self._blocks(seed, start, stop):
-            out[b0 + lo - start : b0 + lo - start + g.shape[0]] = g
+
+        def keep(first: int, g: np.ndarray) -> None:
+            out[first - start : first - start + g.shape[0]] = g
+
+        self._each_batch(seed, start, stop, keep)
         return out
 
-    def _blocks(self, seed: int, start: int, stop: int) -> Iterator[tuple[int, int, np.ndarray]]:
-        """Yield ``(block start, first sample offset, fields)`` sub-batches covering ``start..stop``.
+    def _each_batch(self, seed: int, start: int, stop: int, consume: Callable[[int, np.ndarray], None]) -> None:
+        """Call ``consume(first sample, fields)`` on sub-batches of fields covering samples ``start..stop``.
 
-        The fields may share memory with a scratch buffer: use each before taking the next.
+        Every unit draws from its own generator (:func:`unit_generator`), so the units are
+        split between threads in contiguous parts; ``consume`` is called from those threads,
+        on disjoint ranges, and may overwrite the fields (a scratch buffer).
         """
+        if stop <= start:
+            return
         plan = self._plan
         spu, npu = plan.samples_per_unit, plan.numbers_per_unit
+        u_lo, u_hi = start // spu, -(-stop // spu)
         per_draw = max(1, _SUB_BATCH_NUMBERS // npu)
-        buffer = np.empty((min(per_draw, -(-(stop - start) // spu) + 1), npu))
-        for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
-            b0 = block * RNG_BLOCK
-            lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-            u_lo, u_hi = lo // spu, -(-hi // spu)
-            rng, skip = self._stream(seed, block, u_lo)
-            while skip:  # advance the stream past the units before this range
-                k = min(skip, buffer.shape[0])
-                rng.standard_normal(out=buffer[:k])
-                skip -= k
-            for u0 in range(u_lo, u_hi, buffer.shape[0]):
-                u1 = min(u_hi, u0 + buffer.shape[0])
-                w = buffer[: u1 - u0]
-                rng.standard_normal(out=w)
-                g = plan.fields(w)
-                s0, s1 = u0 * spu, u1 * spu
-                a, b = max(s0, lo), min(s1, hi)
-                yield b0, a, g[a - s0 : b - s0]
-            self._cursor = _Cursor(seed, block, u_hi, rng)
+        parts = min(self.threads, u_hi - u_lo)
+        edges = [u_lo + (u_hi - u_lo) * k // parts for k in range(parts + 1)]
 
-    def _stream(self, seed: int, block: int, unit: int) -> tuple[np.random.Generator, int]:
-        """Generator of ``(seed, block)`` and how many units to skip to reach ``unit``."""
-        cursor, self._cursor = self._cursor, None
-        if cursor is not None and (cursor.seed, cursor.block) == (seed, block) and cursor.unit <= unit:
-            return cursor.rng, unit - cursor.unit
-        return block_generator(seed, block), unit
+        def work(a: int, b: int) -> None:
+            buffer = np.empty((min(per_draw, b - a), npu))
+            for u0 in range(a, b, buffer.shape[0]):
+                u1 = min(b, u0 + buffer.shape[0])
+                w = buffer[: u1 - u0]
+                for k in range(u1 - u0):
+                    unit_generator(seed, u0 + k).standard_normal(out=w[k])
+                g = plan.fields(w)
+                s0 = u0 * spu
+                lo, hi = max(s0, start), min(u1 * spu, stop)
+                consume(lo, g[lo - s0 : hi - s0])
+
+        if parts == 1:
+            work(u_lo, u_hi)
+            return
+        with ThreadPoolExecutor(max_workers=parts) as pool:
+            for fut in [pool.submit(work, edges[k], edges[k + 1]) for k in range(parts)]:
+                fut.result()
 
     # -- marginal ---------------------------------------------------------------------------
     def modulus(self, g: np.ndarray) -> np.ndarray:
@@ -502,19 +518,29 @@ class CorrelatedSampler:
 
     # -- samples ----------------------------------------------------------------------------
     def cells(self, seed: int, start: int, stop: int) -> np.ndarray:
-        """Cell moduli ``(m, nz, nx)`` (Pa) of samples ``start <= i < stop``."""
-        return self.modulus(self.gaussian(seed, start, stop))
+        """Cell moduli ``(m, nz, nx)`` (Pa) of samples ``start <= i < stop`` (``T`` of :meth:`gaussian`)."""
+        p = self.params
+        out = np.empty((stop - start, p.nz, p.nx))
+
+        def moduli(first: int, g: np.ndarray) -> None:
+            out[first - start : first - start + g.shape[0]] = self.modulus(g)
+
+        self._each_batch(seed, start, stop, moduli)
+        return out
 
     def columns(self, seed: int, start: int, stop: int) -> np.ndarray:
         """Column stiffness ``(m, nx)`` (N/m) of samples ``start <= i < stop`` (the fields of :meth:`cells`)."""
         p = self.params
         out = np.empty((stop - start, p.nx))
         factor = p.dx_m * p.dz_m / p.pad_thickness_m
-        for b0, lo, g in self._blocks(seed, start, stop):
-            i = b0 + lo - start
+
+        def column_sums(first: int, g: np.ndarray) -> None:
+            i = first - start
             if self.marginal == "truncnormal":  # sum_i (E0 + sigma t_i) = nz E0 + sigma sum_i t_i
                 t = self._truncated_unit(g).sum(axis=1)
                 out[i : i + g.shape[0]] = (p.nz * p.young_modulus_pa + self.sigma_pa * t) * factor
             else:
                 out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor
+
+        self._each_batch(seed, start, stop, column_sums)
         return out

@@ -123,7 +123,9 @@ def test_marginal_ks(small: ModelParams, marginal: str, length: float) -> None:
 def test_ks_rejects_the_wrong_marginal(small: ModelParams) -> None:
     """The KS check can fail: lognormal draws are not the truncated normal."""
     sigma, e0 = 800e6, small.young_modulus_pa
-    values = CorrelatedSampler(small, sigma, "exponential", 1e-6, "lognormal").cells(3, 0, 30).ravel()
+    # seed 4: under the per-unit SFC64 streams seed 3 is a 1-in-1000 draw here (p = 8e-4; the p-values
+    # of 400 seeds are uniform: 0.5 % below 1e-3, 4.8 % below 0.05)
+    values = CorrelatedSampler(small, sigma, "exponential", 1e-6, "lognormal").cells(4, 0, 30).ravel()
     assert stats.kstest(values, stats.truncnorm(-3, 3, loc=e0, scale=sigma).cdf).pvalue < 1e-6
     law = stats.lognorm(math.sqrt(math.log1p((sigma / e0) ** 2)), scale=e0 / math.sqrt(1 + (sigma / e0) ** 2))
     assert stats.kstest(values, law.cdf).pvalue > 1e-3
@@ -235,3 +237,34 @@ def test_transform_polynomial_meets_its_bound() -> None:
     out = truncated_unit(field)
     assert out is field
     np.testing.assert_allclose(out, ref, atol=TRANSFORM_ERROR, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length"),
+    [("exponential", 1e-6), ("exponential", 2e-3), ("exponential", 0.05), ("squared-exponential", 0.02)],
+)
+def test_threads_give_bit_identical_fields(small: ModelParams, kernel: str, length: float) -> None:
+    """The units of a range are split between threads; the fields and columns do not depend on how many."""
+    ref = CorrelatedSampler(small, 500e6, kernel, length, threads=1)
+    columns, cells = ref.columns(9, 3, 300), ref.cells(9, 250, 262)
+    for threads in (2, 3, 7):
+        sampler = CorrelatedSampler(small, 500e6, kernel, length, threads=threads)
+        np.testing.assert_array_equal(sampler.columns(9, 3, 300), columns)
+        np.testing.assert_array_equal(sampler.cells(9, 250, 262), cells)
+
+
+def test_each_unit_has_its_own_documented_stream(small: ModelParams) -> None:
+    """Sample i of independent cells is the normals of SFC64(SeedSequence(seed, spawn_key=(i // 256, i % 256)))."""
+    sampler = CorrelatedSampler(small, 500e6, "exponential", 1e-6)
+    assert sampler.embedding.method == "independent"
+    g = sampler.gaussian(12, 250, 260)
+    for k, i in enumerate(range(250, 260)):
+        rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(12, spawn_key=(i // 256, i % 256))))
+        np.testing.assert_array_equal(g[k], rng.standard_normal((small.nz, small.nx)))
+
+
+def test_threads_must_be_a_positive_whole_number(small: ModelParams) -> None:
+    for bad in (0, -1, 1.5):
+        with pytest.raises(InvalidParameterError) as err:
+            CorrelatedSampler(small, 500e6, "exponential", 1e-3, threads=bad)  # type: ignore[arg-type]
+        assert err.value.name == "threads"
