@@ -183,10 +183,40 @@ def _document_400s(app: FastAPI) -> None:
                                 },
                             },
                         )
+            _document_links(doc)
             app.openapi_schema = doc
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+#: OpenAPI links of a submitted study (``202`` of ``POST /v1/studies``): its id is the ``study_id``
+#: of these operations (clients and schemathesis' stateful tests follow them).
+_STUDY_LINKS = {
+    "GetStudy": ("get", "/v1/studies/{study_id}", "its status and progress"),
+    "FollowStudy": ("get", "/v1/studies/{study_id}/events", "its progress as Server-Sent Events"),
+    "GetStudyResult": ("get", "/v1/studies/{study_id}/result", "its result once it has ended"),
+    "GetStudyResultCsv": ("get", "/v1/studies/{study_id}/result.csv", "its result as CSV once it has ended"),
+    "GetStudyFigure": ("get", "/v1/studies/{study_id}/figures/{name}.png", "a figure of its result"),
+    "CancelStudy": ("delete", "/v1/studies/{study_id}", "cancel it"),
+}
+
+
+def _document_links(doc: dict[str, Any]) -> None:
+    """Add the links from a submitted study to the operations on it."""
+    paths = doc.get("paths", {})
+    created = paths.get("/v1/studies", {}).get("post", {}).get("responses", {}).get("202")
+    if created is None:
+        return
+    links = created.setdefault("links", {})
+    for name, (method, path, what) in _STUDY_LINKS.items():
+        op = paths.get(path, {}).get(method)
+        if op is not None and "operationId" in op:
+            links[name] = {
+                "operationId": op["operationId"],
+                "parameters": {"study_id": "$response.body#/id"},
+                "description": f"the `id` of the answer is the `study_id` of {method.upper()} {path}: {what}",
+            }
 
 
 def _offline_docs(app: FastAPI) -> None:
@@ -245,6 +275,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
             metrics.watch_jobs(
                 lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
             )
+            metrics.watch_sync(lambda: dict(manager.sync.abandoned), lambda: dict(manager.sync.stopped))
             app.state.settings = settings
             app.state.sessions = sessions
             app.state.manager = manager

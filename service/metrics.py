@@ -34,6 +34,21 @@ class _JobCollector(Collector):
         )
 
 
+class _SyncCollector(Collector):
+    def __init__(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
+        self._abandoned, self._stopped = abandoned, stopped
+
+    def collect(self) -> Iterator[Metric]:
+        for name, doc, counts in (
+            ("squeal_sync_abandoned", "Synchronous requests given up (client gone, time limit)", self._abandoned()),
+            ("squeal_sync_stopped", "Work of abandoned synchronous requests stopped before its end", self._stopped()),
+        ):
+            family = CounterMetricFamily(name, doc, labels=["reason"])
+            for reason, n in sorted(counts.items()):
+                family.add_metric([reason], n)
+            yield family
+
+
 class ServiceMetrics:
     """The metrics of one app."""
 
@@ -52,6 +67,10 @@ class ServiceMetrics:
     ) -> None:
         """Register the job gauges (read at scrape time)."""
         self.registry.register(_JobCollector(counts, samples, rate))
+
+    def watch_sync(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
+        """Register the synchronous requests' counters (read at scrape time)."""
+        self.registry.register(_SyncCollector(abandoned, stopped))
 
     def render(self) -> bytes:
         """The text exposition format."""

@@ -17,6 +17,7 @@ __all__ = [
     "GridSpec",
     "HealthPublic",
     "ModePublic",
+    "PartialPointPublic",
     "PointPublic",
     "Progress",
     "RandomField",
@@ -38,14 +39,24 @@ Mu = Annotated[float, Field(ge=0, le=10, allow_inf_nan=False, description="frict
 SigmaMpa = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False, description="standard deviation (MPa)")]
 
 
+_MIN_PATCH_MM = 1e-300
+
+
 def _patch_in_metres(value: float) -> float:
-    if value * 1e-3 == 0.0:
-        raise ValueError(f"a patch edge of {value!r} mm is 0 m in SI units; give at least 1e-300 mm")
+    if value < _MIN_PATCH_MM:  # the schema's minimum; below it a patch edge may be 0 m in SI units
+        raise ValueError(
+            f"a patch edge of {value!r} mm is below {_MIN_PATCH_MM:g} mm (it may be 0 m in SI units); "
+            f"give at least {_MIN_PATCH_MM:g} mm"
+        )
     return value
 
 
 PatchMm = Annotated[
-    float, Field(gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)"), AfterValidator(_patch_in_metres)
+    float,
+    Field(
+        gt=0, le=1e4, allow_inf_nan=False, description="patch edge (mm)", json_schema_extra={"minimum": _MIN_PATCH_MM}
+    ),
+    AfterValidator(_patch_in_metres),
 ]
 CorrelationMm = Annotated[
     float, Field(ge=1e-6, le=1e6, allow_inf_nan=False, description="correlation length l (mm, spec section 11)")
@@ -122,6 +133,25 @@ class GridSpec(_Strict):
 class StudyCreate(_Strict):
     """A Monte-Carlo study over a grid; every point uses the same ``seed``."""
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "preset": "paper",
+                    "params": {},
+                    "grid": {"mu": [0.25, 0.3], "sigma_mpa": [100, 300], "patch_mm": [2]},
+                    "samples": 64,
+                    "seed": 42,
+                },
+                {
+                    "grid": {"mu": [0.3], "sigma_mpa": [500], "correlation_mm": [1], "kernel": "exponential"},
+                    "samples": 16,
+                    "seed": 7,
+                },
+            ]
+        }
+    )
+
     preset: str = _PRESET
     params: dict[str, ParamValue] = Field(default_factory=dict, max_length=64, description=_PARAMS_DOC)
     grid: GridSpec
@@ -135,6 +165,17 @@ class Progress(BaseModel):
 
     done: int
     total: int
+
+
+class PartialPointPublic(BaseModel):
+    """A grid point begun and not finished: how many of its samples are stored."""
+
+    index: int = Field(description="position of the point in the grid (mu slowest, size fastest)")
+    mu: float
+    sigma_mpa: float
+    patch_mm: float | None = Field(description="patch edge (mm); null for a correlated field")
+    correlation_mm: float | None = Field(description="correlation length (mm); null for patches")
+    samples: Progress = Field(description="samples stored of the point's samples")
 
 
 class StudyPublic(BaseModel):
@@ -154,6 +195,12 @@ class StudyPublic(BaseModel):
     started_at: datetime | None
     finished_at: datetime | None
     error: str | None = Field(description="why the study failed (null otherwise)")
+    partial_points: list[PartialPointPublic] = Field(
+        default_factory=list,
+        description="grid points begun and not finished, with the samples stored of each: while it runs, the "
+        "points in progress; once cancelled or failed, how far the running ones got (their samples are not "
+        "in the result, which has finished points only); empty once succeeded",
+    )
 
 
 class StudiesPublic(BaseModel):
@@ -201,10 +248,16 @@ class StudyResultPublic(BaseModel):
     """The result of a finished study, points in grid order (mu slowest, patch fastest)."""
 
     points: list[PointPublic]
+    partial_points: list[PartialPointPublic] = Field(
+        default_factory=list,
+        description="a cancelled or failed study's points begun and not finished (samples stored of each)",
+    )
 
 
 class RandomField(_Strict):
     """A random field as in ``squeal analyse --sigma-mpa S (--patch-mm P | --kernel K --correlation-mm L) --seed N``."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"sigma_mpa": 300, "patch_mm": 2, "seed": 1}]})
 
     sigma_mpa: SigmaMpa
     patch_mm: PatchMm | None = Field(default=None, description="patch edge (mm); or give kernel and correlation_mm")
@@ -234,6 +287,12 @@ class _ModelRequest(_Strict):
 
 class AnalysisCreate(_ModelRequest):
     """One analysis (``squeal analyse --json``)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [{"mu": 0.3}, {"mu": 0.3, "field": {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}}]
+        }
+    )
 
     mu: Mu = 0.3
 
@@ -269,6 +328,8 @@ class AnalysisPublic(BaseModel):
 
 class SweepCreate(_ModelRequest):
     """A friction sweep (``squeal sweep --json``): ``mu_start, mu_start + mu_step, ..., mu_stop``."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"mu_start": 0.1, "mu_stop": 0.5, "mu_step": 0.05}]})
 
     mu_start: Mu
     mu_stop: Mu
@@ -309,6 +370,8 @@ ModeName = Literal["disc", "pad_translation", "pad_tilt"]
 
 class SensitivityCreate(_ModelRequest):
     """The sensitivity of the lock-in pair to the column moduli (``squeal sensitivity --json``)."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"mu": 0.2, "pair": ["pad_translation", "pad_tilt"]}]})
 
     mu: Mu
     pair: list[ModeName] | None = Field(

@@ -10,7 +10,7 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from squeal_model import SquealError, analyse, mu_grid, sweep
+from squeal_model import SquealError, analyse, mu_grid
 from squeal_model.field_source import CorrelatedField, FieldSpec, PatchField, resolve_field
 from squeal_model.io import parse_field
 
@@ -18,6 +18,7 @@ from ..errors import RequestInvalidError, from_core
 from ..jobs import specs
 from ..jobs.manager import JobManager
 from ..jobs.sync import SyncWork
+from ..jobs.tasks import sweep_task
 from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SensitivityCreate, SweepCreate, SweepPublic
 from ..settings import Settings
 from .deps import CurrentKey, ManagerDep, SettingsDep
@@ -113,7 +114,9 @@ async def create_analysis(
     "/analyses/upload", response_model=AnalysisPublic, summary="One analysis of an uploaded field", responses=_ERRORS
 )
 async def create_analysis_upload(
-    request: Annotated[str, Form(description='the analysis request as JSON, e.g. {"mu": 0.3}; no `field`')],
+    request: Annotated[
+        str, Form(min_length=1, description='the analysis request as JSON, e.g. {"mu": 0.3}; no `field`')
+    ],
     field: Annotated[UploadFile, File(description="cell Young moduli (Pa): .npy or CSV, shape (nz, nx)")],
     key: CurrentKey,
     settings: SettingsDep,
@@ -162,11 +165,12 @@ async def create_sweep(
         )
     return await _run(
         manager.sync,
-        sweep,
+        sweep_task,
         params,
         mus,
         modulus_pa=modulus,
         tolerance=body.tolerance,
         precision=body.precision,
         disconnected=request.is_disconnected,
+        stoppable=True,
     )

@@ -19,7 +19,15 @@ from ..figures import FIGURES, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
 from ..models import PointResult, Study
-from ..schemas import ErrorPublic, Progress, StudiesPublic, StudyCreate, StudyPublic, StudyResultPublic
+from ..schemas import (
+    ErrorPublic,
+    PartialPointPublic,
+    Progress,
+    StudiesPublic,
+    StudyCreate,
+    StudyPublic,
+    StudyResultPublic,
+)
 from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep
 
 __all__ = ["router", "study_public"]
@@ -34,10 +42,33 @@ _MAX_CURSOR = 2**31 - 1  # study sequence numbers are 32-bit integers on every d
 StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
-def study_public(study: Study | store.StudyRecord) -> StudyPublic:
-    """The public view of a stored study."""
+def _partial_points(study: Study | store.StudyRecord, partial: tuple[tuple[int, int], ...]) -> list[PartialPointPublic]:
+    if not partial:
+        return []
+    grid = store.grid_points(study.grid)
+    correlated = "correlation_mm" in study.grid
+    out = []
+    for index, done in partial:
+        mu, sigma_mpa, size_mm = grid[index]
+        out.append(
+            PartialPointPublic(
+                index=index,
+                mu=mu,
+                sigma_mpa=sigma_mpa,
+                patch_mm=None if correlated else size_mm,
+                correlation_mm=size_mm if correlated else None,
+                samples=Progress(done=done, total=study.samples),
+            )
+        )
+    return out
+
+
+def study_public(study: Study | store.StudyRecord, partial: tuple[tuple[int, int], ...] | None = None) -> StudyPublic:
+    """The public view of a stored study (``partial``: that of a :class:`store.StudyRecord` when not given)."""
     created = as_utc(study.created_at)
     assert created is not None
+    if partial is None:
+        partial = study.partial if isinstance(study, store.StudyRecord) else ()
     return StudyPublic(
         id=study.id,
         status=study.status,  # type: ignore[arg-type]
@@ -53,6 +84,7 @@ def study_public(study: Study | store.StudyRecord) -> StudyPublic:
         started_at=as_utc(study.started_at),
         finished_at=as_utc(study.finished_at),
         error=study.error,
+        partial_points=_partial_points(study, partial),
     )
 
 
@@ -117,19 +149,22 @@ async def list_studies(
     key: CurrentKey,
     sessions: SessionsDep,
     limit: Annotated[int, Query(ge=1, le=100, description="studies per page")] = 20,
-    cursor: Annotated[str | None, Query(max_length=32, description="`next_cursor` of the previous page")] = None,
+    cursor: Annotated[
+        int | None, Query(ge=1, le=_MAX_CURSOR, description="`next_cursor` of the previous page", examples=[42])
+    ] = None,
     status: Annotated[StatusFilter | None, Query(description="only studies with this status")] = None,
 ) -> StudiesPublic:
     """The caller's studies, newest first."""
-    before: int | None = None
-    if cursor is not None:
-        if not cursor.isdigit() or not 1 <= int(cursor) <= _MAX_CURSOR:
-            raise RequestInvalidError(("query", "cursor"), f"invalid cursor {cursor!r}; pass a `next_cursor` value")
-        before = int(cursor)
-    rows, nxt = await run_in_threadpool(
-        lambda: store.list_studies(sessions, key.id, limit=limit, before_seq=before, status=status)
+    before = cursor
+
+    def page() -> tuple[list[Study], int | None, dict[str, tuple[tuple[int, int], ...]]]:
+        rows, nxt = store.list_studies(sessions, key.id, limit=limit, before_seq=before, status=status)
+        return rows, nxt, store.partial_samples(sessions, [s.id for s in rows if s.status != "succeeded"])
+
+    rows, nxt, partial = await run_in_threadpool(page)
+    return StudiesPublic(
+        data=[study_public(s, partial.get(s.id, ())) for s in rows], next_cursor=None if nxt is None else str(nxt)
     )
-    return StudiesPublic(data=[study_public(s) for s in rows], next_cursor=None if nxt is None else str(nxt))
 
 
 @router.get("/{study_id}", response_model=StudyPublic, summary="Status of a study", responses=_ERRORS)
@@ -147,7 +182,10 @@ async def get_study(study_id: str, key: CurrentKey, reads: ReadsDep) -> StudyPub
 async def cancel_study(
     study_id: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep, manager: ManagerDep
 ) -> StudyPublic:
-    """Cancel a queued or running study; its finished grid points are kept."""
+    """Cancel a queued or running study; its finished grid points are kept.
+
+    The answer's ``partial_points`` say how far the points that were running got (samples stored).
+    """
     study = await _owned(reads, study_id, key.id)
     if study.status in ("succeeded", "failed"):
         raise ApiError(409, f"study {study_id} has already {study.status}; nothing to cancel")
@@ -174,7 +212,20 @@ async def cancel_study(
             ),
             "content": {
                 "text/event-stream": {
-                    "schema": {"type": "string"},
+                    # Open API 3.1: `schema` of an event stream describes one event
+                    "schema": {
+                        "type": "object",
+                        "required": ["event", "data"],
+                        "properties": {
+                            "event": {"type": "string", "enum": ["progress", "end", "stopping"]},
+                            "data": {
+                                "type": "string",
+                                "description": "the study status (a `StudyPublic` object) as JSON",
+                                "contentMediaType": "application/json",
+                                "contentSchema": {"$ref": "#/components/schemas/StudyPublic"},
+                            },
+                        },
+                    },
                     "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
                 }
             },
@@ -253,11 +304,13 @@ _RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the stu
 async def study_result(study_id: str, key: CurrentKey, sessions: SessionsDep, reads: ReadsDep) -> dict[str, Any]:
     """Every finished grid point with the ``squeal study --json`` fields (all points once succeeded).
 
-    A cancelled or failed study returns the points that finished before it ended.
+    A cancelled or failed study returns the points that finished before it ended, and in
+    ``partial_points`` how far the points that were running got.
     """
     study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
-    return {"points": [_point_dict(p, study.grid) for p in points]}
+    partial = study_public(study).partial_points
+    return {"points": [_point_dict(p, study.grid) for p in points], "partial_points": partial}
 
 
 _STATS = ("min", "max", "mean", "p05", "p50", "p95")

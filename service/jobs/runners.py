@@ -46,6 +46,11 @@ class Runner(Protocol):
         """Whether its tasks run in other processes of this host (large inputs can go as files)."""
         ...
 
+    @property
+    def same_host(self) -> bool:
+        """Whether its tasks run on this host (they see its files: stop tokens of :mod:`.sync`)."""
+        ...
+
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)``; the future holds its result or exception."""
         ...
@@ -58,6 +63,7 @@ class InlineRunner:
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-inline")
         self.parallelism = 1
         self.shares_files = False  # same process: arguments are passed, not pickled
+        self.same_host = True
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)`` on the runner's thread."""
@@ -96,6 +102,7 @@ class ProcessRunner:
         self._pool = self._new_pool()
         self.parallelism = workers
         self.shares_files = True
+        self.same_host = True
         self.pools_replaced = 0
         self._closed = False
         self._repairer = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-pool-repair")
@@ -202,6 +209,7 @@ class DaskRunner:
             raise ConnectionError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         self._nthreads = self._count_threads()
         self.shares_files = False  # workers may run on other hosts
+        self.same_host = False
         self._refresh_s = refresh_s
         self._closed = threading.Event()
         self._refresher = threading.Thread(target=self._refresh, name="squeal-dask-nthreads", daemon=True)

@@ -45,6 +45,7 @@ __all__ = [
     "list_keys",
     "list_studies",
     "load_chunks",
+    "partial_samples",
     "point_results",
     "read_study",
     "revoke_key",
@@ -109,9 +110,18 @@ class StudyRecord:
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
+    #: ``(point index, samples stored)`` of the grid points begun and not finished, in grid order
+    partial: tuple[tuple[int, int], ...] = ()
 
 
-_READ_STUDY = select(*(_studies.c[f.name] for f in fields(StudyRecord))).where(_studies.c.id == bindparam("study_id"))
+_RECORD_COLUMNS = [f.name for f in fields(StudyRecord) if f.name != "partial"]
+_READ_STUDY = select(*(_studies.c[name] for name in _RECORD_COLUMNS)).where(_studies.c.id == bindparam("study_id"))
+_PARTIAL = (
+    select(_chunks.c.point_index, func.sum(_chunks.c.stop - _chunks.c.start))
+    .where(_chunks.c.study_id == bindparam("study_id"))
+    .group_by(_chunks.c.point_index)
+    .order_by(_chunks.c.point_index)
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -288,7 +298,27 @@ def read_study(sessions: Sessions, study_id: str) -> StudyRecord | None:
     engine = sessions.kw["bind"]
     with engine.connect() as conn:
         row = conn.execute(_READ_STUDY, {"study_id": study_id}).first()
-    return None if row is None else StudyRecord(*row)
+        if row is None:
+            return None
+        partial = tuple((int(i), int(n)) for i, n in conn.execute(_PARTIAL, {"study_id": study_id}))
+    return StudyRecord(**row._mapping, partial=partial)
+
+
+def partial_samples(sessions: Sessions, study_ids: Sequence[str]) -> dict[str, tuple[tuple[int, int], ...]]:
+    """``(point index, samples stored)`` of the begun, unfinished points of each study (stored chunks)."""
+    if not study_ids:
+        return {}
+    with sessions() as s:
+        rows = s.execute(
+            select(_chunks.c.study_id, _chunks.c.point_index, func.sum(_chunks.c.stop - _chunks.c.start))
+            .where(_chunks.c.study_id.in_(list(study_ids)))
+            .group_by(_chunks.c.study_id, _chunks.c.point_index)
+            .order_by(_chunks.c.study_id, _chunks.c.point_index)
+        ).all()
+    out: dict[str, list[tuple[int, int]]] = {}
+    for sid, index, n in rows:
+        out.setdefault(sid, []).append((int(index), int(n)))
+    return {sid: tuple(v) for sid, v in out.items()}
 
 
 def list_studies(
@@ -307,15 +337,20 @@ def list_studies(
     return rows, None
 
 
-def cancel_study(sessions: Sessions, study_id: str, key_id: int) -> Study | None:
-    """Cancel a queued or running study (finished points are kept); return it, or ``None`` if not found."""
+def cancel_study(sessions: Sessions, study_id: str, key_id: int) -> StudyRecord | None:
+    """Cancel a queued or running study; return it, or ``None`` if not found.
+
+    Finished points are kept, and so are the stored chunks of the points begun and not finished
+    (:attr:`StudyRecord.partial` says how far each got; chunks that return later are not stored).
+    """
     with sessions.begin() as s:
         s.execute(
             update(Study)
             .where(Study.id == study_id, Study.key_id == key_id, Study.status.in_(ACTIVE))
             .values(status="cancelled", finished_at=utcnow())
         )
-    return get_study(sessions, study_id, key_id)
+    record = read_study(sessions, study_id)
+    return record if record is not None and record.key_id == key_id else None
 
 
 def unfinished_study_ids(sessions: Sessions) -> list[str]:

@@ -10,22 +10,43 @@ summarised from stored chunks is bitwise ``squeal_model.run_study``.
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from squeal_model import ModelParams, StudyPoint, sample_range, summarise
+from squeal_model import ModelParams, StudyPoint, Sweep, sample_range, summarise, sweep
 from squeal_model.montecarlo import SampleBatch
 
 __all__ = [
+    "SyncStoppedError",
     "decode_batch",
     "encode_batch",
     "sample_chunk",
     "summarise_chunk_file",
     "summarise_chunks",
+    "sweep_task",
     "write_chunk_file",
 ]
+
+
+class SyncStoppedError(Exception):
+    """A synchronous task's stop token was deleted (its request was abandoned): the task stopped."""
+
+
+def sweep_task(params: ModelParams, mu: np.ndarray, *, stop_token: str | None = None, **kwargs: Any) -> Sweep:
+    """``squeal_model.sweep(params, mu, **kwargs)`` that stops when the file ``stop_token`` is gone.
+
+    It looks after each batch of friction coefficients the core computes (``SWEEP_CHUNK``, 2048:
+    a fraction of a second at the paper's resolution) and raises :class:`SyncStoppedError`.
+    """
+
+    def progress(done: int, total: int) -> None:
+        if stop_token is not None and not os.path.exists(stop_token):
+            raise SyncStoppedError(f"after {done} of {total} friction coefficients")
+
+    return sweep(params, mu, progress=progress, **kwargs)
 
 
 def encode_batch(batch: SampleBatch) -> bytes:

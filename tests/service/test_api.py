@@ -138,6 +138,36 @@ async def test_result_is_409_while_running_and_cancel_keeps_finished_points(api:
         assert (await c.delete(f"/v1/studies/{sid}")).json()["status"] == "cancelled"
 
 
+async def test_a_cancelled_study_says_how_far_the_running_point_got(api: Api) -> None:
+    n = 64 * 1024
+    body = {**BODY, "grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0, 4.0]}, "samples": n}
+    async with api.client() as c:
+        sid = (await c.post("/v1/studies", json=body)).json()["id"]
+        while (await c.get(f"/v1/studies/{sid}")).json()["progress"]["done"] < 3 * 1024:
+            await asyncio.sleep(0.02)
+        cancelled = (await c.delete(f"/v1/studies/{sid}")).json()
+        assert cancelled["status"] == "cancelled" and cancelled["points"]["done"] == 0
+        done = cancelled["progress"]["done"]
+        assert 3 * 1024 <= done < n and done % 1024 == 0
+        partial = {"index": 0, "mu": 0.3, "sigma_mpa": 300.0, "patch_mm": 2.0, "correlation_mm": None}
+        assert cancelled["partial_points"] == [{**partial, "samples": {"done": done, "total": n}}]
+        await asyncio.sleep(0.5)  # chunks that return after the cancellation are not stored
+        status = (await c.get(f"/v1/studies/{sid}")).json()
+        assert status["partial_points"] == cancelled["partial_points"] and status["progress"]["done"] == done
+        listed = (await c.get("/v1/studies")).json()["data"]
+        assert [s["partial_points"] for s in listed if s["id"] == sid] == [cancelled["partial_points"]]
+        result = (await c.get(f"/v1/studies/{sid}/result")).json()
+        assert result == {"points": [], "partial_points": cancelled["partial_points"]}
+
+
+async def test_a_succeeded_study_has_no_partial_points(api: Api) -> None:
+    async with api.client() as c:
+        sid = (await c.post("/v1/studies", json=tiny())).json()["id"]
+        status = await wait_status(c, sid, ("succeeded",))
+        assert status["partial_points"] == []
+        assert (await c.get(f"/v1/studies/{sid}/result")).json()["partial_points"] == []
+
+
 async def test_a_finished_study_cannot_be_cancelled(api: Api) -> None:
     async with api.client() as c:
         sid = (await c.post("/v1/studies", json=tiny())).json()["id"]

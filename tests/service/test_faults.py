@@ -11,6 +11,10 @@ Read top to bottom, this module is what the service guarantees when things go wr
    at the next start.
 4. The per-key running-study limit holds under concurrent submissions
    (``tests/service/test_keys.py``, SQLite and PostgreSQL).
+5. A client that disconnects from a synchronous sweep stops its work: the sweep stops in its worker
+   between two batches of friction coefficients, and its slot is free at once for the next request.
+6. PostgreSQL stopped and started under a running study: the study waits for the database and goes
+   on, nothing is lost, and the result is exactly ``squeal study``'s.
 
 These tests are marked ``faults`` (deselect locally with ``-m "not faults"``); CI runs them.
 """
@@ -225,3 +229,49 @@ async def test_dask_runner_survives_a_killed_worker(tmp_path: Path) -> None:
             study = await wait_status(c, sid, ("succeeded", "failed"), timeout=180)
             assert study["status"] == "succeeded", study
             assert_points_equal_library(body, (await c.get(f"/v1/studies/{sid}/result")).json())
+
+
+def _metric(text: str, name: str) -> float:
+    for line in text.splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[1])
+    raise AssertionError(f"{name} not in /metrics:\n{text}")
+
+
+def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Path) -> None:
+    # Limits raised so that one sweep computes for many seconds: 50 001 friction coefficients at 2000
+    # columns (5-15 s; the task looks at its stop token after every 2048 of them).
+    env = {
+        **server_env(tmp_path),
+        "SQUEAL_MAX_SYNC_REQUESTS": "1",
+        "SQUEAL_MAX_SWEEP_POINTS": "100001",
+        "SQUEAL_MAX_SWEEP_COST": str(10**10),
+    }
+    key = create_key(env)
+    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 2e-5, "params": {"nx": 2000, "nz": 10}}
+    small = {"mu_start": 0.1, "mu_stop": 0.5, "mu_step": 0.05, "params": SMALL}
+    headers = {"Authorization": f"Bearer {key}"}
+    with (
+        service_process(env, tmp_path / "server.log") as server,
+        httpx.Client(base_url=server.url, headers=headers, timeout=60) as c,
+    ):
+        assert c.post("/v1/sweeps", json=small).status_code == 200  # the pool's workers have started
+        with pytest.raises(httpx.ReadTimeout):  # the client gives up after 2 s and closes its connection
+            httpx.post(f"{server.url}/v1/sweeps", json=big, headers=headers, timeout=2.0)
+        gone = time.monotonic()
+        # The one synchronous slot is busy while the sweep computes; it is free again once the sweep
+        # has stopped, long before the sweep would have finished.
+        while (r := c.post("/v1/sweeps", json=small)).status_code == 429:
+            assert time.monotonic() - gone < 8, "the abandoned sweep still holds its slot"
+            time.sleep(0.1)
+        freed_in = time.monotonic() - gone
+        assert r.status_code == 200, r.text
+        metrics = c.get("/metrics").text
+        assert _metric(metrics, 'squeal_sync_abandoned_total{reason="disconnected"}') == 1
+        assert _metric(metrics, 'squeal_sync_stopped_total{reason="disconnected"}') == 1
+        # For comparison: the same sweep to its end (a client that waits).
+        start = time.monotonic()
+        assert c.post("/v1/sweeps", json=big, timeout=300).status_code == 200
+        full = time.monotonic() - start
+    print(f"slot free {freed_in:.2f} s after the client left; the whole sweep takes {full:.2f} s")
+    assert freed_in < full / 2, (freed_in, full)

@@ -108,7 +108,7 @@ async def test_out_of_range_cursor_is_422(api: Api, cursor: str) -> None:
         r = await c.get("/v1/studies", params={"cursor": cursor})
         assert r.status_code == 422, r.text
         assert _locs(r.json()) == [["query", "cursor"]]
-        assert "cursor" in r.json()["detail"][0]["msg"]
+        assert "less than or equal to 2147483647" in r.json()["detail"][0]["msg"]
 
 
 @pytest.mark.parametrize(

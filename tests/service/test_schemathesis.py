@@ -1,30 +1,46 @@
-"""Property-based requests generated from ``/openapi.json`` (schemathesis) against a real server, authorised.
+"""schemathesis against a real server: every check, the schema's examples, generated and stateful requests.
 
-About 15 operations x 30 examples: no 5xx, and every response conforms to the schema (status code,
-content type, body).
+``st run`` (schemathesis' CLI, so that all its phases run: examples, coverage, fuzzing and
+stateful) with every check enabled, authorised, with a fixed seed and a bounded number of
+examples per operation (about a thousand requests, well under a minute on a quiet machine). The
+stateful phase follows the OpenAPI links of ``POST /v1/studies`` (status, events, result, CSV,
+figures, cancel). Two checks are narrowed, each for a documented reason (see ``CONFIG``).
 """
 
 from __future__ import annotations
 
+import re
+import subprocess
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
-import schemathesis
-from hypothesis import HealthCheck, given, settings
-from schemathesis.checks import not_a_server_error
-from schemathesis.specs.openapi.checks import (
-    content_type_conformance,
-    response_schema_conformance,
-    status_code_conformance,
-)
 
-from tests.support.servers import ServiceProcess, create_key, service_process
+from tests.support.servers import ServiceProcess, create_key, service_process, venv_bin
 
 pytestmark = pytest.mark.service
 
+# Every check is enabled by default (a run without --checks), except what this file turns off.
+CONFIG = """
+[checks.use_after_free]
+# DELETE /v1/studies/{id} cancels a study and keeps it: its status and the points it finished stay
+# readable (docs/service.md, "DELETE marks the study cancelled"), so a GET after it is 200 by design.
+enabled = false
+
+[[operations]]
+# Whether the model can answer a schema-valid request depends on the physics and on limits that
+# relate several fields (no contact at a high mu, points x cells of a sweep, samples x points x
+# cells of a study, an uploaded field's shape against nx and nz), which JSON Schema cannot state:
+# such requests are 422 naming the field and the reason. Only these operations' acceptance of
+# valid data is not checked; their rejection of invalid data is.
+include-method = "POST"
+include-path-regex = "^/v1/(studies|analyses|analyses/upload|sweeps|sensitivity)$"
+checks.positive_data_acceptance.enabled = false
+"""
+
 
 @pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProcess, str]]:
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProcess, str, Path]]:
     tmp = tmp_path_factory.mktemp("schemathesis")
     env = {
         "SQUEAL_DATABASE_URL": f"sqlite:///{tmp / 'service.db'}",
@@ -33,32 +49,43 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProc
         "SQUEAL_MAX_GRID_POINTS": "4",
         "SQUEAL_MAX_CELLS": "60000",
         "SQUEAL_MAX_RUNNING_PER_KEY": "1000000",
-        "SQUEAL_MAX_SWEEP_POINTS": "40",
+        "SQUEAL_MAX_SWEEP_POINTS": "101",  # the default pair of /v1/sensitivity sweeps 101 points
         "SQUEAL_LOG_LEVEL": "warning",
     }
     key = create_key(env)
     with service_process(env, tmp / "server.log") as server:
-        yield server, key
+        yield server, key, tmp
     assert "Traceback" not in server.log_text(), server.log_text()
 
 
-def test_generated_requests(live: tuple[ServiceProcess, str]) -> None:
-    # The schemathesis pytest plugin does not support this pytest; drive hypothesis per operation instead.
-    server, key = live
-    api = schemathesis.openapi.from_url(f"{server.url}/openapi.json")
-    checks = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
-    calls: dict[str, int] = {}
-    for result in api.get_all_operations():
-        operation = result.ok()
-
-        @given(case=operation.as_strategy())
-        @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-        def run(case: schemathesis.Case) -> None:
-            case.call_and_validate(
-                base_url=server.url, headers={"Authorization": f"Bearer {key}"}, checks=checks, timeout=60
-            )
-            calls[case.operation.label] = calls.get(case.operation.label, 0) + 1
-
-        run()
-    assert len(calls) >= 14, calls
-    assert sum(calls.values()) >= 300, calls
+def test_schemathesis_all_checks_and_stateful_links(live: tuple[ServiceProcess, str, Path]) -> None:
+    server, key, tmp = live
+    config = tmp / "schemathesis.toml"
+    config.write_text(CONFIG)
+    run = subprocess.run(
+        [
+            venv_bin("st"),
+            "--config-file",
+            str(config),
+            "run",
+            f"{server.url}/openapi.json",
+            "--header",
+            f"Authorization: Bearer {key}",
+            "--max-examples",
+            "10",
+            "--seed",
+            "1",
+            "--no-color",
+        ],
+        cwd=tmp,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    marks = re.findall(r"^\s*(✅|❌|⏭)\s+(Examples|Coverage|Fuzzing|Stateful)", out, re.M)
+    phases = {name: mark for mark, name in marks}
+    assert phases == dict.fromkeys(("Examples", "Coverage", "Fuzzing", "Stateful"), "✅"), out
+    generated = re.search(r"(\d+) generated", out)
+    assert generated is not None and int(generated.group(1)) >= 300, out
