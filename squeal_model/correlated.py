@@ -93,7 +93,9 @@ _MAX_ERROR = 1e-9
 #: Periodic-grid growth factors (times the minimal ``2 (n - 1)``) tried for the plain embedding.
 _GROWTH = (1.0, 1.5, 2.0)
 #: Cut-off radii ``R / D`` tried for the cut-off embedding.
-_CUTOFF_RADII = (1.2, 1.5, 2.0, 3.0)
+_CUTOFF_RADII = (1.05, 1.1, 1.2, 1.5, 2.0, 3.0)
+#: Sum of the dropped smallest embedding eigenvalues, over ``M``: bound on the covariance error it adds.
+_DROP_ERROR = 1e-14
 #: Largest periodic grid (points) of an embedding.
 _MAX_EMBEDDING = 16_000_000
 #: Numbers drawn per sub-batch and thread (bounds memory: 8 bytes each).
@@ -249,10 +251,20 @@ def _periodic_eigenvalues(first_row: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True)
 class _Circulant:
-    scale: np.ndarray  # sqrt(lambda / M), (mz, mx)
+    """Circulant embedding on an ``mz x mx`` periodic grid, white noise on the kept frequencies only.
+
+    ``scale`` is ``sqrt(lambda / M)`` of the kept frequencies (``rows``, ``cols`` into the
+    periodic grid; all of them, in row-major order, when ``dense``).
+    """
+
+    scale: np.ndarray  # (K,)
+    rows: np.ndarray  # (K,) kz of each kept frequency
+    cols: np.ndarray  # (K,) kx of each kept frequency
+    shape: tuple[int, int]
     shift: float
     nz: int
     nx: int
+    dense: bool
 
     samples_per_unit = 2
 
@@ -261,19 +273,28 @@ class _Circulant:
         return 2 * self.scale.size + (2 if self.shift > 0 else 0)
 
     def fields(self, w: np.ndarray) -> np.ndarray:
-        u, (mz, mx) = w.shape[0], self.scale.shape
-        m = mz * mx
+        u, (mz, mx), k = w.shape[0], self.shape, self.scale.size
         # consecutive pairs of normals are the real and imaginary parts of the white noise
-        xi = w[:, : 2 * m].view(complex).reshape(u, mz, mx)
+        xi = w[:, : 2 * k].view(complex)
         xi *= self.scale  # in place: ``w`` is the sampler's scratch buffer
-        # two 1-D passes: only the first nz rows are needed from the second
-        y = sfft.fft(xi, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
-        y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
+        if self.dense:
+            # two 1-D passes: only the first nz rows are needed from the second
+            y = sfft.fft(xi.reshape(u, mz, mx), axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
+            y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
+        else:
+            # sparse spectrum: FFT along x of the rows that hold a kept frequency, then along z
+            kz, row = np.unique(self.rows, return_inverse=True)
+            a = np.zeros((u, kz.size, mx), dtype=complex)
+            a[:, row, self.cols] = xi
+            a = sfft.fft(a, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
+            full = np.zeros((u, mz, self.nx), dtype=complex)
+            full[:, kz] = a
+            y = sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
         out = np.empty((u, 2, self.nz, self.nx))
         out[:, 0] = y.real
         out[:, 1] = y.imag
         if self.shift > 0:
-            out += math.sqrt(self.shift) * w[:, 2 * m :, None, None]
+            out += math.sqrt(self.shift) * w[:, 2 * k :, None, None]
         return out.reshape(2 * u, self.nz, self.nx)
 
 
@@ -347,6 +368,23 @@ def _symmetric_factor(c: np.ndarray) -> tuple[np.ndarray, float, float]:
     return v[:, keep] * np.sqrt(w[keep]), float(w.min() / top), dropped
 
 
+def _reach(rho: Callable[[np.ndarray], np.ndarray], step: float) -> int:
+    """Smallest whole number of steps ``r`` with ``rho(r step) <= 1e-16`` (``rho`` decreasing)."""
+    hi = 1
+    while float(rho(np.array(hi * step))[()]) > _INDEPENDENT_RHO:
+        hi *= 2
+        if hi > 1 << 40:
+            return hi
+    lo = hi // 2  # rho(lo step) > 1e-16 (or lo = 0)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if float(rho(np.array(mid * step))[()]) > _INDEPENDENT_RHO:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
 def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embedding]:
     nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
 
@@ -358,10 +396,32 @@ def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embed
         return _Independent(nz, nx), Embedding("independent", (nz, nx), 1.0, nearest, 0.0, nz * nx)
 
     def circulant(lam: np.ndarray, ratio: float, error: float, shift: float, method: str) -> tuple[_Plan, Embedding]:
-        scale = np.sqrt(np.clip(lam, 0.0, None) / lam.size)
-        plan = _Circulant(scale, shift, nz, nx)
+        m = lam.size
+        flat = np.clip(lam, 0.0, None).ravel()
+        # drop the smallest eigenvalues while their sum stays within _DROP_ERROR (times M): each
+        # covariance entry is (1 / M) sum_k lambda_k e^(i theta_k), so it moves by at most that much
+        order = np.argsort(flat, kind="stable")
+        dropped = int(np.searchsorted(np.cumsum(flat[order]), _DROP_ERROR * m, side="right"))
+        keep = np.sort(order[dropped:])
+        error += float(flat[order[:dropped]].sum()) / m
+        mz, mx = lam.shape
+        rows, cols = np.divmod(keep, mx)
+        dense = keep.size == m
+        plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, (mz, mx), shift, nz, nx, dense)
         numbers = plan.numbers_per_unit // 2
-        return plan, Embedding(method, lam.shape, ratio, error, shift, numbers)
+        return plan, Embedding(method, (mz, mx), ratio, error, shift, numbers)
+
+    # smallest periodic grid: 2 (n - 1) points per axis, or fewer when rho has fallen below
+    # 1e-16 within the grid (every lag that wraps around then has rho <= 1e-16 both ways)
+    reach_z, reach_x = _reach(rho, dz), _reach(rho, dx)
+    short_z, short_x = nz - 1 + reach_z < 2 * (nz - 1), nx - 1 + reach_x < 2 * (nx - 1)
+    if short_z or short_x:
+        mz = sfft.next_fast_len(min(2 * (nz - 1), nz - 1 + reach_z))
+        mx = sfft.next_fast_len(min(2 * (nx - 1), nx - 1 + reach_x))
+        lam, ratio, error = _circulant_plan(rho, nz, nx, dz, dx, mz, mx)
+        tail = float(rho(np.array(min(reach_z * dz, reach_x * dx)))[()])
+        if _accept(lam, ratio, error):
+            return circulant(lam, ratio, error + tail, 0.0, "circulant")
 
     base_z, base_x = 2 * (nz - 1), 2 * (nx - 1)
     growth = _GROWTH if kernel == "exponential" else _GROWTH[:1]

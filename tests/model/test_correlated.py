@@ -268,3 +268,59 @@ def test_threads_must_be_a_positive_whole_number(small: ModelParams) -> None:
         with pytest.raises(InvalidParameterError) as err:
             CorrelatedSampler(small, 500e6, "exponential", 1e-3, threads=bad)  # type: ignore[arg-type]
         assert err.value.name == "threads"
+
+
+def _periodic_covariance(sampler: CorrelatedSampler) -> np.ndarray:
+    """Covariance of the drawn periodic field at every lag: ``Re ifft2`` of the kept ``lambda`` (plan's weights)."""
+    from squeal_model.correlated import _Circulant
+
+    plan = sampler._plan
+    assert isinstance(plan, _Circulant)
+    mz, mx = plan.shape
+    power = np.zeros((mz, mx))
+    power[plan.rows, plan.cols] = plan.scale**2  # lambda_k / M
+    cov: np.ndarray = np.fft.ifft2(power).real * (mz * mx) + plan.shift
+    return cov
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length", "grid", "numbers"),
+    [
+        ("exponential", 1e-4, (240, 336), 80_640),  # l = one cell: the periodic grid is 3 x smaller
+        ("exponential", 3e-4, (315, 420), 132_300),
+        ("squared-exponential", 1e-3, (264, 360), 10_000),  # and only the frequencies that matter get noise
+        ("squared-exponential", 3e-3, (384, 484), 3_000),
+        ("exponential", 1e-3, (400, 600), 240_000),  # the minimal 2 (n - 1) grid, every frequency
+    ],
+)
+def test_smaller_embeddings_on_the_paper_grid_are_exact(
+    paper: ModelParams, kernel: str, length: float, grid: tuple[int, int], numbers: int
+) -> None:
+    """Short l: a periodic grid of n - 1 + reach points and dropped round-off eigenvalues keep rho at every lag."""
+    sampler = CorrelatedSampler(paper, 500e6, kernel, length)
+    e = sampler.embedding
+    assert e.method == "circulant" and e.shape == grid and e.numbers_per_sample <= numbers, e
+    assert e.covariance_error <= 1e-13
+    cov = _periodic_covariance(sampler)
+    mx = e.shape[1]
+    i, j = np.arange(paper.nz)[:, None], np.arange(paper.nx)[None, :]
+    target = correlation(kernel, np.hypot(i * paper.dz_m, j * paper.dx_m), length)
+    # every lag between two cells, (di, dj) and (di, -dj): the periodic field has rho there
+    np.testing.assert_allclose(cov[i, j], target, atol=1e-13, rtol=0)
+    np.testing.assert_allclose(cov[i, (mx - j) % mx], target, atol=1e-13, rtol=0)
+
+
+@pytest.mark.parametrize(("kernel", "length"), [("exponential", 1e-4), ("squared-exponential", 3.2e-3)])
+def test_short_and_sparse_embeddings_reproduce_rho_between_every_two_cells(
+    small: ModelParams, kernel: str, length: float
+) -> None:
+    """The sampler's linear map itself (short periodic grid; sparse spectrum) gives rho between every two cells."""
+    from squeal_model.correlated import _Circulant
+
+    sampler = CorrelatedSampler(small, 100e6, kernel, length)
+    plan = sampler._plan
+    assert isinstance(plan, _Circulant)
+    assert plan.shape[0] < 2 * (small.nz - 1) or not plan.dense
+    np.testing.assert_allclose(
+        _implied_covariance(sampler), _target_covariance(small, kernel, length), atol=1e-12, rtol=0
+    )
