@@ -28,7 +28,7 @@ import squeal_model
 from .api import analyses, health, sensitivity, studies
 from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
-from .errors import ApiError, RequestInvalidError
+from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
 from .jobs import store
 from .jobs.manager import JobManager
 from .jobs.reads import StudyReads
@@ -311,6 +311,13 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
         return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers)
+
+    async def _database_away(request: Request, exc: Exception) -> JSONResponse:
+        error = database_unavailable(exc)
+        return JSONResponse({"detail": error.detail}, status_code=error.status_code, headers=error.headers)
+
+    for database_error in DATABASE_ERRORS:
+        app.add_exception_handler(database_error, _database_away)
 
     @app.exception_handler(RequestInvalidError)
     async def _invalid(request: Request, exc: RequestInvalidError) -> JSONResponse:

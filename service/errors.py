@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from sqlalchemy.exc import InterfaceError, OperationalError
+
 from squeal_model import EquilibriumError, FieldError, FieldFileError, InvalidParameterError, SquealError
 
-__all__ = ["ApiError", "RequestInvalidError", "from_core"]
+__all__ = ["DATABASE_ERRORS", "ApiError", "RequestInvalidError", "database_unavailable", "from_core"]
+
+#: What the database driver raises when the database is away (stopped, restarting, unreachable).
+DATABASE_ERRORS = (OperationalError, InterfaceError)
+DATABASE_RETRY_AFTER_S = 5
 
 _CORE_LOCATIONS = {
     "preset": ("body", "preset"),
@@ -43,6 +49,16 @@ class RequestInvalidError(Exception):
         super().__init__(msg)
         self.loc = list(loc)
         self.msg = msg
+
+
+def database_unavailable(exc: BaseException) -> ApiError:
+    """``503`` with ``Retry-After`` for a request that needs the database while it is away."""
+    reason = str(getattr(exc, "orig", exc)).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return ApiError(
+        503,
+        f"the database is unavailable ({reason}); retry in a few seconds",
+        {"Retry-After": str(DATABASE_RETRY_AFTER_S)},
+    )
 
 
 def from_core(exc: SquealError, *, grid_prefix: Sequence[str] = ("body", "grid")) -> RequestInvalidError:

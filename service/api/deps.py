@@ -9,7 +9,7 @@ from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.concurrency import run_in_threadpool
 
-from ..errors import ApiError
+from ..errors import DATABASE_ERRORS, ApiError, database_unavailable
 from ..jobs import store
 from ..jobs.manager import JobManager
 from ..jobs.reads import StudyReads
@@ -110,7 +110,10 @@ async def authenticate(state: Any, authorization: str | None) -> ApiKey:
     key = cache.get(token)
     if key is None:
         sessions: store.Sessions = state.sessions
-        key = await run_in_threadpool(store.find_key, sessions, token)
+        try:
+            key = await run_in_threadpool(store.find_key, sessions, token)
+        except DATABASE_ERRORS as exc:
+            raise database_unavailable(exc) from None
         if key is None:
             raise ApiError(401, UNKNOWN_KEY, _UNAUTHORISED)
         cache.put(token, key)

@@ -34,6 +34,7 @@ from typing import Any, TypeVar
 
 from squeal_model import SquealError, StudyPoint, make_params
 
+from ..errors import DATABASE_ERRORS
 from . import store
 from .runners import Runner
 from .specs import study_point
@@ -226,6 +227,7 @@ class JobManager:
         self._writer = _ChunkWriter(self._save_chunks, self._db)
         self.samples_total = 0
         self.rate = _Rate()
+        self._db_warned = 0.0
 
     def chunks_in_flight_limit(self) -> int:
         """Chunks kept in flight now: twice the runner's current parallelism."""
@@ -237,9 +239,30 @@ class JobManager:
         return self._slots.used
 
     async def _db(self, fn: Callable[..., T], /, *args: Any) -> T:
-        """Run ``fn(*args)`` on the manager's database thread."""
+        """Run ``fn(*args)`` on the manager's database thread; wait for a database that is away.
+
+        Every call is one transaction, rolled back when the database goes away under it, so it is
+        tried again (every 0.5 s, backing off to 5 s) until the database answers: a study waits out
+        a database restart and goes on where its last commit left it. It stops waiting when it
+        is cancelled (``DELETE``, shutdown).
+        """
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._db_thread, functools.partial(fn, *args))
+        delay, since = 0.5, None
+        while True:
+            try:
+                result = await loop.run_in_executor(self._db_thread, functools.partial(fn, *args))
+            except DATABASE_ERRORS as exc:
+                now = time.monotonic()
+                if since is None or now - self._db_warned > 30.0:
+                    self._db_warned = now
+                    log.warning("the database is unavailable (%s); retrying", error_message(exc).splitlines()[0])
+                since = since or now
+                await asyncio.sleep(delay)
+                delay = min(2 * delay, 5.0)
+                continue
+            if since is not None:
+                log.warning("the database is back after %.1f s", time.monotonic() - since)
+            return result
 
     def _written(self, study_id: str) -> None:
         if self._on_write is not None:

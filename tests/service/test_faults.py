@@ -275,3 +275,55 @@ def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Pa
         full = time.monotonic() - start
     print(f"slot free {freed_in:.2f} s after the client left; the whole sweep takes {full:.2f} s")
     assert freed_in < full / 2, (freed_in, full)
+
+
+def _poll(c: httpx.Client, path: str) -> httpx.Response:
+    r = c.get(path)
+    assert r.status_code in (200, 503), (r.status_code, r.text)  # a snapshot, or "the database is away"; never 500
+    if r.status_code == 503:
+        assert "the database is unavailable" in r.json()["detail"] and r.headers["retry-after"], r.text
+    return r
+
+
+def test_a_database_restart_under_a_running_study_loses_nothing(tmp_path: Path) -> None:
+    from tests.support.postgres import postgres_cluster
+
+    body = {
+        "params": SMALL,
+        "grid": {"mu": [0.3], "sigma_mpa": [150.0, 300.0], "patch_mm": [2.0]},
+        "samples": 32_768,
+        "seed": 5,
+    }
+    with postgres_cluster() as pg:
+        env = {**server_env(tmp_path), "SQUEAL_DATABASE_URL": pg.url}
+        key = create_key(env)
+        with (
+            service_process(env, tmp_path / "server.log") as server,
+            httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c,
+        ):
+            sid = c.post("/v1/studies", json=body).json()["id"]
+            before = wait_for(c, sid, lambda s: s["progress"]["done"] >= 2048, timeout=300)
+            assert before["status"] == "running", "the database must go away mid-study"
+            pg.stop()  # sessions terminated, connections refused
+            codes = set()
+            deadline = time.monotonic() + 4  # longer than the key cache and the status snapshot live
+            while time.monotonic() < deadline:
+                codes.add(_poll(c, f"/v1/studies/{sid}").status_code)
+                time.sleep(0.2)
+            assert 503 in codes
+            assert c.get("/readyz").status_code == 503
+            pg.start()
+            deadline = time.monotonic() + 300
+            while (r := _poll(c, f"/v1/studies/{sid}")).status_code != 200 or r.json()["status"] != "succeeded":
+                assert r.status_code != 200 or r.json()["status"] == "running", r.json()
+                assert time.monotonic() < deadline, r.text
+                time.sleep(0.1)
+            final = r.json()
+            assert final["error"] is None and final["progress"]["done"] == 2 * 32_768
+            assert_points_equal_library(body, c.get(f"/v1/studies/{sid}/result").json())
+            log = server.log_text()
+            assert "the database is unavailable" in log and "the database is back" in log, log
+            assert "Traceback" not in log, log
+            small = {**body, "samples": 1024}
+            sid2 = c.post("/v1/studies", json=small).json()["id"]
+            wait_for(c, sid2, lambda s: s["status"] == "succeeded", timeout=120)

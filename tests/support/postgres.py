@@ -20,6 +20,7 @@ caller is skipped, except under ``CI=true`` where that is a failure.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import glob
 import os
 import shutil
@@ -31,7 +32,14 @@ from pathlib import Path
 
 import pytest
 
-__all__ = ["find_postgres_bin", "free_port", "postgres_url", "temporary_postgres"]
+__all__ = [
+    "PostgresCluster",
+    "find_postgres_bin",
+    "free_port",
+    "postgres_cluster",
+    "postgres_url",
+    "temporary_postgres",
+]
 
 
 def free_port() -> int:
@@ -76,6 +84,28 @@ def _run(cmd: list[str], what: str) -> None:
         raise RuntimeError(f"{what} failed ({proc.returncode}): {proc.stdout}\n{proc.stderr}")
 
 
+@dataclasses.dataclass
+class PostgresCluster:
+    """A running temporary cluster: its URL, and :meth:`stop` / :meth:`start` (fault tests)."""
+
+    url: str
+    bindir: Path
+    data: Path
+    log: Path
+    options: str
+
+    def stop(self, mode: str = "fast") -> None:
+        """``pg_ctl stop -m MODE`` (``fast``: sessions are terminated, as in a database restart)."""
+        _run([str(self.bindir / "pg_ctl"), "-D", str(self.data), "-m", mode, "-w", "stop"], "pg_ctl stop")
+
+    def start(self) -> None:
+        """``pg_ctl start`` again, on the same port."""
+        _run(
+            [str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.log), "-o", self.options, "-w", "start"],
+            "pg_ctl start",
+        )
+
+
 @contextlib.contextmanager
 def temporary_postgres(database: str = "squeal_test") -> Iterator[str]:
     """Start a temporary PostgreSQL cluster; yield an SQLAlchemy URL of a fresh database.
@@ -90,6 +120,13 @@ def temporary_postgres(database: str = "squeal_test") -> Iterator[str]:
     str
         ``postgresql+psycopg://postgres@127.0.0.1:PORT/DATABASE``.
     """
+    with postgres_cluster(database) as cluster:
+        yield cluster.url
+
+
+@contextlib.contextmanager
+def postgres_cluster(database: str = "squeal_test") -> Iterator[PostgresCluster]:
+    """:func:`temporary_postgres`, yielding the cluster (its URL, stop and start)."""
     bindir = _require_bin()
     root = Path(tempfile.mkdtemp(prefix="squeal-pg-"))
     os.chmod(root, 0o755)
@@ -112,7 +149,8 @@ def temporary_postgres(database: str = "squeal_test") -> Iterator[str]:
         )
         started = True
         _run([str(bindir / "createdb"), "-h", "127.0.0.1", "-p", str(port), "-U", "postgres", database], "createdb")
-        yield f"postgresql+psycopg://postgres@127.0.0.1:{port}/{database}"
+        url = f"postgresql+psycopg://postgres@127.0.0.1:{port}/{database}"
+        yield PostgresCluster(url=url, bindir=bindir, data=data, log=root / "server.log", options=options)
     finally:
         if started:
             with contextlib.suppress(Exception):
