@@ -499,10 +499,16 @@ def test_cancel_from_the_study_page_and_progress_by_polling_without_the_stream(s
     sid = submit_api(site, 500_000, params={})
     page.get(f"{site.url}/#/studies/{sid}")
     wait(page, lambda d: text(d, "#study-status") == "running", what="running")
+    wait(page, lambda d: site.api.get(f"/v1/studies/{sid}").json()["progress"]["done"] > 0, what="samples stored")
     page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
     wait(page, lambda d: text(d, "#study-status") == "cancelled", what="cancelled")
     assert not page.find_element(By.CSS_SELECTOR, "#study-cancel").is_displayed()
-    assert site.api.get(f"/v1/studies/{sid}").json()["status"] == "cancelled"
+    study = site.api.get(f"/v1/studies/{sid}").json()
+    assert study["status"] == "cancelled"
+    # how far the running point got, as the API says (partial_points)
+    [partial] = study["partial_points"]
+    wait(page, lambda d: "unfinished:" in text(d, "#study-progress-text"), what="the unfinished point")
+    assert f"{partial['samples']['done']} of 500000 samples" in text(page, "#study-progress-text")
 
 
 def showing(number: int, rows: int) -> Callable[[WebDriver], bool]:

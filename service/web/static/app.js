@@ -573,6 +573,17 @@ function renderFacts(dl, facts) {
   dl.replaceChildren(...facts.flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { text: v })]));
 }
 
+// How far the points that were running got when a study was cancelled or failed (the API's partial_points).
+function partialText(study) {
+  const partial = study.partial_points || [];
+  if (!partial.length || !TERMINAL.has(study.status)) return "";
+  const items = partial.map((p) => {
+    const size = p.patch_mm !== null ? `patch ${p.patch_mm} mm` : `l ${p.correlation_mm} mm`;
+    return `μ ${p.mu}, σ ${p.sigma_mpa} MPa, ${size}: ${p.samples.done} of ${p.samples.total} samples`;
+  });
+  return `; unfinished: ${items.join("; ")}`;
+}
+
 function renderStudyStatus(study, mode) {
   currentStudy = study;
   renderFacts($("#study-facts"), [
@@ -588,7 +599,8 @@ function renderStudyStatus(study, mode) {
   bar.value = study.progress.done;
   $("#study-progress-text").textContent =
     `${study.progress.done} of ${study.progress.total} samples (${pct(study.progress.done, study.progress.total)} %), ` +
-    `${study.points.done} of ${study.points.total} points${mode === "polling" ? " (polling)" : ""}`;
+    `${study.points.done} of ${study.points.total} points${mode === "polling" ? " (polling)" : ""}` +
+    partialText(study);
   const badge = $("#study-status");
   badge.textContent = study.status;
   badge.className = `badge ${study.status}`;
