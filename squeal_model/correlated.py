@@ -16,15 +16,23 @@ largest error of any covariance entry, which comes from round-off only):
 
 ``independent``
     ``rho`` at the smallest lag between two cells is below ``1e-16``: the
-    covariance matrix is the identity to double precision (``l -> 0``).
+    covariance matrix is the identity to double precision (``l -> 0``). With the
+    truncated-normal marginal the cells are then drawn from ``F`` itself: normals
+    with every value beyond +-3 redrawn (exactly ``F``; no transform needed), and
+    :meth:`CorrelatedSampler.gaussian` gives ``Phi^-1(F(t))`` of them.
 ``circulant``
     Circulant embedding: the grid's covariance is the top-left block of a
     block-circulant matrix on a periodic grid of ``mz x mx`` points whose
     eigenvalues (one FFT of its first row) are all non-negative; one complex
     FFT of white noise weighted by their square roots gives two independent
-    fields (its real and imaginary parts). The periodic grid starts at the
-    minimal ``2 (n - 1)`` points per axis and grows while an eigenvalue is
-    negative.
+    fields (its real and imaginary parts). The periodic grid has the
+    minimal ``2 (n - 1)`` points per axis, or ``n - 1 + reach`` when ``rho`` falls
+    below ``1e-16`` within ``reach < n - 1`` steps (every lag that wraps around then
+    has ``rho <= 1e-16`` both ways: an error of at most ``1e-16``), and grows while
+    an eigenvalue is negative. The smallest eigenvalues whose sum is at most
+    ``1e-14 M`` (round-off: every covariance entry moves by at most ``1e-14``) get
+    no noise, so a smooth kernel draws only the frequencies that matter (the
+    squared exponential at ``l = 1 mm``: 9 776 normals per sample instead of 240 000).
 ``cutoff-circulant``
     For long exponential correlations no periodic grid of moderate size works.
     Then the embedded function is ``rho(r) - c`` up to the largest distance
@@ -173,6 +181,25 @@ def truncated_unit(g: np.ndarray) -> np.ndarray:
         np.multiply(acc, x, out=x)
         x[far] = outside
     return g
+
+
+def _inverse_truncated_unit(t: np.ndarray) -> np.ndarray:
+    """``Phi^-1(F(t))``: the standard normal ``g`` whose transform is ``t`` (a new array)."""
+    g = ndtr(t)
+    g -= _PHI_LO
+    g /= _PHI_SPAN
+    return np.asarray(ndtri(g, out=g))
+
+
+def _redraw_beyond_truncation(rng: np.random.Generator, x: np.ndarray) -> None:
+    """Replace every value of ``x`` outside +-3 by further normals of ``rng`` until none is left (in place).
+
+    Normals conditioned on ``|g| <= 3``: exactly the truncated normal ``F`` (0.27 % are redrawn).
+    """
+    far = np.flatnonzero(np.abs(x) > TRUNCATION)
+    while far.size:
+        x[far] = rng.standard_normal(far.size)
+        far = far[np.abs(x[far]) > TRUNCATION]
 
 
 def correlation(kernel: str, r_m: np.ndarray, correlation_m: float) -> np.ndarray:
@@ -506,6 +533,8 @@ class CorrelatedSampler:
         self.correlation_m = length
         self.marginal = marginal
         self._plan, self.embedding = _plan(params, kernel, length)
+        # independent cells, truncated normal: draw the truncated normals themselves (rejection)
+        self._redraws = self.embedding.method == "independent" and marginal == "truncnormal"
         e0 = params.young_modulus_pa
         s2 = math.log1p((sigma / e0) ** 2)
         self._log_s = math.sqrt(s2)
@@ -518,6 +547,8 @@ class CorrelatedSampler:
         out = np.empty((stop - start, p.nz, p.nx))
 
         def keep(first: int, g: np.ndarray) -> None:
+            if self._redraws:  # truncated normals t drawn directly: g = Phi^-1(F(t))
+                g = _inverse_truncated_unit(g)
             out[first - start : first - start + g.shape[0]] = g
 
         self._each_batch(seed, start, stop, keep)
@@ -545,7 +576,10 @@ class CorrelatedSampler:
                 u1 = min(b, u0 + buffer.shape[0])
                 w = buffer[: u1 - u0]
                 for k in range(u1 - u0):
-                    unit_generator(seed, u0 + k).standard_normal(out=w[k])
+                    rng = unit_generator(seed, u0 + k)
+                    rng.standard_normal(out=w[k])
+                    if self._redraws:
+                        _redraw_beyond_truncation(rng, w[k])
                 g = plan.fields(w)
                 s0 = u0 * spu
                 lo, hi = max(s0, start), min(u1 * spu, stop)
@@ -571,6 +605,14 @@ class CorrelatedSampler:
         t += self.params.young_modulus_pa
         return t
 
+    def _moduli_of_draws(self, g: np.ndarray) -> np.ndarray:
+        """Cell moduli (Pa) of the drawn fields (overwrites ``g``): ``T(g)``, or ``E0 + sigma t`` of drawn ``t``."""
+        if not self._redraws:
+            return self.modulus(g)
+        g *= self.sigma_pa
+        g += self.params.young_modulus_pa
+        return g
+
     @staticmethod
     def _truncated_unit(g: np.ndarray) -> np.ndarray:
         """``F^-1(Phi(g))`` in place (:func:`truncated_unit`)."""
@@ -583,7 +625,7 @@ class CorrelatedSampler:
         out = np.empty((stop - start, p.nz, p.nx))
 
         def moduli(first: int, g: np.ndarray) -> None:
-            out[first - start : first - start + g.shape[0]] = self.modulus(g)
+            out[first - start : first - start + g.shape[0]] = self._moduli_of_draws(g)
 
         self._each_batch(seed, start, stop, moduli)
         return out
@@ -597,7 +639,7 @@ class CorrelatedSampler:
         def column_sums(first: int, g: np.ndarray) -> None:
             i = first - start
             if self.marginal == "truncnormal":  # sum_i (E0 + sigma t_i) = nz E0 + sigma sum_i t_i
-                t = self._truncated_unit(g).sum(axis=1)
+                t = (g if self._redraws else self._truncated_unit(g)).sum(axis=1)
                 out[i : i + g.shape[0]] = (p.nz * p.young_modulus_pa + self.sigma_pa * t) * factor
             else:
                 out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor

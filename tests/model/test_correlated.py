@@ -255,12 +255,34 @@ def test_threads_give_bit_identical_fields(small: ModelParams, kernel: str, leng
 
 def test_each_unit_has_its_own_documented_stream(small: ModelParams) -> None:
     """Sample i of independent cells is the normals of SFC64(SeedSequence(seed, spawn_key=(i // 256, i % 256)))."""
-    sampler = CorrelatedSampler(small, 500e6, "exponential", 1e-6)
+    sampler = CorrelatedSampler(small, 500e6, "exponential", 1e-6, "lognormal")
+    truncated = CorrelatedSampler(small, 500e6, "exponential", 1e-6, "truncnormal")
     assert sampler.embedding.method == "independent"
-    g = sampler.gaussian(12, 250, 260)
+    g, E = sampler.gaussian(12, 250, 260), truncated.cells(12, 250, 260)
     for k, i in enumerate(range(250, 260)):
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(12, spawn_key=(i // 256, i % 256))))
-        np.testing.assert_array_equal(g[k], rng.standard_normal((small.nz, small.nx)))
+        z = rng.standard_normal(small.nz * small.nx)
+        np.testing.assert_array_equal(g[k], z.reshape(small.nz, small.nx))
+        # truncated normal marginal: the same normals, each beyond +-3 redrawn from the same generator
+        far = np.flatnonzero(np.abs(z) > 3)
+        while far.size:
+            z[far] = rng.standard_normal(far.size)
+            far = far[np.abs(z[far]) > 3]
+        np.testing.assert_array_equal(E[k], (small.young_modulus_pa + 500e6 * z).reshape(small.nz, small.nx))
+
+
+def test_independent_truncated_cells_are_exactly_the_truncated_law(small: ModelParams) -> None:
+    """Independent cells of the truncated normal are drawn by rejection: within +-3, KS, and gaussian() is N(0, 1)."""
+    sampler = CorrelatedSampler(small, 800e6, "exponential", 1e-6)
+    E = sampler.cells(2, 0, 400)
+    e0 = small.young_modulus_pa
+    assert E.min() >= e0 - 3 * 800e6 and E.max() <= e0 + 3 * 800e6
+    assert stats.kstest(E.ravel(), stats.truncnorm(-3, 3, loc=e0, scale=800e6).cdf).pvalue > 1e-3
+    g = sampler.gaussian(2, 0, 400)
+    assert stats.kstest(g.ravel(), stats.norm.cdf).pvalue > 1e-3
+    np.testing.assert_allclose(sampler.modulus(g), E, rtol=1e-12)  # T(gaussian) is the cells
+    cols = sampler.columns(2, 0, 400) * small.pad_thickness_m / (small.dx_m * small.dz_m)
+    np.testing.assert_allclose(cols, E.sum(axis=1), rtol=1e-12)
 
 
 def test_threads_must_be_a_positive_whole_number(small: ModelParams) -> None:
