@@ -3,10 +3,14 @@
 Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] [--marginal M]
 
 For each kernel and correlation length: the exact method chosen
-(:class:`squeal_model.correlated.Embedding`), the time to plan it (FFT of the
-embedding / eigen-decompositions, once per point), and the median wall time of
-``run_study`` (fields + statics + modes). The target of issue 13 is at most 1 s per
-point; the patch path is timed in the same run for comparison.
+(:class:`squeal_model.correlated.Embedding`), the normals it draws per sample, the
+time to plan it (FFT of the embedding / eigen-decompositions, once per point), and
+the median wall time of ``run_study`` (fields + statics + modes; its sampler draws
+on as many threads as the machine has cores, at most 4) with the CPU time of all
+its threads in the same run: on a machine shared with other work the wall time only
+approaches CPU time / threads when the cores are free. The target of issue 13 is at
+most 1 s per point (wall); the patch path is timed in the same run for comparison.
+Prints the date and the load average before and after.
 """
 
 from __future__ import annotations
@@ -14,7 +18,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -29,13 +32,18 @@ from squeal_model.correlated import KERNELS, CorrelatedSampler
 LENGTHS_MM = (0.001, 0.01, 0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)
 
 
-def _time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    times = []
+def _time(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Median wall time and the CPU time (all threads) of that run."""
+    runs = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        runs.append((time.perf_counter() - t0, time.process_time() - c0))
+    return sorted(runs)[len(runs) // 2]
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main() -> int:
@@ -49,12 +57,16 @@ def main() -> int:
     params = sm.make_params("paper")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
-        f"numpy {np.__version__}; {args.samples} samples, marginal {args.marginal}"
+        f"numpy {np.__version__}; {args.samples} samples, marginal {args.marginal}; "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, load average {_load()}"
     )
     patch = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
     sm.run_study(params, patch)
-    print(f"patch 1.5 mm (for comparison): {_time(lambda: sm.run_study(params, patch), 5) * 1e3:.0f} ms")
-    print(f"{'kernel':>20} {'l_mm':>8} {'method':>17} {'grid':>11} {'plan_s':>7} {'study_s':>8} {'target':>6}")
+    print(f"patch 1.5 mm (for comparison): {_time(lambda: sm.run_study(params, patch), 5)[0] * 1e3:.0f} ms")
+    print(
+        f"{'kernel':>20} {'l_mm':>8} {'method':>17} {'grid':>11} {'normals':>8} {'plan_s':>7} "
+        f"{'study_s':>8} {'cpu_s':>6} {'target':>6}"
+    )
     worst = 0.0
     for kernel in args.kernel or KERNELS:
         for l_mm in args.lengths_mm:
@@ -70,12 +82,16 @@ def main() -> int:
                 n_samples=args.samples,
                 seed=1,
             )
-            t = _time(lambda point=point: sm.run_study(params, point), args.repeat)
+            t, cpu = _time(lambda point=point: sm.run_study(params, point), args.repeat)
             worst = max(worst, t)
             grid = f"{e.shape[0]}x{e.shape[1]}"
             ok = "ok" if t <= 1.0 else "MISS"
-            print(f"{kernel:>20} {l_mm:>8g} {e.method:>17} {grid:>11} {plan:>7.2f} {t:>8.2f} {ok:>6}", flush=True)
-    print(f"worst {worst:.2f} s (target <= 1 s per 1000-sample point)")
+            print(
+                f"{kernel:>20} {l_mm:>8g} {e.method:>17} {grid:>11} {e.numbers_per_sample:>8} {plan:>7.2f} "
+                f"{t:>8.2f} {cpu:>6.2f} {ok:>6}",
+                flush=True,
+            )
+    print(f"worst {worst:.2f} s (target <= 1 s per 1000-sample point); load average {_load()}")
     return 0
 
 
