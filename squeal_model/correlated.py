@@ -108,6 +108,8 @@ _DROP_ERROR = 1e-14
 _MAX_EMBEDDING = 16_000_000
 #: Numbers drawn per sub-batch and thread (bounds memory: 8 bytes each).
 _SUB_BATCH_NUMBERS = 2_000_000
+#: Multiply-adds of one matrix product that OpenBLAS computes on the calling thread.
+_BLAS_ONE_THREAD = 65536 * 4
 #: Threads of a sampler by default: the machine's cores, at most 4.
 _DEFAULT_THREADS = max(1, min(4, os.cpu_count() or 1))
 _PHI_LO = float(ndtr(-TRUNCATION))
@@ -337,9 +339,16 @@ class _Kronecker:
         return int(self.az.shape[1] * self.ax_t.shape[0])
 
     def fields(self, w: np.ndarray) -> np.ndarray:
-        W = w.reshape(w.shape[0], self.az.shape[1], self.ax_t.shape[0])
-        # stacked matmul: one BLAS call per sample, so a sample's rounding does not depend on the batch
-        fields: np.ndarray = np.matmul(np.matmul(self.az, W), self.ax_t)
+        (nz, rz), (rx, nx) = self.az.shape, self.ax_t.shape
+        W = w.reshape(w.shape[0], rz, rx)
+        # stacked matmul: BLAS calls per sample, so a sample's rounding does not depend on the batch;
+        # in row blocks small enough for OpenBLAS to run each on the calling thread (above about
+        # 2.6e5 multiply-adds it wakes its own threads, which only contend with the sampler's)
+        left = np.matmul(self.az, W)  # (u, nz, rx)
+        fields = np.empty((w.shape[0], nz, nx))
+        rows = max(1, _BLAS_ONE_THREAD // (nx * rx))
+        for r0 in range(0, nz, rows):
+            np.matmul(left[:, r0 : r0 + rows], self.ax_t, out=fields[:, r0 : r0 + rows])
         return fields
 
 
