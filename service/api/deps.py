@@ -24,6 +24,7 @@ __all__ = [
     "SessionsDep",
     "SettingsDep",
     "authenticate",
+    "request_key",
 ]
 
 _bearer = HTTPBearer(auto_error=False, description="an API key from `squeal-service keys create --name NAME`")
@@ -128,6 +129,14 @@ async def current_key(
 
     The app's authentication middleware has usually checked it already, before the body was read.
     """
+    key: ApiKey | None = request.scope.get("state", {}).get("api_key")
+    if key is not None:
+        return key
+    return await authenticate(request.app.state, request.headers.get("authorization"))
+
+
+async def request_key(request: Request) -> ApiKey:
+    """:func:`current_key` without FastAPI's dependency machinery (for the hottest routes)."""
     key: ApiKey | None = request.scope.get("state", {}).get("api_key")
     if key is not None:
         return key

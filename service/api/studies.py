@@ -28,7 +28,7 @@ from ..schemas import (
     StudyPublic,
     StudyResultPublic,
 )
-from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep
+from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep, request_key
 
 __all__ = ["router", "study_public"]
 
@@ -167,10 +167,20 @@ async def list_studies(
     )
 
 
-@router.get("/{study_id}", response_model=StudyPublic, summary="Status of a study", responses=_ERRORS)
-async def get_study(study_id: str, key: CurrentKey, reads: ReadsDep) -> StudyPublic:
+@router.get(
+    "/{study_id}",
+    response_model=StudyPublic,
+    summary="Status of a study",
+    responses=_ERRORS,
+    openapi_extra={"security": [{"HTTPBearer": []}]},
+)
+async def get_study(study_id: str, request: Request) -> Response:
     """Status, progress (samples and grid points) and timestamps of a study."""
-    return study_public(await _owned(reads, study_id, key.id))
+    # The hottest route (every client polls it): no dependency injection, and the JSON of a
+    # snapshot is rendered once for all the polls that read that snapshot.
+    reads: StudyReads = request.app.state.reads
+    study = await _owned(reads, study_id, (await request_key(request)).id)
+    return Response(reads.rendered(study, lambda s: study_public(s).model_dump_json()), media_type="application/json")
 
 
 @router.delete(

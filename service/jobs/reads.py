@@ -23,6 +23,7 @@ import asyncio
 import concurrent.futures
 import threading
 import time
+from collections.abc import Callable
 
 from . import store
 
@@ -56,6 +57,8 @@ class StudyReads:
         self._floor = 0
         # The read of each study that has not begun yet; it leaves this dict when its query begins.
         self._next: dict[str, asyncio.Future[store.StudyRecord | None]] = {}
+        # The rendering of each study's latest snapshot (see :meth:`rendered`).
+        self._rendered: dict[str, tuple[store.StudyRecord, str]] = {}
 
     async def get(self, study_id: str) -> store.StudyRecord | None:
         """The study ``study_id`` (any owner) as committed before this call began, or ``None``."""
@@ -68,6 +71,21 @@ class StudyReads:
                 future = self._schedule(study_id)
         # Shielded: a client that goes away must not cancel the read that others wait for.
         return await asyncio.shield(future)
+
+    def rendered(self, record: store.StudyRecord, render: Callable[[store.StudyRecord], str]) -> str:
+        """``render(record)``, computed once per snapshot (on the event loop: keep ``render`` quick).
+
+        Snapshots are immutable and shared by all the requests that read them, so their rendering
+        is too; a new snapshot of the study replaces the old rendering.
+        """
+        cached = self._rendered.get(record.id)
+        if cached is not None and cached[0] is record:
+            return cached[1]
+        text = render(record)
+        if len(self._rendered) >= self._max_entries:
+            self._rendered.clear()
+        self._rendered[record.id] = (record, text)
+        return text
 
     def invalidate(self, study_id: str) -> None:
         """Drop the snapshot of ``study_id``: call it after committing a write of that study."""
