@@ -63,8 +63,10 @@ def compare(native: NativePhysics, params, mu: float, field: np.ndarray | None) 
     assert_close(got.max_pressure_pa, eq.max_pressure_pa, "max pressure")
     for k, mode in enumerate(ref.modes):
         assert_close(got.frequency_hz[k], mode.frequency_hz, f"mode {k + 1} frequency")
-        assert_close(got.growth_rate_per_s[k], mode.growth_rate_per_s, f"mode {k + 1} growth rate")
-        assert_close(got.damping_ratio[k], mode.damping_ratio, f"mode {k + 1} damping ratio")
+        # an eigenvalue is known to 1e-9 of its modulus |s|, not of its (much smaller) real part
+        modulus = float(np.hypot(mode.growth_rate_per_s, 2 * np.pi * mode.frequency_hz))
+        assert_close(got.growth_rate_per_s[k], mode.growth_rate_per_s, f"mode {k + 1} growth rate", scale=modulus)
+        assert_close(got.damping_ratio[k], mode.damping_ratio, f"mode {k + 1} damping ratio", scale=1.0)
         assert bool(got.unstable[k]) == mode.unstable, f"mode {k + 1} unstable flag"
         expected_share = [mode.participation[name] for name in DOF_NAMES]
         assert_close(got.participation[k], expected_share, f"mode {k + 1} participation", scale=1.0)
