@@ -171,12 +171,83 @@ def _run_sums(
     k: np.ndarray, X: np.ndarray, start: np.ndarray, stop: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(S0, S1, S2)`` over the runs ``start <= j < stop`` of each row of ``k``."""
-    cols = np.arange(k.shape[1])
-    inside = (cols >= start[:, None]) & (cols < stop[:, None])
-    # einsum, not BLAS: a matrix product's rounding depends on the number of rows, and a
-    # sample's result must not depend on the batch it is computed in.
-    S = np.einsum("nj,jk->nk", np.where(inside, k, 0.0), X)
+    sums = _RunSums(k, X[:, 1])
+    S = sums.between(np.arange(k.shape[0]), start, stop)
     return S[:, 0], S[:, 1], S[:, 2]
+
+
+#: Columns per block of :class:`_RunSums` (a power of two: blocks are summed as a tree).
+_BLOCK = 16
+
+
+def _tree_sum(a: np.ndarray) -> np.ndarray:
+    """Sum over the first axis (of length :data:`_BLOCK`) by halving: a fixed order of additions."""
+    while a.shape[0] > 1:
+        half = a.shape[0] // 2
+        a = a[:half] + a[half:]
+    out: np.ndarray = a[0]
+    return out
+
+
+class _RunSums:
+    """Sums ``S_r = sum_(start <= j < stop) k_j x_j^r`` (``r = 0, 1, 2``) of many runs of each sample.
+
+    The prefix sum of a run ``[0, stop)`` is the cumulated sum of the whole blocks of
+    :data:`_BLOCK` columns before ``stop`` plus the sum of the rest of its block, in an
+    order of additions fixed per sample: a sample's sums are the same whatever the batch
+    it is computed in, and a run costs ``O(_BLOCK)`` instead of ``O(nx)`` once the blocks
+    are summed (one pass over the columns per batch instead of one per active-set
+    iteration). The columns are read as ``(column, sample)`` rows, block by block, so that
+    no temporary array is larger than one block.
+    """
+
+    __slots__ = ("_kt", "_nb", "_powers", "_prefix")
+
+    def __init__(self, k: np.ndarray, x: np.ndarray) -> None:
+        n, nx = k.shape
+        nb = -(-nx // _BLOCK)
+        kt = np.ascontiguousarray(k.T)  # no copy when k is column-major (as the field samplers give it)
+        padded = np.zeros(nb * _BLOCK)
+        padded[:nx] = x
+        powers = (np.ones_like(padded), padded, padded * padded)
+        block_sums = np.zeros((3, nb + 1, n))
+        for b in range(nb):
+            j0, j1 = b * _BLOCK, min(nx, (b + 1) * _BLOCK)
+            rows = kt[j0:j1]
+            if j1 - j0 < _BLOCK:  # the last block, padded with columns without stiffness
+                rows = np.concatenate([rows, np.zeros((_BLOCK - (j1 - j0), n))])
+            block_sums[0, b + 1] = _tree_sum(rows)
+            for r in (1, 2):
+                block_sums[r, b + 1] = _tree_sum(rows * powers[r][b * _BLOCK : (b + 1) * _BLOCK, None])
+        np.cumsum(block_sums, axis=1, out=block_sums)
+        self._kt = kt
+        self._nb = nb
+        self._powers = powers
+        self._prefix = block_sums
+
+    def upto(self, rows: np.ndarray, stop: np.ndarray) -> np.ndarray:
+        """``(m, 3)`` sums over ``0 <= j < stop[i]`` of samples ``rows[i]``."""
+        nx = self._kt.shape[0]
+        q, rem = np.divmod(stop, _BLOCK)
+        inside = np.arange(_BLOCK)[:, None]
+        cols = np.minimum(q, self._nb - 1) * _BLOCK + inside  # (_BLOCK, m)
+        keep = (inside < rem) & (cols < nx)
+        cols = np.minimum(cols, nx - 1)
+        k = np.where(keep, self._kt[cols, rows], 0.0)
+        out = np.empty((rows.size, 3))
+        for r in range(3):
+            w = k if r == 0 else k * self._powers[r][cols]
+            out[:, r] = self._prefix[r, q, rows] + _tree_sum(w)
+        return out
+
+    def between(self, rows: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+        """``(m, 3)`` sums over ``start[i] <= j < stop[i]`` of samples ``rows[i]`` (0 for an empty run)."""
+        S = self.upto(rows, stop)
+        tail = start > 0
+        if tail.any():
+            S[tail] -= self.upto(rows[tail], start[tail])
+        S[stop <= start] = 0.0
+        return S
 
 
 def _consistent(q: np.ndarray, x: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
@@ -278,9 +349,12 @@ def solve_equilibrium_batch(
     start = np.zeros(n, dtype=np.int64)
     stop = np.full(n, nx, dtype=np.int64)
     guess0, guess1 = np.zeros(1, dtype=np.int64), np.full(1, nx, dtype=np.int64)
-    k_mean = k.mean(axis=0, keepdims=True)
+    k_mean = k.mean(axis=0)
+    prefix_mean = np.zeros((nx + 1, 3))
+    np.cumsum(k_mean[:, None] * X, axis=0, out=prefix_mean[1:])
     for _ in range(_MAX_ITERATIONS):
-        K = assemble_stiffness(params, *_run_sums(k_mean, X, guess0, guess1), mu_arr[:1].mean(keepdims=True))
+        S_mean = prefix_mean[guess1] - prefix_mean[guess0]  # a guess only: its rounding does not matter
+        K = assemble_stiffness(params, S_mean[:, 0], S_mean[:, 1], S_mean[:, 2], mu_arr[:1].mean(keepdims=True))
         q_mean, _ = _solve(K, f)
         new0, new1 = _active_runs(q_mean, x)
         if new1[0] <= new0[0] or (new0[0] == guess0[0] and new1[0] == guess1[0]):
@@ -294,8 +368,10 @@ def solve_equilibrium_batch(
     K_out = np.empty((n, 3, 3))
     S_out = np.empty((n, 2))
     pending = np.arange(n)
+    sums = _RunSums(k, x)
     for _ in range(_MAX_ITERATIONS):
-        s0, s1, s2 = _run_sums(k[pending], X, start[pending], stop[pending])
+        S = sums.between(pending, start[pending], stop[pending])
+        s0, s1, s2 = S[:, 0], S[:, 1], S[:, 2]
         K = assemble_stiffness(params, s0, s1, s2, mu_arr[pending])
         qp, _ = _solve(K, f)
         q[pending], K_out[pending] = qp, K
@@ -329,7 +405,8 @@ def solve_equilibrium_batch(
                 "or lower the friction coefficient"
             )
         start[i], stop[i] = run
-        s0, s1, s2 = _run_sums(k[i : i + 1], X, start[i : i + 1], stop[i : i + 1])
+        S = sums.between(np.array([i]), start[i : i + 1], stop[i : i + 1])
+        s0, s1, s2 = S[:, 0], S[:, 1], S[:, 2]
         K = assemble_stiffness(params, s0, s1, s2, mu_arr[i : i + 1])
         q[i : i + 1], _ = _solve(K, f)
         K_out[i], S_out[i] = K[0], (s0[0], s1[0])

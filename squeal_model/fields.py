@@ -165,7 +165,11 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
 
     # groups of patches lying inside one cell: one group per such cell (patches are in x order)
     inside_idx = np.flatnonzero(inside)
-    cells_in, counts_in = np.unique(j_lo[inside_idx], return_counts=True)
+    # j_lo is sorted (patches in x order): the cells are the starts of its runs of equal values
+    inside_cells = j_lo[inside_idx]
+    run_starts = np.flatnonzero(np.r_[True, inside_cells[1:] != inside_cells[:-1]]) if inside_cells.size else inside_idx
+    cells_in = inside_cells[run_starts]
+    counts_in = np.diff(np.r_[run_starts, inside_cells.size])
     n_in = cells_in.size
     # straddling patches: one group each, spread over the cells they cover
     strad = np.flatnonzero(~inside)
@@ -237,6 +241,16 @@ class PatchSampler:
         lz = _axis_layout(params.pad_width_m, params.nz if cells == "cells" else 1, s)
         self._lx, self._lz = lx, lz
         self._spread_t = lx.spread.T.tocsr()
+        # each x-group is exactly one cell, in order (patches no larger than a cell that tile
+        # it): spreading is the identity, and multiplying by it is skipped (bit for bit the same)
+        n_gx = lx.spread.shape[1]
+        self._spread_identity = bool(
+            n_gx == params.nx
+            and lx.spread.nnz == n_gx
+            and np.array_equal(lx.spread.indices, np.arange(n_gx))
+            and np.array_equal(lx.spread.indptr, np.arange(n_gx + 1))
+            and np.all(lx.spread.data == 1.0)
+        )
         count = lx.count[:, None] * lz.count[None, :]
         agg = count >= min_aggregate_count
         self._shape = count.shape
@@ -312,6 +326,9 @@ class PatchSampler:
     def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``)."""
         g = G.sum(axis=2) if G.shape[2] > 1 else G[:, :, 0]  # z is one group
+        if self._spread_identity:
+            identity: np.ndarray = g / self.params.pad_thickness_m
+            return identity
         k: np.ndarray = (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
         return k
 

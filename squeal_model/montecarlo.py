@@ -10,8 +10,9 @@ computes sample ``i`` therefore computes the same sample.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,8 @@ __all__ = [
 _MAX_SAMPLES = 100_000_000
 #: Samples per progress report and cancellation check of correlated fields (slower to draw).
 _CORRELATED_CHUNK = 64
+#: Threads of a study in one process by default (numpy's random draws and LAPACK calls release the GIL).
+_DEFAULT_THREADS = 2
 
 Sampler = PatchSampler | CorrelatedSampler
 
@@ -129,15 +132,14 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
     if isinstance(sampler, CorrelatedSampler):
         return sampler.columns(seed, start, stop)
-    normals = np.empty((stop - start, sampler.n_normal))
-    truncated = np.empty((stop - start, sampler.n_truncated))
+    out = np.empty((sampler.params.nx, stop - start)).T  # column-major, as the statics read it
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
         b0 = block * RNG_BLOCK
         z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-        normals[b0 + lo - start : b0 + hi - start] = z[lo:hi]
-        truncated[b0 + lo - start : b0 + hi - start] = t[lo:hi]
-    return sampler.columns_from_sums(sampler.group_sums(normals, truncated))
+        # every step below works row by row: a sample's stiffness does not depend on the block's other rows
+        out[b0 + lo - start : b0 + hi - start] = sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi]))
+    return out
 
 
 def sample_range(
@@ -236,6 +238,12 @@ def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
         yield a, min(n, a + size)
 
 
+def _thread_count(threads: int | None) -> int:
+    if threads is None:
+        return max(1, min(_DEFAULT_THREADS, os.cpu_count() or 1))
+    return whole("threads", threads, minimum=1)
+
+
 def run_study(
     params: ModelParams,
     point: StudyPoint,
@@ -243,6 +251,7 @@ def run_study(
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
     batch_size: int = 1024,
     workers: int = 1,
+    threads: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     cancelled: Callable[[], bool] | None = None,
     histogram_bins: int | None = None,
@@ -261,6 +270,10 @@ def run_study(
         Samples per vectorised batch; does not change the result.
     workers
         Processes; ``1`` computes in this process. Does not change the result.
+    threads
+        Threads of a patch-field study computed in this process (``workers=1``): the
+        samples are split at random-stream blocks between them. ``None``: two, or one on
+        a single-CPU machine. Does not change the result.
     progress
         Called as ``progress(done, total)`` after each batch.
     cancelled
@@ -277,6 +290,7 @@ def run_study(
     validate_tolerance(tolerance)
     whole("batch_size", batch_size, minimum=1)
     whole("workers", workers, minimum=1)
+    n_threads = _thread_count(threads)
     n = int(point.n_samples)
     batches: list[SampleBatch] = []
     done = 0
@@ -285,8 +299,36 @@ def run_study(
         if cancelled is not None and cancelled():
             raise CancelledError(f"study cancelled after {done} of {n} samples")
 
+    def collect(pool: Executor, chunks: Iterator[tuple[int, int]], sampler: Sampler | None) -> None:
+        nonlocal done
+        pending: set[Future[SampleBatch]] = {
+            pool.submit(sample_range, params, point, a, b, tolerance=tolerance, batch_size=batch_size, sampler=sampler)
+            for a, b in chunks
+        }
+        try:
+            while pending:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    batch = fut.result()
+                    batches.append(batch)
+                    done += batch.stop - batch.start
+                    if progress is not None:
+                        progress(done, n)
+                check()
+        finally:
+            for fut in pending:
+                fut.cancel()
+
     if workers == 1:
         sampler = point.sampler(params)
+        blocks = math.ceil(n / RNG_BLOCK)
+        if n_threads > 1 and blocks > 1 and not point.correlated:
+            # whole random-stream blocks per thread, so that no block is drawn twice
+            chunk = min(max(RNG_BLOCK, batch_size // RNG_BLOCK * RNG_BLOCK), math.ceil(blocks / n_threads) * RNG_BLOCK)
+            check()
+            with ThreadPoolExecutor(max_workers=min(n_threads, math.ceil(n / chunk))) as threads_pool:
+                collect(threads_pool, _chunks(n, chunk), sampler)
+            return summarise(batches, histogram_bins=histogram_bins)
         step = min(batch_size, _CORRELATED_CHUNK) if point.correlated else batch_size
         for a, b in _chunks(n, step):
             check()
@@ -302,21 +344,5 @@ def run_study(
     if point.correlated:
         chunk = min(chunk, 4 * _CORRELATED_CHUNK)
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending: set[Future[SampleBatch]] = {
-            pool.submit(sample_range, params, point, a, b, tolerance=tolerance, batch_size=batch_size)
-            for a, b in _chunks(n, chunk)
-        }
-        try:
-            while pending:
-                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    batch = fut.result()
-                    batches.append(batch)
-                    done += batch.stop - batch.start
-                    if progress is not None:
-                        progress(done, n)
-                check()
-        finally:
-            for fut in pending:
-                fut.cancel()
+        collect(pool, _chunks(n, chunk), None)
     return summarise(batches, histogram_bins=histogram_bins)

@@ -159,3 +159,24 @@ def test_singular_system_error_is_an_equilibrium_error() -> None:
 def test_batch_needs_one_column_per_spring_column(small) -> None:
     with pytest.raises(ValueError, match="columns"):
         solve_equilibrium_batch(small, np.ones((2, small.nx + 1)) * 1e7, 0.3)
+
+
+@pytest.mark.parametrize("nx", [1, 15, 16, 17, 300])
+def test_run_sums_match_direct_sums_and_do_not_depend_on_the_batch(nx: int) -> None:
+    """The block prefix sums of the statics give every run's sums to round-off, the same bits in any batch."""
+    from squeal_model.contact import _RunSums
+
+    rng = np.random.default_rng(5)
+    k = rng.uniform(0.0, 2e6, (40, nx))
+    x = np.linspace(-0.015, 0.015, nx)
+    start = rng.integers(0, nx + 1, 40)
+    stop = rng.integers(0, nx + 1, 40)
+    sums = _RunSums(k, x)
+    S = sums.between(np.arange(40), start, stop)
+    for i in range(40):
+        j = np.arange(start[i], stop[i])
+        expected = [k[i, j].sum(), (k[i, j] * x[j]).sum(), (k[i, j] * x[j] ** 2).sum()]
+        scale = [k[i].sum(), (k[i] * abs(x)).sum(), (k[i] * x**2).sum()]
+        assert np.all(np.abs(S[i] - expected) <= 1e-13 * np.asarray(scale)), (i, S[i], expected)
+    part = _RunSums(k[10:25], x).between(np.arange(15), start[10:25], stop[10:25])
+    np.testing.assert_array_equal(part, S[10:25])

@@ -204,3 +204,29 @@ def test_invalid_study_points(coarse, changes: dict, name: str) -> None:
 def test_invalid_study_options(coarse, kwargs: dict, name: str) -> None:
     with pytest.raises(InvalidParameterError, match=name):
         run_study(coarse, StudyPoint(mu=0.3, sigma_pa=1e8, patch_m=1e-3, n_samples=10, seed=0), **kwargs)
+
+
+@pytest.mark.parametrize(("threads", "batch_size"), [(1, 1000), (2, 1000), (2, 100), (3, 7)])
+def test_threads_give_bit_identical_results(coarse, threads: int, batch_size: int) -> None:
+    """Spec section 6: the split of the samples between threads does not change a single bit."""
+    point = StudyPoint(mu=0.3, sigma_pa=1000e6, patch_m=1.5e-3, n_samples=1100, seed=12)
+    serial = run_study(coarse, point, threads=1, batch_size=1100)
+    threaded = run_study(coarse, point, threads=threads, batch_size=batch_size)
+    np.testing.assert_array_equal(threaded.unstable_mask, serial.unstable_mask)
+    np.testing.assert_array_equal(threaded.frequency_hz, serial.frequency_hz)
+    np.testing.assert_array_equal(threaded.growth_rate_per_s, serial.growth_rate_per_s)
+
+
+def test_threads_report_progress_in_order_and_can_be_cancelled(coarse) -> None:
+    point = StudyPoint(mu=0.3, sigma_pa=1000e6, patch_m=1.5e-3, n_samples=2000, seed=12)
+    calls: list[tuple[int, int]] = []
+    run_study(coarse, point, threads=2, progress=lambda done, total: calls.append((done, total)))
+    assert [t for _, t in calls] == [2000] * len(calls) and calls[-1][0] == 2000
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+    with pytest.raises(CancelledError):
+        run_study(coarse, point, threads=2, cancelled=lambda: True)
+
+
+def test_threads_must_be_a_positive_whole_number(coarse) -> None:
+    with pytest.raises(InvalidParameterError, match="threads"):
+        run_study(coarse, POINT, threads=0)
