@@ -11,6 +11,7 @@ over samples) measured in the same run on a subset of samples.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -25,6 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import squeal_model as sm
 
 PATCHES_MM = (0.001, 0.005, 0.05, 0.1, 0.2, 0.4, 1.0, 1.5, 2.0, 5.0)
+#: The issue-9 target for the worst patch size (ms).
+TARGET_MS = 12.0
 
 
 def _time(fn, repeat: int) -> float:
@@ -59,7 +62,10 @@ def main() -> int:
         tracemalloc.stop()
         worst = max(worst, t)
         print(f"{patch:9.3f} {t * 1e3:10.2f} {peak:9.1f}")
-    print(f"worst patch size: {worst * 1e3:.2f} ms per {args.samples}-sample point (target 25 ms)")
+    print(
+        f"worst patch size: {worst * 1e3:.2f} ms per {args.samples}-sample point (target {TARGET_MS:g} ms); "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
 
     from tests.model.reference import analyse as reference_analyse
 

@@ -1,14 +1,16 @@
-"""Time the full `squeal reproduce` campaign (issue target: at most 15 s on the 2-core machine).
+"""Time the full `squeal reproduce` campaign (issue 9 targets: at most 4 s of studies, at most 10 s wall).
 
 Usage::
 
     .venv/bin/python benchmarks/reproduce_campaign.py [--samples 1000] [--workers 1] [--repeat 1] [--out DIR]
 
-Runs :func:`squeal_model.paper.reproduce` (about 330 study points at 1000 samples,
-the homogeneous sweep, the pressure maps, nine figures with their CSV files and the
-report), prints the wall and CPU time of each repetition (with the load average, since
-other work on the machine inflates the wall time) and the phases recorded in the
-report, and exits with status 1 when the best wall time exceeds the target.
+Runs :func:`squeal_model.paper.reproduce` (328 study points at 1000 samples, the
+homogeneous sweep, the pressure maps, nine figures in PNG at 300 dpi and PDF with their
+CSV files, and the report), prints for each repetition the wall and CPU time, the time
+of the studies and the time of the figures (from the report's phases: the figures are
+drawn in a second process from before the studies until after them), with the load
+average since other work on the machine inflates every wall time, and exits with status
+1 when the best run misses either target.
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
-TARGET_S = 15.0
+#: Wall time of the whole campaign, every figure in both formats (s).
+TARGET_WALL_S = 10.0
+#: Wall time of the Monte-Carlo studies (s).
+TARGET_STUDIES_S = 4.0
 
 
 def _cpu() -> float:
@@ -43,7 +48,7 @@ def main() -> int:
     import_s = time.perf_counter() - t0
     print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
     print(f"import squeal_model.paper.run: {import_s:.2f} s")
-    times = []
+    runs: list[tuple[float, float, float]] = []  # (wall, studies, figures)
     report = None
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeat):
@@ -52,23 +57,37 @@ def main() -> int:
             c0 = _cpu()
             t = time.perf_counter()
             report = reproduce(out, samples=args.samples, workers=args.workers, progress=False)
-            times.append(time.perf_counter() - t)
+            wall = time.perf_counter() - t
             cpu = _cpu() - c0
+            phases = _phases(report.read_text(encoding="utf-8"))
+            studies = next(v for k, v in phases.items() if k.startswith("Monte-Carlo studies"))
+            figures = next(v for k, v in phases.items() if k.startswith("figures"))
+            runs.append((wall, studies, figures))
             print(
-                f"run {i + 1}: {times[-1]:.2f} s wall, {cpu:.2f} s CPU (samples={args.samples}, "
-                f"workers={args.workers}; load average before: {load:.2f})"
+                f"run {i + 1}: {wall:.2f} s wall (studies {studies:.2f} s, figures {figures:.2f} s), "
+                f"{cpu:.2f} s CPU (samples={args.samples}, workers={args.workers}; load average before: {load:.2f})"
             )
         assert report is not None
         text = report.read_text(encoding="utf-8")
-    phases = text.split("## Timing\n", 1)[1].split("\n## ", 1)[0].strip()
     print("phases of the last run (from report.md):")
-    print(phases)
+    print(text.split("## Timing\n", 1)[1].split("\n## ", 1)[0].strip())
     summary = text.split("**", 2)[1]
     print(f"targets: {summary}")
-    best = min(times)
-    verdict = "meets" if best <= TARGET_S else "MISSES"
-    print(f"best: {best:.2f} s; {verdict} the {TARGET_S:g} s target")
-    return 0 if best <= TARGET_S else 1
+    best_wall = min(r[0] for r in runs)
+    best_studies = min(r[1] for r in runs)
+    ok = best_wall <= TARGET_WALL_S and best_studies <= TARGET_STUDIES_S
+    print(
+        f"best: {best_wall:.2f} s wall (target {TARGET_WALL_S:g} s), {best_studies:.2f} s of studies "
+        f"(target {TARGET_STUDIES_S:g} s); {'meets' if ok else 'MISSES'} the targets"
+    )
+    return 0 if ok else 1
+
+
+def _phases(report: str) -> dict[str, float]:
+    """The timing table of a report: phase name -> seconds."""
+    table = report.split("## Timing\n", 1)[1].split("\n## ", 1)[0]
+    rows = [line.strip("|").split("|") for line in table.splitlines() if line.startswith("| ") and "---" not in line]
+    return {name.strip(): float(value) for name, value in rows if name.strip() != "phase"}
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ from .modes import (
     mass_diagonal,
     state_matrices,
 )
-from .montecarlo import StudyPoint, run_study, sample_range, summarise, wilson_interval
+from .montecarlo import StudyPoint, run_studies, run_study, sample_range, summarise, wilson_interval
 from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
@@ -119,6 +119,7 @@ __all__ = [
     "preset_names",
     "propagate",
     "resolve_field",
+    "run_studies",
     "run_study",
     "sample_cell_modulus",
     "sample_column_stiffness",

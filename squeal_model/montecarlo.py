@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
@@ -29,8 +29,10 @@ from .results import FrequencyStats, StudyResult
 
 __all__ = [
     "RNG_BLOCK",
+    "SHARED_MAX_SAMPLES",
     "SampleBatch",
     "StudyPoint",
+    "run_studies",
     "run_study",
     "sample_cells",
     "sample_range",
@@ -41,6 +43,8 @@ __all__ = [
 _MAX_SAMPLES = 100_000_000
 #: Samples per progress report and cancellation check of correlated fields (slower to draw).
 _CORRELATED_CHUNK = 64
+#: Largest study whose random numbers :func:`run_studies` keeps to share between points.
+SHARED_MAX_SAMPLES = 4096
 #: Threads of a study in one process by default (numpy's random draws and LAPACK calls release the GIL).
 _DEFAULT_THREADS = 2
 
@@ -346,3 +350,96 @@ def run_study(
     with ProcessPoolExecutor(max_workers=workers) as pool:
         collect(pool, _chunks(n, chunk), None)
     return summarise(batches, histogram_bins=histogram_bins)
+
+
+def _same_field(a: StudyPoint, b: StudyPoint) -> bool:
+    """Whether two patch-field points draw the same column stiffnesses (all but ``mu`` equal)."""
+    return (a.sigma_pa, a.patch_m, a.n_samples, a.seed) == (b.sigma_pa, b.patch_m, b.n_samples, b.seed)
+
+
+def run_studies(
+    params: ModelParams,
+    points: Sequence[StudyPoint],
+    *,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[StudyResult]:
+    """Run several study points in this process, sharing the work they have in common.
+
+    Each result is the :func:`run_study` result of its point, bit for bit: patch-field
+    points with the same seed, number of samples and patch layout draw the same random
+    numbers (spec section 6), which are drawn once; points that differ only in ``mu``
+    have the same column stiffnesses, which are computed once. Correlated-field points,
+    and points of more than :data:`SHARED_MAX_SAMPLES` samples (whose shared numbers
+    would take too much memory), are run one by one.
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    points
+        The study points, in any order.
+    tolerance
+        Instability tolerance of spec section 4.
+    progress
+        Called as ``progress(done, total)`` after each point.
+
+    Returns
+    -------
+    list of StudyResult
+        In the order of ``points``.
+    """
+    validate_tolerance(tolerance)
+    for point in points:
+        point.validate(params)
+    total = len(points)
+    results: list[StudyResult | None] = [None] * total
+    done = 0
+
+    def finish(i: int, result: StudyResult) -> None:
+        nonlocal done
+        results[i] = result
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    # patch points grouped by what their random numbers depend on: seed, samples, patch size
+    groups: dict[tuple[int, int, float], list[int]] = {}
+    for i, point in enumerate(points):
+        if point.correlated or point.n_samples > SHARED_MAX_SAMPLES:
+            finish(i, run_study(params, point, tolerance=tolerance))
+        else:
+            assert point.patch_m is not None
+            groups.setdefault((point.seed, point.n_samples, point.patch_m), []).append(i)
+    for (seed, n, _), members in groups.items():
+        members.sort(key=lambda i: (points[i].sigma_pa, points[i].mu))
+        blocks = range(math.ceil(n / RNG_BLOCK))
+        draws: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
+        k: np.ndarray | None = None
+        for j, i in enumerate(members):
+            point = points[i]
+            if k is None or not _same_field(points[members[j - 1]], point):
+                sampler = point.sampler(params)
+                assert isinstance(sampler, PatchSampler)
+                shape = (sampler.n_normal, sampler.n_truncated)  # what the draws depend on
+                if shape not in draws:
+                    draws[shape] = [sampler.draw_normals(block_generator(seed, b), RNG_BLOCK) for b in blocks]
+                k = np.empty((params.nx, n)).T
+                for b, (z, t) in zip(blocks, draws[shape], strict=True):
+                    b0, b1 = b * RNG_BLOCK, min(n, (b + 1) * RNG_BLOCK)
+                    k[b0:b1] = sampler.columns_from_sums(sampler.group_sums(z[: b1 - b0], t[: b1 - b0]))
+            batches = []
+            for a, b in _chunks(n, 1024):  # run_study's default batches (the result does not depend on them)
+                eq = solve_equilibrium_batch(params, k[a:b], point.mu)
+                modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
+                batches.append(
+                    SampleBatch(
+                        start=a,
+                        stop=b,
+                        unstable=modes.system_unstable,
+                        frequency_hz=modes.frequency_hz,
+                        growth_rate_per_s=modes.growth_rate_per_s,
+                    )
+                )
+            finish(i, summarise(batches))
+    return [r for r in results if r is not None]

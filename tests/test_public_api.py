@@ -57,6 +57,7 @@ PUBLIC = [
     "preset_names",
     "propagate",
     "resolve_field",
+    "run_studies",
     "run_study",
     "sample_cell_modulus",
     "sample_column_stiffness",

@@ -23,7 +23,7 @@ from ..analysis import analyse, mu_grid, sweep
 from ..errors import InvalidParameterError
 from ..field_source import PatchField, resolve_field
 from ..modes import DEFAULT_INSTABILITY_TOLERANCE
-from ..montecarlo import StudyPoint, run_study
+from ..montecarlo import StudyPoint, run_studies
 from ..params import ModelParams
 from ..results import Analysis, StudyResult, Sweep
 
@@ -111,8 +111,8 @@ def campaign_keys() -> list[StudyKey]:
     return list(dict.fromkeys(keys))
 
 
-def _run_point(params: ModelParams, point: StudyPoint, tolerance: float) -> StudyResult:
-    return run_study(params, point, tolerance=tolerance)
+def _run_points(params: ModelParams, points: list[StudyPoint], tolerance: float) -> list[StudyResult]:
+    return run_studies(params, points, tolerance=tolerance)
 
 
 class StudyCache:
@@ -179,18 +179,27 @@ class StudyCache:
             p.validate(self.params)
         total = len(missing)
         if self.workers == 1 or total <= 1:
-            for done, (key, point) in enumerate(zip(missing, points, strict=True), start=1):
-                self._results[key] = _run_point(self.params, point, self.tolerance)
-                if progress is not None:
-                    progress(done, total)
+            # one pass: points of one patch size share their random numbers, of one field their stiffnesses
+            for key, result in zip(
+                missing, run_studies(self.params, points, tolerance=self.tolerance, progress=progress), strict=True
+            ):
+                self._results[key] = result
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, total)) as pool:
+        # the workers take whole patch sizes, the largest groups first, so that the sharing survives
+        groups: dict[float, list[int]] = {}
+        for i, key in enumerate(missing):
+            groups.setdefault(key[2], []).append(i)
+        order = sorted(groups.values(), key=len, reverse=True)
+        done = 0
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(order))) as pool:
             futures = {
-                pool.submit(_run_point, self.params, point, self.tolerance): key
-                for key, point in zip(missing, points, strict=True)
+                pool.submit(_run_points, self.params, [points[i] for i in members], self.tolerance): members
+                for members in order
             }
-            for done, fut in enumerate(as_completed(futures), start=1):
-                self._results[futures[fut]] = fut.result()
+            for fut in as_completed(futures):
+                for i, result in zip(futures[fut], fut.result(), strict=True):
+                    self._results[missing[i]] = result
+                done += len(futures[fut])
                 if progress is not None:
                     progress(done, total)
 

@@ -13,11 +13,15 @@ stderr. It needs the ``plots`` extra (matplotlib, tqdm).
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Callable
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -58,6 +62,77 @@ from .tables import (
 from .targets import all_targets
 
 __all__ = ["reproduce"]
+
+#: A figure written: its number, what it shows, the files (figure and data).
+_Written = tuple[int, str, list[str]]
+
+
+def _output_error(exc: OSError, out_dir: Path) -> OutputError:
+    where = exc.filename if exc.filename is not None else out_dir
+    return OutputError(f"cannot write {str(where)!r}: {exc.strerror or exc}")
+
+
+def _run_here(jobs: list[Callable[[], _Written]], out_dir: Path) -> list[_Written]:
+    try:
+        return [job() for job in jobs]
+    except OSError as exc:
+        raise _output_error(exc, out_dir) from None
+
+
+def _child(jobs: list[Callable[[], _Written]], out_dir: Path, send: Connection) -> None:
+    try:
+        result: tuple[str, object] = ("ok", [job() for job in jobs])
+    except OSError as exc:
+        result = ("output", str(_output_error(exc, out_dir)))
+    except BaseException as exc:  # reported to the parent, which raises it
+        result = ("error", f"{type(exc).__name__}: {exc}")
+    send.send(result)
+    send.close()
+
+
+class _Background:
+    """Figure jobs run in a forked process (POSIX) while this one goes on; in this process where fork is missing.
+
+    The jobs are closures over the campaign's results: a forked child inherits them, so
+    nothing is pickled but the list of files each job wrote.
+    """
+
+    def __init__(self, jobs: list[Callable[[], _Written]], out_dir: Path) -> None:
+        self._out_dir = out_dir
+        self._done: list[_Written] | None = None
+        self._process: BaseProcess | None = None
+        if "fork" not in multiprocessing.get_all_start_methods():
+            self._done = _run_here(jobs, out_dir)
+            return
+        ctx = multiprocessing.get_context("fork")
+        self._receive, send = ctx.Pipe(duplex=False)
+        self._process = ctx.Process(target=_child, args=(jobs, out_dir, send), daemon=True)
+        self._process.start()
+        send.close()
+
+    def stop(self) -> None:
+        """End the process without waiting for its figures (this process failed)."""
+        if self._process is not None and self._process.is_alive():
+            self._process.terminate()
+            self._process.join()
+
+    def join(self) -> list[_Written]:
+        """The figures written (raises OutputError as the jobs would have in this process)."""
+        if self._done is not None or self._process is None:
+            return self._done or []
+        try:
+            status, payload = self._receive.recv()
+        except EOFError:
+            status, payload = "error", "the figure process ended without a result"
+        finally:
+            self._process.join()
+            self._receive.close()
+        if status == "output":
+            raise OutputError(str(payload))
+        if status != "ok":
+            raise RuntimeError(f"drawing the figures failed: {payload} (exit code {self._process.exitcode})")
+        self._done = cast(list[_Written], payload)
+        return self._done
 
 
 def reproduce(
@@ -117,108 +192,127 @@ def reproduce(
     timing: dict[str, float] = {}
 
     t = time.perf_counter()
-    keys = campaign_keys()
-    from tqdm import tqdm
-
-    with tqdm(
-        total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
-    ) as bar:
-
-        def advance(done: int, total: int) -> None:
-            bar.update(done - bar.n)
-
-        cache.compute(keys, progress=advance)
-    timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
-
-    t = time.perf_counter()
     reference = homogeneous_analysis(params)
     sweep_result = homogeneous_sweep(params)
-    map2 = PressureMap("homogeneous", 0.0, 0.0, reference)
-    maps6 = [
-        PressureMap(f"σ = {s:g} MPa", s, SIGMA_SWEEP_PATCH_MM, a)
-        for s in FIG6_SIGMAS_MPA
-        for a in [pressure_map(params, s, SIGMA_SWEEP_PATCH_MM, seed)]
-    ]
-    maps9 = [
-        PressureMap(f"patch {p:g} mm", 1000.0, p, a)
-        for p in FIG9_PATCHES_MM
-        for a in [pressure_map(params, 1000.0, p, seed)]
-    ]
-    timing["homogeneous sweep and pressure maps"] = time.perf_counter() - t
+    timing["homogeneous analysis and sweep"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    targets = all_targets(params, studies=cache, analysis=reference, sweep_result=sweep_result, seed=seed)
-    timing["targets (reusing the studies; 35 more pressure maps)"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    files: list[tuple[int, str, list[str]]] = []
-
-    def figure(n: int, build: Callable[[], Figure], *data: str) -> None:
+    def figure(n: int, build: Callable[[], Figure], *data: str) -> _Written:
         with print_style():
             written = save_figure(build(), out_dir / f"fig{n}")
-        files.append((n, FIGURES[n], [*(w.name for w in written), *data]))
+        return (n, FIGURES[n], [*(w.name for w in written), *data])
 
-    try:
+    def fig2() -> _Written:
+        map2 = PressureMap("homogeneous", 0.0, 0.0, reference)
         write_map_csv(out_dir / "fig2_pressure.csv", params, map2)
-        figure(2, lambda: figures.fig2(params, map2), "fig2_pressure.csv")
+        return figure(2, lambda: figures.fig2(params, map2), "fig2_pressure.csv")
 
+    def fig3() -> _Written:
         write_csv(out_dir / "fig3_modes.csv", SWEEP_COLUMNS, sweep_rows(sweep_result))
         write_csv(out_dir / "fig3_lock_in.csv", LOCK_IN_COLUMNS, lock_in_rows(sweep_result))
         detailed = figure3_sweep(params, sweep_result)
-        figure(3, lambda: figures.fig3(detailed), "fig3_modes.csv", "fig3_lock_in.csv")
+        return figure(3, lambda: figures.fig3(detailed), "fig3_modes.csv", "fig3_lock_in.csv")
 
+    def fig4() -> _Written:
         e_mpa, pdf = figures.fig4_data(params)
         write_csv(
             out_dir / "fig4_density.csv",
             ("e_mpa", *(f"pdf_sigma_{s:g}mpa_per_mpa" for s in FIG4_SIGMAS_MPA)),
             np.column_stack([e_mpa, pdf]).tolist(),
         )
-        figure(4, lambda: figures.fig4(e_mpa, pdf), "fig4_density.csv")
+        return figure(4, lambda: figures.fig4(e_mpa, pdf), "fig4_density.csv")
 
+    def fig5() -> _Written:
         write_csv(out_dir / "fig5_unstable_vs_sigma.csv", STUDY_COLUMNS, study_rows(cache, sigma_sweep_keys()))
-        figure(5, lambda: figures.fig5(cache), "fig5_unstable_vs_sigma.csv")
+        return figure(5, lambda: figures.fig5(cache), "fig5_unstable_vs_sigma.csv")
 
+    def fig6() -> _Written:
+        maps6 = [
+            PressureMap(f"σ = {s:g} MPa", s, SIGMA_SWEEP_PATCH_MM, pressure_map(params, s, SIGMA_SWEEP_PATCH_MM, seed))
+            for s in FIG6_SIGMAS_MPA
+        ]
         names6 = [f"fig6_pressure_sigma_{m.sigma_mpa:g}mpa.csv" for m in maps6]
         for m, name in zip(maps6, names6, strict=True):
             write_map_csv(out_dir / name, params, m)
-        figure(6, lambda: figures.fig6_9(params, maps6, "Fig. 6 — pressure for several σ, µ = 0.3"), *names6)
+        return figure(6, lambda: figures.fig6_9(params, maps6, "Fig. 6 — pressure for several σ, µ = 0.3"), *names6)
 
+    def fig7() -> _Written:
         write_csv(out_dir / "fig7_frequencies.csv", FIG7_COLUMNS, fig7_rows(cache))
-        figure(7, lambda: figures.fig7(cache, reference), "fig7_frequencies.csv")
+        return figure(7, lambda: figures.fig7(cache, reference), "fig7_frequencies.csv")
 
+    def fig8() -> _Written:
         write_csv(out_dir / "fig8_unstable_vs_patch.csv", STUDY_COLUMNS, study_rows(cache, patch_sweep_keys(0.3)))
-        figure(8, lambda: figures.fig8(cache), "fig8_unstable_vs_patch.csv")
+        return figure(8, lambda: figures.fig8(cache), "fig8_unstable_vs_patch.csv")
 
+    def fig9() -> _Written:
+        maps9 = [
+            PressureMap(f"patch {p:g} mm", 1000.0, p, pressure_map(params, 1000.0, p, seed)) for p in FIG9_PATCHES_MM
+        ]
         names9 = [f"fig9_pressure_patch_{m.patch_mm:g}mm.csv" for m in maps9]
         for m, name in zip(maps9, names9, strict=True):
             write_map_csv(out_dir / name, params, m)
         title9 = "Fig. 9 — pressure for several patch sizes, σ = 1000 MPa, µ = 0.3"
-        figure(9, lambda: figures.fig6_9(params, maps9, title9), *names9)
+        return figure(9, lambda: figures.fig6_9(params, maps9, title9), *names9)
 
+    def fig10() -> _Written:
         write_csv(
             out_dir / "fig10_unstable_vs_patch.csv",
             STUDY_COLUMNS,
             study_rows(cache, patch_sweep_keys(0.2) + patch_sweep_keys(0.6)),
         )
-        figure(10, lambda: figures.fig10(cache), "fig10_unstable_vs_patch.csv")
-        timing["figures and CSV files"] = time.perf_counter() - t
-        timing["total"] = time.perf_counter() - t_start
-        cpu = os.times()
-        timing["CPU time (user + system, with workers)"] = (
-            cpu.user + cpu.system + cpu.children_user + cpu.children_system - cpu_start
-        )
-        report = out_dir / "report.md"
-        text = report_text(
-            params=params,
-            preset=preset,
-            cache=cache,
-            targets=targets,
-            timing=timing,
-            files=files,
-            sweep_result=sweep_result,
-        )
+        return figure(10, lambda: figures.fig10(cache), "fig10_unstable_vs_patch.csv")
+
+    # Figures that need no study are drawn in a second process while this one runs the
+    # studies; then the study figures are shared between the two (each job about as long).
+    t_figures = time.perf_counter()
+    early = _Background([fig2, fig3, fig4, fig6, fig9], out_dir)
+    late: _Background | None = None
+    try:
+        t = time.perf_counter()
+        keys = campaign_keys()
+        from tqdm import tqdm
+
+        with tqdm(
+            total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
+        ) as bar:
+
+            def advance(done: int, total: int) -> None:
+                bar.update(done - bar.n)
+
+            cache.compute(keys, progress=advance)
+        timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        targets = all_targets(params, studies=cache, analysis=reference, sweep_result=sweep_result, seed=seed)
+        timing["targets (reusing the studies; 35 more pressure maps)"] = time.perf_counter() - t
+
+        late = _Background([fig7, fig8], out_dir)
+        files = _run_here([fig10, fig5], out_dir) + late.join() + early.join()
+    except BaseException:
+        for background in (early, late):
+            if background is not None:
+                background.stop()
+        raise
+    files.sort()
+    timing["figures and CSV files (two processes, from before the studies; PNG and PDF)"] = (
+        time.perf_counter() - t_figures
+    )
+    timing["total"] = time.perf_counter() - t_start
+    cpu = os.times()
+    timing["CPU time (user + system, with workers)"] = (
+        cpu.user + cpu.system + cpu.children_user + cpu.children_system - cpu_start
+    )
+    report = out_dir / "report.md"
+    text = report_text(
+        params=params,
+        preset=preset,
+        cache=cache,
+        targets=targets,
+        timing=timing,
+        files=files,
+        sweep_result=sweep_result,
+    )
+    try:
         report.write_text(text, encoding="utf-8")
     except OSError as exc:
-        where = exc.filename if exc.filename is not None else out_dir
-        raise OutputError(f"cannot write {str(where)!r}: {exc.strerror or exc}") from None
+        raise _output_error(exc, out_dir) from None
     return report

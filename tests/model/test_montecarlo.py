@@ -230,3 +230,25 @@ def test_threads_report_progress_in_order_and_can_be_cancelled(coarse) -> None:
 def test_threads_must_be_a_positive_whole_number(coarse) -> None:
     with pytest.raises(InvalidParameterError, match="threads"):
         run_study(coarse, POINT, threads=0)
+
+
+def test_run_studies_gives_each_point_its_run_study_result_bit_for_bit(coarse) -> None:
+    """Shared random numbers and column stiffnesses change nothing (common random numbers, spec section 6)."""
+    from squeal_model.montecarlo import run_studies
+
+    points = [
+        StudyPoint(mu=mu, sigma_pa=sigma, patch_m=patch, n_samples=n, seed=seed)
+        for mu in (0.6, 0.3)
+        for sigma in (1000e6, 50e6)
+        for patch, n, seed in ((1.5e-3, 300, 12), (1.5e-3, 300, 13), (1e-6, 300, 12), (0.4e-3, 600, 12))
+    ]
+    points.append(StudyPoint(mu=0.3, sigma_pa=300e6, kernel="exponential", correlation_m=1e-3, n_samples=20, seed=4))
+    calls: list[tuple[int, int]] = []
+    results = run_studies(coarse, points, progress=lambda done, total: calls.append((done, total)))
+    assert calls[-1] == (len(points), len(points)) and len(calls) == len(points)
+    for point, result in zip(points, results, strict=True):
+        alone = run_study(coarse, point)
+        assert result.to_dict() == alone.to_dict(), point
+        np.testing.assert_array_equal(result.unstable_mask, alone.unstable_mask)
+        np.testing.assert_array_equal(result.frequency_hz, alone.frequency_hz)
+        np.testing.assert_array_equal(result.growth_rate_per_s, alone.growth_rate_per_s)
