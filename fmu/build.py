@@ -29,7 +29,7 @@ from xml.etree import ElementTree
 import squeal_model
 from squeal_model import SquealError
 
-from .slave_support import WRAPPER_MARKER
+from .slave_support import VERSION_FILE, WRAPPER_MARKER, model_version
 
 __all__ = [
     "FMI2_NAME",
@@ -143,6 +143,7 @@ def _finish(fmu: Path, version: int, work: Path) -> None:
                 data = wrapper.library.read_bytes()
             new.writestr(info, data)
         new.writestr(f"resources/{WRAPPER_MARKER}", marker + "\n")
+        new.writestr(f"resources/{VERSION_FILE}", model_version() + "\n")  # the importer's Python lacks the metadata
     if wrapper.library is not None and identifier is None:
         raise FmuBuildError(f"{fmu.name} has no binaries/{_PLATFORM[version]}/ library to replace")
     shutil.move(str(rebuilt), fmu)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "VERSION_FILE",
     "WRAPPER_MARKER",
     "FmuCallError",
     "StepFailure",
@@ -26,6 +27,8 @@ __all__ = [
 
 #: File in the FMU's resources naming the wrapper binary inside: ``squeal`` or ``stock: <reason>``.
 WRAPPER_MARKER = "squeal_wrapper.txt"
+#: File in the FMU's resources holding the squeal version the FMU was built from.
+VERSION_FILE = "squeal_version.txt"
 
 
 class FmuCallError(Exception):
@@ -53,13 +56,26 @@ def missing_module_message(exc: ImportError) -> str:
     )
 
 
-def model_version() -> str:
-    """The installed squeal distribution's version (``importlib.metadata``; the build has it), else ``"unknown"``."""
+def model_version(resources: str | None = None) -> str:
+    """The squeal version of the FMU.
+
+    Inside an importer's Python the FMU's packages are not an installed distribution, so the
+    version is read from :data:`VERSION_FILE` in the FMU's ``resources`` (written by the
+    build); without it (at build time), the installed distribution's version
+    (``importlib.metadata``), else ``"unknown"``.
+    """
+    if resources:
+        try:
+            built = (Path(resources) / VERSION_FILE).read_text(encoding="utf-8").strip()
+        except OSError:
+            built = ""
+        if built:
+            return built
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("squeal")
-    except PackageNotFoundError:  # inside an importer's Python the FMU's packages are not a distribution
+    except PackageNotFoundError:
         return "unknown"
 
 

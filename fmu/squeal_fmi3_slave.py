@@ -70,7 +70,7 @@ class SquealPinOnDisc(Fmi3Slave):
             "Pin-on-disc friction-induced vibration model with heterogeneous contact stiffness (Magnier, Brunel & "
             "Dufrénoy 2014): complex modes, mode lock-in and the linearised time response for mu and u inputs"
         )
-        self.version = model_version()
+        self.version = model_version(kwargs.get("resources"))  # the build's version, also in an importer's Python
         self.unit = load_unit(fmi3=True)  # ImportError (fatal: no instance) naming what is missing
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         self.time = 0.0

@@ -26,9 +26,9 @@ import numpy as np
 from .analysis import analyse, mu_grid, sweep
 from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
-from .field_source import CorrelatedField, FieldSpec, FileField, PatchField, resolve_field
+from .field_source import CorrelatedField, FieldSpec, FileField, PatchField, resolve_field, study_fields
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES
-from .montecarlo import StudyPoint, run_study, sample_cells
+from .montecarlo import StudyPoint, run_study
 from .params import ModelParams, make_params, preset_names
 from .results import Sweep
 from .sensitivity import Sensitivity, sensitivity
@@ -406,9 +406,17 @@ def _cmd_field(args: argparse.Namespace) -> None:
         )
     except OSError as exc:
         raise _UsageError(f"--out {str(args.out)!r}: cannot write the file ({exc.strerror})") from None
+    source = study_fields(  # the core's one field source: the fields a study with this seed draws
+        sigma_pa=point.sigma_pa,
+        seed=point.seed,
+        patch_m=point.patch_m,
+        kernel=point.kernel,
+        correlation_m=point.correlation_m,
+        marginal=point.marginal,
+    )
     for a in range(0, args.samples, _FIELD_CHUNK):
         b = min(args.samples, a + _FIELD_CHUNK)
-        out[a:b] = sample_cells(params, point, a, b)
+        out[a:b] = source.cells(params, a, b)
     out.flush()
     del out
     print(f"{args.samples} fields of shape ({params.nz}, {params.nx}) in Pa written to {args.out}")

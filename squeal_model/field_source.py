@@ -11,7 +11,13 @@ configuration; :func:`resolve_field` turns it into the array the analyses take
   ``sample_cell_modulus(params, sigma, patch, default_rng(SeedSequence(seed)))``, the
   field of ``squeal analyse --sigma-mpa S --patch-mm P --seed N``;
 - :class:`CorrelatedField`: sample ``i`` of a correlated random field (spec section 11),
-  exactly the field a study with that seed analyses as its sample ``i``.
+  exactly the field a study with that seed analyses as its sample ``i``;
+- :class:`StudyPatchField`: sample ``i`` of the patch fields drawn from a study's random
+  streams (spec section 6), the maps ``squeal field --patch-mm`` writes.
+
+The two study-stream kinds also give many samples at once (:meth:`CorrelatedField.cells`,
+:meth:`StudyPatchField.cells`; :func:`study_fields` picks the kind), which is how
+``squeal field`` writes its ``(K, nz, nx)`` array.
 
 A new kind of field (e.g. a correlated random field) is one more frozen dataclass
 deriving from :class:`FieldSpec` with a :meth:`~FieldSpec.modulus` method; every face
@@ -28,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ._checks import whole
+from .errors import InvalidParameterError
 from .fields import sample_cell_modulus, validate_field
 from .io import read_field
 from .params import ModelParams
@@ -39,7 +46,9 @@ __all__ = [
     "FileField",
     "HomogeneousField",
     "PatchField",
+    "StudyPatchField",
     "resolve_field",
+    "study_fields",
 ]
 
 
@@ -143,13 +152,77 @@ class CorrelatedField(FieldSpec):
 
     def modulus(self, params: ModelParams) -> np.ndarray | None:
         """The cell field of :meth:`squeal_model.correlated.CorrelatedSampler.cells` for ``(seed, sample)``."""
+        i = whole("sample", self.sample, minimum=0)
+        field: np.ndarray = self.cells(params, i, i + 1)[0]
+        return field
+
+    def cells(self, params: ModelParams, start: int, stop: int) -> np.ndarray:
+        """Cell moduli ``(stop - start, nz, nx)`` (Pa) of samples ``start <= i < stop`` of the study's seed."""
         from .correlated import CorrelatedSampler
 
         seed = whole("seed", self.seed, minimum=0)
-        i = whole("sample", self.sample, minimum=0)
         sampler = CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
-        field: np.ndarray = sampler.cells(seed, i, i + 1)[0]
+        cells: np.ndarray = sampler.cells(seed, start, stop)
+        return cells
+
+
+@dataclass(frozen=True, slots=True)
+class StudyPatchField(FieldSpec):
+    """Sample ``sample`` of the patch fields drawn from a study's random streams (spec sections 5 and 6).
+
+    The maps have the study's law and come from its per-block streams, but a study draws
+    column sums directly (spec section 5) with other numbers, so they are not its samples
+    (:func:`squeal_model.montecarlo.sample_cells`).
+
+    Attributes
+    ----------
+    sigma_pa
+        Standard deviation of the patch modulus (Pa).
+    patch_m
+        Patch edge (m).
+    seed
+        Seed of the study's streams (whole number >= 0).
+    sample
+        Index of the sample (whole number >= 0).
+    """
+
+    sigma_pa: float
+    patch_m: float
+    seed: int = 0
+    sample: int = 0
+
+    def modulus(self, params: ModelParams) -> np.ndarray | None:
+        """The cell field of sample :attr:`sample`."""
+        i = whole("sample", self.sample, minimum=0)
+        field: np.ndarray = self.cells(params, i, i + 1)[0]
         return field
+
+    def cells(self, params: ModelParams, start: int, stop: int) -> np.ndarray:
+        """Cell moduli ``(stop - start, nz, nx)`` (Pa) of samples ``start <= i < stop``."""
+        from .montecarlo import StudyPoint, sample_cells
+
+        seed = whole("seed", self.seed, minimum=0)
+        point = StudyPoint(mu=0.0, sigma_pa=self.sigma_pa, patch_m=self.patch_m, n_samples=max(1, stop), seed=seed)
+        return sample_cells(params, point, start, stop)
+
+
+def study_fields(
+    *,
+    sigma_pa: float,
+    seed: int,
+    patch_m: float | None = None,
+    kernel: str | None = None,
+    correlation_m: float | None = None,
+    marginal: str = "truncnormal",
+) -> CorrelatedField | StudyPatchField:
+    """The study-stream field source of a random field: correlated with a kernel, else patches."""
+    if kernel is not None:
+        if correlation_m is None:
+            raise InvalidParameterError("correlation_m", f"the {kernel} kernel needs a correlation length")
+        return CorrelatedField(sigma_pa, kernel, correlation_m, marginal, seed)
+    if patch_m is None:
+        raise InvalidParameterError("patch_m", "give a patch size, or a kernel and a correlation length")
+    return StudyPatchField(sigma_pa, patch_m, seed)
 
 
 def resolve_field(params: ModelParams, spec: FieldSpec | None) -> np.ndarray | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -223,3 +224,43 @@ def test_geometry_through_params_file(capsys, tmp_path) -> None:  # type: ignore
     code, out, err = _run(capsys, "analyse", "--params", str(path), "--json")
     assert code == 0, err
     assert json.loads(out)["contact_length_m"] < 0.027
+
+
+@pytest.mark.parametrize(
+    ("argv", "kind"),
+    [
+        (["--kernel", "exponential", "--correlation-mm", "2", "--marginal", "lognormal"], "CorrelatedField"),
+        (["--patch-mm", "1.5"], "StudyPatchField"),
+    ],
+)
+def test_field_goes_through_the_cores_field_source(  # type: ignore[no-untyped-def]
+    capsys, tmp_path, small_json, monkeypatch, argv: list[str], kind: str
+) -> None:
+    """`squeal field` writes what the one field source gives (issue 9), for correlated and patch fields alike."""
+    import squeal_model.field_source as fs
+
+    calls: list[tuple[str, int, int]] = []
+    cls = getattr(fs, kind)
+    original = cls.cells
+
+    def cells(self, params, start, stop):  # type: ignore[no-untyped-def]
+        calls.append((type(self).__name__, start, stop))
+        return original(self, params, start, stop)
+
+    monkeypatch.setattr(cls, "cells", cells)
+    out = tmp_path / "f.npy"
+    common = ["--sigma-mpa", "500", "--seed", "7", "--samples", "5", "--out", str(out)]
+    code, _, err = _run(capsys, "field", "--params", str(small_json), *argv, *common)
+    assert code == 0, err
+    assert calls == [(kind, 0, 5)]
+    source = fs.study_fields(
+        sigma_pa=500e6,
+        seed=7,
+        patch_m=1.5e-3 if kind == "StudyPatchField" else None,
+        kernel="exponential" if kind == "CorrelatedField" else None,
+        correlation_m=2e-3 if kind == "CorrelatedField" else None,
+        marginal="lognormal" if kind == "CorrelatedField" else "truncnormal",
+    )
+    E = np.load(out)
+    np.testing.assert_array_equal(E, original(source, PARAMS, 0, 5))
+    np.testing.assert_array_equal(E[3], fs.resolve_field(PARAMS, dataclasses.replace(source, sample=3)))
