@@ -56,7 +56,9 @@ def compare(native: NativePhysics, params, mu: float, field: np.ndarray | None) 
     got = native.analyse(params, mu, field)
     eq = ref.equilibrium
     assert (got.start, got.stop) == (eq.active_start, eq.active_stop)
-    assert_close(got.q, eq.q, "q")
+    assert_close(got.q[:2], eq.q[:2], "q")
+    # the tilt is a round-off zero on a balanced pad: judged on the tilt scale |y_p| / L, not on itself
+    assert_close(got.q[2], eq.q[2], "phi", scale=float(np.abs(eq.q[:2]).max()) / params.pad_length_m)
     assert_close(got.stiffness, eq.stiffness, "K", scale=float(np.abs(eq.stiffness).max()))
     assert_close(got.normal_force_n, eq.normal_force_n, "normal force")
     assert_close(got.contact_length_m, eq.contact_length_m, "contact length")
