@@ -216,10 +216,11 @@ class _RunSums:
             rows = kt[j0:j1]
             if j1 - j0 < _BLOCK:  # the last block, padded with columns without stiffness
                 rows = np.concatenate([rows, np.zeros((_BLOCK - (j1 - j0), n))])
-            block_sums[0, b + 1] = _tree_sum(rows)
+            # cumulated block by block (the additions of a cumsum along the blocks, without its slow strided loop)
+            block_sums[0, b + 1] = block_sums[0, b] + _tree_sum(rows)
             for r in (1, 2):
-                block_sums[r, b + 1] = _tree_sum(rows * powers[r][b * _BLOCK : (b + 1) * _BLOCK, None])
-        np.cumsum(block_sums, axis=1, out=block_sums)
+                w = _tree_sum(rows * powers[r][b * _BLOCK : (b + 1) * _BLOCK, None])
+                block_sums[r, b + 1] = block_sums[r, b] + w
         self._kt = kt
         self._nb = nb
         self._powers = powers

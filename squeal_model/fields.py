@@ -317,10 +317,13 @@ class PatchSampler:
         """
         z = rng.standard_normal((n, self.n_normal + self.n_truncated))
         t = z[:, self.n_normal :]
-        bad = np.abs(t) > TRUNCATION
-        while bad.any():
-            t[bad] = rng.standard_normal(int(bad.sum()))
-            bad = np.abs(t) > TRUNCATION
+        if t.size:
+            rows, cols = np.nonzero(np.abs(t) > TRUNCATION)  # in C order, as a boolean mask assigns
+            while rows.size:  # only the redrawn values are checked again
+                redrawn = rng.standard_normal(rows.size)
+                t[rows, cols] = redrawn
+                still = np.abs(redrawn) > TRUNCATION
+                rows, cols = rows[still], cols[still]
         return z[:, : self.n_normal], t
 
     def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
