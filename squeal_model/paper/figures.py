@@ -113,10 +113,14 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> li
     """Write ``fig`` as ``stem.png`` (300 dpi) and ``stem.pdf`` (vector); return the files written (raises OSError)."""
     FigureCanvasAgg(fig)
     paths = []
-    for fmt in formats:
+    for i, fmt in enumerate(formats):
         path = stem.with_suffix(f".{fmt}")
         fig.savefig(path, dpi=DPI, metadata={"CreationDate": None} if fmt == "pdf" else None)
         paths.append(path)
+        if i == 0 and len(formats) > 1 and fig.get_layout_engine() is not None:
+            # the layout of the first file is kept for the others: the same positions in every
+            # format, and the constrained-layout solver (half the cost of a file) runs once
+            fig.set_layout_engine("none")
     return paths
 
 
