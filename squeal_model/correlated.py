@@ -289,6 +289,8 @@ class _Circulant:
     scale: np.ndarray  # (K,)
     rows: np.ndarray  # (K,) kz of each kept frequency
     cols: np.ndarray  # (K,) kx of each kept frequency
+    kz: np.ndarray  # the distinct kz (rows of the periodic grid with a kept frequency)
+    row_of: np.ndarray  # (K,) index of each kept frequency's kz in ``kz``
     shape: tuple[int, int]
     shift: float
     nz: int
@@ -312,12 +314,11 @@ class _Circulant:
             y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
         else:
             # sparse spectrum: FFT along x of the rows that hold a kept frequency, then along z
-            kz, row = np.unique(self.rows, return_inverse=True)
-            a = np.zeros((u, kz.size, mx), dtype=complex)
-            a[:, row, self.cols] = xi
+            a = np.zeros((u, self.kz.size, mx), dtype=complex)
+            a[:, self.row_of, self.cols] = xi
             a = sfft.fft(a, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
             full = np.zeros((u, mz, self.nx), dtype=complex)
-            full[:, kz] = a
+            full[:, self.kz] = a
             y = sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
         out = np.empty((u, 2, self.nz, self.nx))
         out[:, 0] = y.real
@@ -442,8 +443,9 @@ def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embed
         error += float(flat[order[:dropped]].sum()) / m
         mz, mx = lam.shape
         rows, cols = np.divmod(keep, mx)
+        kz, row_of = np.unique(rows, return_inverse=True)
         dense = keep.size == m
-        plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, (mz, mx), shift, nz, nx, dense)
+        plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, dense)
         numbers = plan.numbers_per_unit // 2
         return plan, Embedding(method, (mz, mx), ratio, error, shift, numbers)
 
