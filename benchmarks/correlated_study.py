@@ -1,12 +1,12 @@
 """Benchmark: one 1000-sample study point with correlated fields at 300 x 200 cells, across l.
 
-Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] [--marginal M]
+Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] [--marginal M] [--threads N]
 
 For each kernel and correlation length: the exact method chosen
 (:class:`squeal_model.correlated.Embedding`), the normals it draws per sample, the
 time to plan it (FFT of the embedding / eigen-decompositions, once per point), and
 the median wall time of ``run_study`` (fields + statics + modes; its sampler draws
-on as many threads as the machine has cores, at most 4) with the CPU time of all
+on ``--threads`` threads, by default two) with the CPU time of all
 its threads in the same run: on a machine shared with other work the wall time only
 approaches CPU time / threads when the cores are free. The target of issue 13 is at
 most 1 s per point (wall); the patch path is timed in the same run for comparison.
@@ -53,6 +53,7 @@ def main() -> int:
     parser.add_argument("--marginal", default="truncnormal", choices=("truncnormal", "lognormal"))
     parser.add_argument("--kernel", choices=KERNELS, action="append")
     parser.add_argument("--lengths-mm", type=float, nargs="*", default=LENGTHS_MM)
+    parser.add_argument("--threads", type=int, default=None, help="run_study's threads (default: two)")
     args = parser.parse_args()
     params = sm.make_params("paper")
     print(
@@ -82,7 +83,7 @@ def main() -> int:
                 n_samples=args.samples,
                 seed=1,
             )
-            t, cpu = _time(lambda point=point: sm.run_study(params, point), args.repeat)
+            t, cpu = _time(lambda point=point: sm.run_study(params, point, threads=args.threads), args.repeat)
             worst = max(worst, t)
             grid = f"{e.shape[0]}x{e.shape[1]}"
             ok = "ok" if t <= 1.0 else "MISS"

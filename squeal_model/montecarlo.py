@@ -112,13 +112,13 @@ class StudyPoint:
         whole("n_samples", self.n_samples, minimum=1, maximum=_MAX_SAMPLES)
         whole("seed", self.seed, minimum=0)
 
-    def sampler(self, params: ModelParams) -> Sampler:
-        """The field sampler of this point (call :meth:`validate` first)."""
+    def sampler(self, params: ModelParams, *, threads: int | None = None) -> Sampler:
+        """The field sampler of this point (call :meth:`validate` first); ``threads`` of a correlated sampler."""
         if self.kernel is None:
             assert self.patch_m is not None
             return PatchSampler(params, self.sigma_pa, self.patch_m)
         assert self.correlation_m is not None
-        return CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
+        return CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal, threads=threads)
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,7 +276,8 @@ def run_study(
         Processes; ``1`` computes in this process. Does not change the result.
     threads
         Threads of a patch-field study computed in this process (``workers=1``): the
-        samples are split at random-stream blocks between them. ``None``: two, or one on
+        samples are split at random-stream blocks between them (a correlated study's
+        sampler splits each chunk's units between them). ``None``: two, or one on
         a single-CPU machine. Does not change the result.
     progress
         Called as ``progress(done, total)`` after each batch.
@@ -324,7 +325,7 @@ def run_study(
                 fut.cancel()
 
     if workers == 1:
-        sampler = point.sampler(params)
+        sampler = point.sampler(params, threads=n_threads)
         blocks = math.ceil(n / RNG_BLOCK)
         if n_threads > 1 and blocks > 1 and not point.correlated:
             # whole random-stream blocks per thread, so that no block is drawn twice

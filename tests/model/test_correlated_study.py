@@ -28,7 +28,17 @@ def test_result_does_not_depend_on_batches_or_workers(small: ModelParams) -> Non
     ref = run_study(small, point)
     assert run_study(small, point, batch_size=7).to_dict() == ref.to_dict()
     assert run_study(small, point, workers=2, batch_size=33).to_dict() == ref.to_dict()
+    assert run_study(small, point, threads=1).to_dict() == ref.to_dict()
+    assert run_study(small, point, threads=3, batch_size=50).to_dict() == ref.to_dict()
     assert run_study(small, _point(seed=5)).to_dict() != ref.to_dict()
+
+
+def test_run_study_threads_reach_the_correlated_sampler(small: ModelParams) -> None:
+    from squeal_model.correlated import CorrelatedSampler as Sampler
+
+    point = _point()
+    sampler = point.sampler(small, threads=3)
+    assert isinstance(sampler, Sampler) and sampler.threads == 3
 
 
 def test_study_uses_the_samplers_fields(small: ModelParams) -> None:
