@@ -280,6 +280,11 @@ class PatchSampler:
         self._ind_w_sigma = self._ind_w * sigma
 
     @property
+    def group_shape(self) -> tuple[int, int]:
+        """``(n_gx, n_gz)``: the group sums of one sample (:meth:`group_sums`)."""
+        return (int(self._shape[0]), int(self._shape[1]))
+
+    @property
     def n_normal(self) -> int:
         """Standard normals drawn per sample (aggregated groups)."""
         return int(self._agg_index.size)

@@ -136,14 +136,16 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
     if isinstance(sampler, CorrelatedSampler):
         return sampler.columns(seed, start, stop)
-    out = np.empty((sampler.params.nx, stop - start)).T  # column-major, as the statics read it
+    # the group sums of every sample (few numbers for large patches), then the columns in one go
+    gx, gz = sampler.group_shape
+    G = np.empty((stop - start, gx, gz))
     for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
         b0 = block * RNG_BLOCK
         z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-        # every step below works row by row: a sample's stiffness does not depend on the block's other rows
-        out[b0 + lo - start : b0 + hi - start] = sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi]))
-    return out
+        # every step works row by row: a sample's stiffness does not depend on the other rows
+        G[b0 + lo - start : b0 + hi - start] = sampler.group_sums(z[lo:hi], t[lo:hi])
+    return sampler.columns_from_sums(G)
 
 
 def sample_range(
