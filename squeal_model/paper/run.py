@@ -19,9 +19,8 @@ import sys
 import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
-from multiprocessing.process import BaseProcess
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -72,16 +71,23 @@ def _output_error(exc: OSError, out_dir: Path) -> OutputError:
     return OutputError(f"cannot write {str(where)!r}: {exc.strerror or exc}")
 
 
-def _run_here(jobs: list[Callable[[], _Written]], out_dir: Path) -> list[_Written]:
-    try:
+def _claim(jobs: list[Callable[[], _Written]], counter: Any) -> list[_Written]:
+    """Run jobs in order of the shared counter until none is left (``counter=None``: all of them)."""
+    if counter is None:
         return [job() for job in jobs]
-    except OSError as exc:
-        raise _output_error(exc, out_dir) from None
+    done: list[_Written] = []
+    while True:
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        if i >= len(jobs):
+            return done
+        done.append(jobs[i]())
 
 
-def _child(jobs: list[Callable[[], _Written]], out_dir: Path, send: Connection) -> None:
+def _child(jobs: list[Callable[[], _Written]], counter: Any, out_dir: Path, send: Connection) -> None:
     try:
-        result: tuple[str, object] = ("ok", [job() for job in jobs])
+        result: tuple[str, object] = ("ok", _claim(jobs, counter))
     except OSError as exc:
         result = ("output", str(_output_error(exc, out_dir)))
     except BaseException as exc:  # reported to the parent, which raises it
@@ -90,49 +96,45 @@ def _child(jobs: list[Callable[[], _Written]], out_dir: Path, send: Connection) 
     send.close()
 
 
-class _Background:
-    """Figure jobs run in a forked process (POSIX) while this one goes on; in this process where fork is missing.
+def _draw_all(jobs: list[Callable[[], _Written]], out_dir: Path) -> list[_Written]:
+    """Run the figure jobs in this process and a forked one (POSIX), each taking the next job when free.
 
-    The jobs are closures over the campaign's results: a forked child inherits them, so
-    nothing is pickled but the list of files each job wrote.
+    The jobs are closures over the campaign's results: the forked child inherits them, so
+    nothing is pickled but the list of files each job wrote. Where fork is missing the jobs
+    run here, one after the other. Raises OutputError as the jobs would in this process.
     """
-
-    def __init__(self, jobs: list[Callable[[], _Written]], out_dir: Path) -> None:
-        self._out_dir = out_dir
-        self._done: list[_Written] | None = None
-        self._process: BaseProcess | None = None
-        if "fork" not in multiprocessing.get_all_start_methods():
-            self._done = _run_here(jobs, out_dir)
-            return
-        ctx = multiprocessing.get_context("fork")
-        self._receive, send = ctx.Pipe(duplex=False)
-        self._process = ctx.Process(target=_child, args=(jobs, out_dir, send), daemon=True)
-        self._process.start()
-        send.close()
-
-    def stop(self) -> None:
-        """End the process without waiting for its figures (this process failed)."""
-        if self._process is not None and self._process.is_alive():
-            self._process.terminate()
-            self._process.join()
-
-    def join(self) -> list[_Written]:
-        """The figures written (raises OutputError as the jobs would have in this process)."""
-        if self._done is not None or self._process is None:
-            return self._done or []
+    if "fork" not in multiprocessing.get_all_start_methods() or len(jobs) < 2:
         try:
-            status, payload = self._receive.recv()
-        except EOFError:
-            status, payload = "error", "the figure process ended without a result"
-        finally:
-            self._process.join()
-            self._receive.close()
-        if status == "output":
-            raise OutputError(str(payload))
-        if status != "ok":
-            raise RuntimeError(f"drawing the figures failed: {payload} (exit code {self._process.exitcode})")
-        self._done = cast(list[_Written], payload)
-        return self._done
+            return _claim(jobs, None)
+        except OSError as exc:
+            raise _output_error(exc, out_dir) from None
+    ctx = multiprocessing.get_context("fork")
+    counter = ctx.Value("i", 0)
+    receive, send = ctx.Pipe(duplex=False)
+    process = ctx.Process(target=_child, args=(jobs, counter, out_dir, send), daemon=True)
+    process.start()
+    send.close()
+    try:
+        here = _claim(jobs, counter)
+    except BaseException as exc:
+        process.terminate()
+        process.join()
+        receive.close()
+        if isinstance(exc, OSError):
+            raise _output_error(exc, out_dir) from None
+        raise
+    try:
+        status, payload = receive.recv()
+    except EOFError:
+        status, payload = "error", "the figure process ended without a result"
+    finally:
+        process.join()
+        receive.close()
+    if status == "output":
+        raise OutputError(str(payload))
+    if status != "ok":
+        raise RuntimeError(f"drawing the figures failed: {payload} (exit code {process.exitcode})")
+    return here + cast(list[_Written], payload)
 
 
 def reproduce(
@@ -261,41 +263,29 @@ def reproduce(
         )
         return figure(10, lambda: figures.fig10(cache), "fig10_unstable_vs_patch.csv")
 
-    # Figures that need no study are drawn in a second process while this one runs the
-    # studies; then the study figures are shared between the two (each job about as long).
-    t_figures = time.perf_counter()
-    early = _Background([fig2, fig3, fig4, fig6, fig9], out_dir)
-    late: _Background | None = None
-    try:
-        t = time.perf_counter()
-        keys = campaign_keys()
-        from tqdm import tqdm
+    t = time.perf_counter()
+    keys = campaign_keys()
+    from tqdm import tqdm
 
-        with tqdm(
-            total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
-        ) as bar:
+    with tqdm(
+        total=len(keys), desc="study points", unit="point", file=sys.stderr, leave=False, disable=not progress
+    ) as bar:
 
-            def advance(done: int, total: int) -> None:
-                bar.update(done - bar.n)
+        def advance(done: int, total: int) -> None:
+            bar.update(done - bar.n)
 
-            cache.compute(keys, progress=advance)
-        timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
+        cache.compute(keys, progress=advance)
+    timing[f"Monte-Carlo studies ({len(cache)} points x {samples} samples)"] = time.perf_counter() - t
 
-        t = time.perf_counter()
-        targets = all_targets(params, studies=cache, analysis=reference, sweep_result=sweep_result, seed=seed)
-        timing["targets (reusing the studies; 35 more pressure maps)"] = time.perf_counter() - t
+    t = time.perf_counter()
+    targets = all_targets(params, studies=cache, analysis=reference, sweep_result=sweep_result, seed=seed)
+    timing["targets (reusing the studies; 35 more pressure maps)"] = time.perf_counter() - t
 
-        late = _Background([fig7, fig8], out_dir)
-        files = _run_here([fig10, fig5], out_dir) + late.join() + early.join()
-    except BaseException:
-        for background in (early, late):
-            if background is not None:
-                background.stop()
-        raise
+    # two processes take the figures one at a time, the costliest first (PNG and PDF each)
+    t = time.perf_counter()
+    files = _draw_all([fig7, fig9, fig6, fig10, fig8, fig4, fig5, fig2, fig3], out_dir)
     files.sort()
-    timing["figures and CSV files (two processes, from before the studies; PNG and PDF)"] = (
-        time.perf_counter() - t_figures
-    )
+    timing["figures and CSV files (two processes; PNG and PDF)"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t_start
     cpu = os.times()
     timing["CPU time (user + system, with workers)"] = (

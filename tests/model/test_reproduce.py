@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 import numpy as np
@@ -193,3 +194,28 @@ def test_every_figure_is_a_300_dpi_png_and_a_pdf(run: Path) -> None:
         chunk = data.index(b"pHYs")
         ppm = struct.unpack(">I", data[chunk + 4 : chunk + 8])[0]
         assert round(ppm * 0.0254) == 300, (png, ppm)
+
+
+def test_figure_jobs_shared_between_two_processes_each_run_once(tmp_path: Path) -> None:
+    """The two drawing processes take every job exactly once; a job's OSError is an OutputError."""
+    from squeal_model.paper.run import _draw_all
+
+    def job(n: int):  # type: ignore[no-untyped-def]
+        def run():  # type: ignore[no-untyped-def]
+            path = tmp_path / f"job{n}.txt"
+            with path.open("a", encoding="utf-8") as fh:
+                fh.write(f"{os.getpid()}\n")
+            return (n, f"job {n}", [path.name])
+
+        return run
+
+    done = _draw_all([job(n) for n in range(9)], tmp_path)
+    assert sorted(done) == [(n, f"job {n}", [f"job{n}.txt"]) for n in range(9)]
+    assert all(len((tmp_path / f"job{n}.txt").read_text().splitlines()) == 1 for n in range(9))
+
+    def failing():  # type: ignore[no-untyped-def]
+        raise IsADirectoryError(21, "Is a directory", str(tmp_path / "x.csv"))
+
+    for jobs in ([failing, job(10)], [job(11), failing]):
+        with pytest.raises(OutputError, match=r"cannot write '.*x\.csv': Is a directory"):
+            _draw_all(jobs, tmp_path)
