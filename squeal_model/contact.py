@@ -211,16 +211,19 @@ class _RunSums:
         padded[:nx] = x
         powers = (np.ones_like(padded), padded, padded * padded)
         block_sums = np.zeros((3, nb + 1, n))
-        for b in range(nb):
-            j0, j1 = b * _BLOCK, min(nx, (b + 1) * _BLOCK)
-            rows = kt[j0:j1]
-            if j1 - j0 < _BLOCK:  # the last block, padded with columns without stiffness
-                rows = np.concatenate([rows, np.zeros((_BLOCK - (j1 - j0), n))])
-            # cumulated block by block (the additions of a cumsum along the blocks, without its slow strided loop)
-            block_sums[0, b + 1] = block_sums[0, b] + _tree_sum(rows)
-            for r in (1, 2):
-                w = _tree_sum(rows * powers[r][b * _BLOCK : (b + 1) * _BLOCK, None])
-                block_sums[r, b + 1] = block_sums[r, b] + w
+        full = nx // _BLOCK  # whole blocks, summed all at once ...
+        whole = kt[: full * _BLOCK].reshape(full, _BLOCK, n)
+        sums = [whole] + [whole * powers[r][: full * _BLOCK].reshape(full, _BLOCK, 1) for r in (1, 2)]
+        for r in range(3):
+            block = _tree_sum(np.moveaxis(sums[r], 1, 0))  # (full, n), each block's 16 columns by halving
+            for b in range(full):  # cumulated block by block (a cumsum's additions without its strided loop)
+                block_sums[r, b + 1] = block_sums[r, b] + block[b]
+        if full < nb:  # ... and the last one, padded with columns without stiffness
+            j0 = full * _BLOCK
+            rows = np.concatenate([kt[j0:], np.zeros((_BLOCK - (nx - j0), n))])
+            for r in range(3):
+                w = rows if r == 0 else rows * powers[r][j0 : j0 + _BLOCK, None]
+                block_sums[r, nb] = block_sums[r, full] + _tree_sum(w)
         self._kt = kt
         self._nb = nb
         self._powers = powers
@@ -299,6 +302,51 @@ def _enumerate_runs(
     return int(starts[hits[0]]), int(stops[hits[0]])
 
 
+def _mean_field_run(
+    params: ModelParams, k_mean: np.ndarray, x: np.ndarray, mu: float, f: np.ndarray
+) -> tuple[int, int]:
+    """The run of the mean field by the active-set iteration, in scalars: the samples' starting guess.
+
+    The iteration stops at a consistent run, or keeps the last non-empty one. The samples'
+    results do not depend on the guess: each is iterated to its own consistent run and
+    checked exactly.
+    """
+    nx = x.size
+    p0 = np.concatenate([[0.0], np.cumsum(k_mean)]).tolist()
+    p1 = np.concatenate([[0.0], np.cumsum(k_mean * x)]).tolist()
+    p2 = np.concatenate([[0.0], np.cumsum(k_mean * x * x)]).tolist()
+    ks, ksx, ksxx = _support_terms(params)
+    muh = mu * params.friction_arm_m
+    kd = params.disc_stiffness_n_per_m
+    run = (0, nx)
+    for _ in range(_MAX_ITERATIONS):
+        a, b = run
+        s0, s1, s2 = p0[b] - p0[a], p1[b] - p1[a], p2[b] - p2[a]
+        K = np.array(
+            [
+                [kd + s0, -s0, -s1],
+                [-s0, ks + s0, ksx + s1],
+                [-(s1 + muh * s0), ksx + s1 + muh * s0, ksxx + s2 + muh * s1],
+            ]
+        )
+        if not abs(float(_det3(K[None])[0])) > _SINGULAR_RCOND:
+            return run
+        q = np.linalg.solve(K, f)
+        if not np.isfinite(q).all():
+            return run
+        gap, phi = float(q[0] - q[1]), float(q[2])
+        if phi > 0:
+            new = (0, int(np.searchsorted(x, gap / phi, side="left")))
+        elif phi < 0:
+            new = (int(np.searchsorted(x, gap / phi, side="right")), nx)
+        else:
+            new = (0, nx) if gap > 0 else (0, 0)
+        if new[1] <= new[0] or new == run:
+            return run
+        run = new
+    return run
+
+
 def _which(i: int, n: int) -> str:
     """``"sample i: "`` in the message of a batch of several samples, nothing for a single one."""
     return f"sample {i}: " if n > 1 else ""
@@ -349,21 +397,7 @@ def solve_equilibrium_batch(
     # Start every sample from the run of the mean field: most samples then settle at once.
     start = np.zeros(n, dtype=np.int64)
     stop = np.full(n, nx, dtype=np.int64)
-    guess0, guess1 = np.zeros(1, dtype=np.int64), np.full(1, nx, dtype=np.int64)
-    k_mean = k.mean(axis=0)
-    prefix_mean = np.zeros((nx + 1, 3))
-    np.cumsum(k_mean[:, None] * X, axis=0, out=prefix_mean[1:])
-    for _ in range(_MAX_ITERATIONS):
-        S_mean = prefix_mean[guess1] - prefix_mean[guess0]  # a guess only: its rounding does not matter
-        K = assemble_stiffness(params, S_mean[:, 0], S_mean[:, 1], S_mean[:, 2], mu_arr[:1].mean(keepdims=True))
-        q_mean, _ = _solve(K, f)
-        new0, new1 = _active_runs(q_mean, x)
-        if new1[0] <= new0[0] or (new0[0] == guess0[0] and new1[0] == guess1[0]):
-            break
-        guess0, guess1 = new0, new1
-    if guess1[0] > guess0[0]:
-        start[:] = guess0[0]
-        stop[:] = guess1[0]
+    start[:], stop[:] = _mean_field_run(params, k.mean(axis=0), x, float(mu_arr[0]), f)
 
     q = np.empty((n, 3))
     K_out = np.empty((n, 3, 3))
