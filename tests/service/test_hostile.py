@@ -271,3 +271,6 @@ async def test_synchronous_requests_have_a_concurrency_cap_and_a_time_limit(tmp_
         assert "SQUEAL_SYNC_TIMEOUT_S" in r.json()["detail"]
         while api.app.state.manager.sync.running:  # the slot is free once the dropped work has stopped
             await asyncio.sleep(0.05)
+        # and it stopped before its end: dropped before it started, or stopped by its stop token
+        assert api.app.state.manager.sync.stopped == {"disconnected": 0, "timeout": 1}
+        assert api.app.state.manager.sync.abandoned == {"disconnected": 0, "timeout": 1}
