@@ -203,6 +203,8 @@ class JobManager:
         Where the sample tasks run; twice its current ``parallelism`` chunks are kept in flight.
     sync_limit, sync_timeout_s
         The synchronous endpoints' concurrency cap and time limit (:class:`.sync.SyncWork`).
+    db_retry_s
+        How long a database call is tried again while the database is away (:meth:`_db`).
     on_write
         Called with a study's id on the database thread after each committed write of that study
         (the app refreshes its status snapshot).
@@ -216,6 +218,7 @@ class JobManager:
         on_write: Callable[[str], None] | None = None,
         sync_limit: int = 1,
         sync_timeout_s: float = 120.0,
+        db_retry_s: float = 600.0,
     ) -> None:
         self._sessions = sessions
         self.runner = runner
@@ -228,6 +231,7 @@ class JobManager:
         self.samples_total = 0
         self.rate = _Rate()
         self._db_warned = 0.0
+        self._db_retry_s = db_retry_s
 
     def chunks_in_flight_limit(self) -> int:
         """Chunks kept in flight now: twice the runner's current parallelism."""
@@ -244,7 +248,8 @@ class JobManager:
         Every call is one transaction, rolled back when the database goes away under it, so it is
         tried again (every 0.5 s, backing off to 5 s) until the database answers: a study waits out
         a database restart and goes on where its last commit left it. It stops waiting when it
-        is cancelled (``DELETE``, shutdown).
+        is cancelled (``DELETE``, shutdown), and gives up after ``db_retry_s`` (the error is raised:
+        the study fails if its failure can be written, else it resumes at the next start).
         """
         loop = asyncio.get_running_loop()
         delay, since = 0.5, None
@@ -253,6 +258,8 @@ class JobManager:
                 result = await loop.run_in_executor(self._db_thread, functools.partial(fn, *args))
             except DATABASE_ERRORS as exc:
                 now = time.monotonic()
+                if since is not None and now - since > self._db_retry_s:
+                    raise
                 if since is None or now - self._db_warned > 30.0:
                     self._db_warned = now
                     log.warning("the database is unavailable (%s); retrying", error_message(exc).splitlines()[0])

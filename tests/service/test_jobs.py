@@ -179,3 +179,35 @@ def test_worker_tasks_are_bitwise_the_library(tmp_path: Path) -> None:
     layout = write_chunk_file(str(tmp_path / "point.chunks"), encoded)
     assert layout == [(a, b, len(d)) for a, b, d in encoded]
     assert summarise_chunk_file(str(tmp_path / "point.chunks"), layout) == run_study(params, point).to_dict()
+
+
+async def test_database_calls_wait_for_the_database_then_give_up(sessions: store.Sessions) -> None:
+    from sqlalchemy.exc import OperationalError
+
+    from service.jobs.manager import JobManager
+    from service.jobs.runners import InlineRunner
+
+    runner = InlineRunner()
+    manager = JobManager(sessions, runner, db_retry_s=1.2)
+    failures = {"left": 2}
+
+    def flaky() -> str:
+        if failures["left"]:
+            failures["left"] -= 1
+            raise OperationalError("SELECT 1", {}, Exception("connection refused"))
+        return "answered"
+
+    def away() -> str:
+        raise OperationalError("SELECT 1", {}, Exception("connection refused"))
+
+    try:
+        assert await manager._db(flaky) == "answered"  # tried again after 0.5 s and 1 s
+        assert failures["left"] == 0
+        loop = asyncio.get_running_loop()
+        start = loop.time()
+        with pytest.raises(OperationalError):
+            await manager._db(away)
+        assert 1.2 <= loop.time() - start < 10
+    finally:
+        await manager.stop()
+        runner.close()
