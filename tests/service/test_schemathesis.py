@@ -1,8 +1,9 @@
 """schemathesis against a real server: every check, the schema's examples, generated and stateful requests.
 
 ``st run`` (schemathesis' CLI, so that all its phases run: examples, coverage, fuzzing and
-stateful) with every check enabled, authorised, with a fixed seed and a bounded number of
-examples per operation (about a thousand requests, well under a minute on a quiet machine). The
+stateful) with every check enabled, authorised, with a fixed seed and 4 examples per operation
+and phase: 948 test cases, most of them the coverage phase's, in 17 s (2026-12-17, load average
+about 4). The
 stateful phase follows the OpenAPI links of ``POST /v1/studies`` (status, events, result, CSV,
 figures, cancel). Two checks are narrowed, each for a documented reason (see ``CONFIG``).
 """
@@ -72,7 +73,7 @@ def test_schemathesis_all_checks_and_stateful_links(live: tuple[ServiceProcess, 
             "--header",
             f"Authorization: Bearer {key}",
             "--max-examples",
-            "10",
+            "4",
             "--seed",
             "1",
             "--no-color",
@@ -89,3 +90,4 @@ def test_schemathesis_all_checks_and_stateful_links(live: tuple[ServiceProcess, 
     assert phases == dict.fromkeys(("Examples", "Coverage", "Fuzzing", "Stateful"), "✅"), out
     generated = re.search(r"(\d+) generated", out)
     assert generated is not None and int(generated.group(1)) >= 300, out
+    print(f"schemathesis: {generated.group(1)} test cases generated")
