@@ -283,7 +283,7 @@ class _Circulant:
     """Circulant embedding on an ``mz x mx`` periodic grid, white noise on the kept frequencies only.
 
     ``scale`` is ``sqrt(lambda / M)`` of the kept frequencies (``rows``, ``cols`` into the
-    periodic grid; all of them, in row-major order, when ``dense``).
+    periodic grid; all of them, in row-major order, for the ``dense`` layout).
     """
 
     scale: np.ndarray  # (K,)
@@ -295,7 +295,7 @@ class _Circulant:
     shift: float
     nz: int
     nx: int
-    dense: bool
+    layout: str  # "dense" (every frequency), "scatter" (into the full grid), "rows" (only rows with one)
 
     samples_per_unit = 2
 
@@ -308,9 +308,14 @@ class _Circulant:
         # consecutive pairs of normals are the real and imaginary parts of the white noise
         xi = w[:, : 2 * k].view(complex)
         xi *= self.scale  # in place: ``w`` is the sampler's scratch buffer
-        if self.dense:
+        if self.layout != "rows":
+            if self.layout == "dense":
+                grid = xi.reshape(u, mz, mx)
+            else:
+                grid = np.zeros((u, mz, mx), dtype=complex)
+                grid[:, self.rows, self.cols] = xi
             # two 1-D passes: only the first nz rows are needed from the second
-            y = sfft.fft(xi.reshape(u, mz, mx), axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
+            y = sfft.fft(grid, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
             y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
         else:
             # sparse spectrum: FFT along x of the rows that hold a kept frequency, then along z
@@ -444,8 +449,9 @@ def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embed
         mz, mx = lam.shape
         rows, cols = np.divmod(keep, mx)
         kz, row_of = np.unique(rows, return_inverse=True)
-        dense = keep.size == m
-        plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, dense)
+        # the FFT skips the rows without a kept frequency when they are at least half of them
+        layout = "dense" if keep.size == m else "rows" if 2 * kz.size <= mz else "scatter"
+        plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, layout)
         numbers = plan.numbers_per_unit // 2
         return plan, Embedding(method, (mz, mx), ratio, error, shift, numbers)
 

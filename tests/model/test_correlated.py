@@ -342,7 +342,23 @@ def test_short_and_sparse_embeddings_reproduce_rho_between_every_two_cells(
     sampler = CorrelatedSampler(small, 100e6, kernel, length)
     plan = sampler._plan
     assert isinstance(plan, _Circulant)
-    assert plan.shape[0] < 2 * (small.nz - 1) or not plan.dense
+    assert plan.shape[0] < 2 * (small.nz - 1) or plan.layout != "dense"
     np.testing.assert_allclose(
         _implied_covariance(sampler), _target_covariance(small, kernel, length), atol=1e-12, rtol=0
     )
+
+
+def test_circulant_layouts_give_the_same_fields(paper: ModelParams) -> None:
+    """Noise on kept frequencies only: the FFT of just their rows equals the FFT of the full grid."""
+    import dataclasses
+
+    from squeal_model.correlated import _Circulant
+
+    sampler = CorrelatedSampler(paper, 500e6, "squared-exponential", 1e-3)
+    plan = sampler._plan
+    assert isinstance(plan, _Circulant) and plan.layout == "rows"  # 95 of 264 rows hold a kept frequency
+    noise = np.random.default_rng(3).standard_normal((3, plan.numbers_per_unit))
+    rows = plan.fields(noise.copy())
+    full = dataclasses.replace(plan, layout="scatter").fields(noise.copy())
+    np.testing.assert_allclose(rows, full, atol=1e-13, rtol=0)
+    assert CorrelatedSampler(paper, 500e6, "squared-exponential", 3e-4)._plan.layout == "scatter"  # type: ignore[union-attr]
