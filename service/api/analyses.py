@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, File, Form, Request, UploadFile
+from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from squeal_model import SquealError, analyse, mu_grid
+from squeal_model import SquealError, mu_grid
 from squeal_model.field_source import CorrelatedField, FieldSpec, PatchField, resolve_field
 from squeal_model.io import parse_field
 
@@ -18,7 +17,7 @@ from ..errors import RequestInvalidError, from_core
 from ..jobs import specs
 from ..jobs.manager import JobManager
 from ..jobs.sync import SyncWork
-from ..jobs.tasks import sweep_task
+from ..jobs.tasks import NonFiniteResultError, analyse_task, as_json, sweep_task
 from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SensitivityCreate, SweepCreate, SweepPublic
 from ..settings import Settings
 from .deps import CurrentKey, ManagerDep, SettingsDep
@@ -56,52 +55,44 @@ def _prepare(
         raise from_core(exc, grid_prefix=("body", "field")) from None
 
 
-def _all_finite(value: Any) -> bool:
-    if isinstance(value, float):
-        return math.isfinite(value)
-    if isinstance(value, dict):
-        return all(_all_finite(v) for v in value.values())
-    if isinstance(value, list | tuple):
-        return all(_all_finite(v) for v in value)
-    return True
-
-
-async def _run(work: SyncWork, fn: Any, *args: Any, **kwargs: Any) -> dict[str, Any]:
+async def _run(work: SyncWork, fn: Any, *args: Any, **kwargs: Any) -> Response:
     """``fn(*args, **kwargs)`` under the synchronous requests' cap and time limit (:mod:`..jobs.sync`).
 
-    Pass ``disconnected=request.is_disconnected`` to drop the work of a client that has gone.
+    The worker turns the result into JSON (:func:`..jobs.tasks.as_json`): the service only
+    passes the bytes on. Pass ``disconnected=request.is_disconnected`` to drop the work of a
+    client that has gone.
     """
     try:
-        result = await work.run(fn, *args, **kwargs)
+        body = await work.run(as_json, fn, *args, **kwargs)
     except SquealError as exc:
         raise from_core(exc) from None
     except specs.NUMERIC_ERRORS as exc:
         raise specs.numerics_error(exc) from None
-    d: dict[str, Any] = result.to_dict()
-    if not _all_finite(d):
-        raise RequestInvalidError(("body", "params"), "the model gives non-finite results for these parameters")
-    return d
+    except NonFiniteResultError as exc:
+        raise RequestInvalidError(("body", "params"), str(exc)) from None
+    return Response(body, media_type="application/json")
 
 
 async def _analyse(
     body: AnalysisCreate, settings: Settings, manager: JobManager, field: np.ndarray | None, request: Request
-) -> dict[str, Any]:
+) -> Response:
     params, modulus = await run_in_threadpool(_prepare, body, settings, field)
     return await _run(
         manager.sync,
-        analyse,
+        analyse_task,
         params,
         mu=body.mu,
         modulus_pa=modulus,
         tolerance=body.tolerance,
         disconnected=request.is_disconnected,
+        stoppable=True,
     )
 
 
 @router.post("/analyses", response_model=AnalysisPublic, summary="One analysis", responses=_ERRORS)
 async def create_analysis(
     body: AnalysisCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep, request: Request
-) -> dict[str, Any]:
+) -> Response:
     """Static equilibrium and complex modes (the ``squeal analyse --json`` object).
 
     The field is homogeneous (``field`` null) or random (``field``: sigma, patch, seed, exactly as
@@ -122,7 +113,7 @@ async def create_analysis_upload(
     settings: SettingsDep,
     manager: ManagerDep,
     http: Request,
-) -> dict[str, Any]:
+) -> Response:
     """Analyse a user-supplied field (multipart form: ``request`` JSON and ``field`` file)."""
     try:
         body = AnalysisCreate.model_validate_json(request)
@@ -143,7 +134,7 @@ async def create_analysis_upload(
 @router.post("/sweeps", response_model=SweepPublic, summary="A friction sweep", responses=_ERRORS)
 async def create_sweep(
     body: SweepCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep, request: Request
-) -> dict[str, Any]:
+) -> Response:
     """Modes over ``mu_start..mu_stop`` by ``mu_step`` with the lock-in windows (``squeal sweep --json``)."""
     try:
         mus = mu_grid(body.mu_start, body.mu_stop, body.mu_step)

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-from fastapi import APIRouter
+from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from squeal_model import sensitivity
 from squeal_model.sensitivity import PAIR_SWEEP_MU
 
 from ..errors import RequestInvalidError
+from ..jobs.tasks import sensitivity_task
 from ..schemas import SensitivityCreate, SensitivityPublic
 from .analyses import _ERRORS, _prepare, _run
 from .deps import CurrentKey, ManagerDep, SettingsDep
@@ -22,8 +20,8 @@ router = APIRouter(prefix="/v1", tags=["analyses"])
 
 @router.post("/sensitivity", response_model=SensitivityPublic, summary="Sensitivity of lock-in", responses=_ERRORS)
 async def create_sensitivity(
-    body: SensitivityCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
-) -> dict[str, Any]:
+    body: SensitivityCreate, key: CurrentKey, settings: SettingsDep, manager: ManagerDep, request: Request
+) -> Response:
     """``dQ/dE_j`` of the lock-in pair for every column (the ``squeal sensitivity --json`` object).
 
     ``Q`` is the pair's growth rate when it is locked in, otherwise its frequency gap. The field is
@@ -39,10 +37,12 @@ async def create_sensitivity(
     params, modulus = await run_in_threadpool(_prepare, body, settings)
     return await _run(
         manager.sync,
-        sensitivity,
+        sensitivity_task,
         params,
         mu=body.mu,
         modulus_pa=modulus,
         pair=None if body.pair is None else (body.pair[0], body.pair[1]),
         tolerance=body.tolerance,
+        disconnected=request.is_disconnected,
+        stoppable=True,
     )

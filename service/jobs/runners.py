@@ -86,6 +86,24 @@ def _init_worker(parent: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), name="squeal-parent-watch", daemon=True).start()
 
 
+class _Resubmitted(concurrent.futures.Future[T]):
+    """The future of a task that may be resubmitted: cancelled only while its current attempt is.
+
+    A task that has started in a worker cannot be cancelled, so neither can this future (its
+    callers, e.g. the synchronous requests' cap, rely on a cancelled task not running).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.current: list[concurrent.futures.Future[T]] = []
+
+    def cancel(self) -> bool:
+        for inner in list(self.current):
+            if not inner.cancel():
+                return False
+        return super().cancel()
+
+
 class ProcessRunner:
     """Run tasks in a local pool of ``workers`` processes (started with ``spawn``, niceness +10).
 
@@ -139,8 +157,8 @@ class ProcessRunner:
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
         """Schedule ``fn(*args, **kwargs)`` on the pool; resubmitted when a worker dies under it."""
-        out: concurrent.futures.Future[T] = concurrent.futures.Future()
-        current: list[concurrent.futures.Future[T]] = []
+        out: _Resubmitted[T] = _Resubmitted()
+        current = out.current
 
         def attempt(n: int) -> None:
             pool, inner = self._pool_submit(fn, args, kwargs)

@@ -10,20 +10,38 @@ summarised from stored chunks is bitwise ``squeal_model.run_study``.
 from __future__ import annotations
 
 import io
+import json
+import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from squeal_model import ModelParams, StudyPoint, Sweep, sample_range, summarise, sweep
+from squeal_model import (
+    Analysis,
+    ModelParams,
+    Sensitivity,
+    StudyPoint,
+    Sweep,
+    analyse,
+    sample_range,
+    sensitivity,
+    summarise,
+    sweep,
+)
 from squeal_model.montecarlo import SampleBatch
 
 __all__ = [
+    "NonFiniteResultError",
     "SyncStoppedError",
+    "analyse_task",
+    "as_json",
+    "check_stop_token",
     "decode_batch",
     "encode_batch",
     "sample_chunk",
+    "sensitivity_task",
     "summarise_chunk_file",
     "summarise_chunks",
     "sweep_task",
@@ -35,6 +53,61 @@ class SyncStoppedError(Exception):
     """A synchronous task's stop token was deleted (its request was abandoned): the task stopped."""
 
 
+class NonFiniteResultError(Exception):
+    """A synchronous task's result holds NaN or infinity (JSON cannot carry it)."""
+
+
+def _all_finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, dict):
+        return all(_all_finite(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return all(_all_finite(v) for v in value)
+    return True
+
+
+def as_json(fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> bytes:
+    """``fn(*args, **kwargs).to_dict()`` as JSON bytes, made on the worker.
+
+    A sweep of 2001 points is a 1.5 MB answer whose conversion, checks and serialisation took
+    about 0.2 s: in the service they stalled the event loop (and every status poll) that long.
+
+    Raises
+    ------
+    NonFiniteResultError
+        The result holds a non-finite number.
+    """
+    result = fn(*args, **kwargs)
+    check_stop_token(kwargs.get("stop_token"), "after it computed")  # the answer would be lost
+    d = result.to_dict()
+    if not _all_finite(d):
+        raise NonFiniteResultError("the model gives non-finite results for these parameters")
+    return json.dumps(d, allow_nan=False, separators=(",", ":")).encode()
+
+
+def check_stop_token(stop_token: str | None, where: str = "before it started") -> None:
+    """Raise :class:`SyncStoppedError` when the file ``stop_token`` is gone (its request was abandoned).
+
+    A task that waited in an executor's queue looks before it computes: a process pool hands a
+    task or two to its call queue early, where the task can no longer be cancelled.
+    """
+    if stop_token is not None and not os.path.exists(stop_token):
+        raise SyncStoppedError(where)
+
+
+def analyse_task(params: ModelParams, *, stop_token: str | None = None, **kwargs: Any) -> Analysis:
+    """``squeal_model.analyse(params, **kwargs)``, unless its request was abandoned before it started."""
+    check_stop_token(stop_token)
+    return analyse(params, **kwargs)
+
+
+def sensitivity_task(params: ModelParams, *, stop_token: str | None = None, **kwargs: Any) -> Sensitivity:
+    """``squeal_model.sensitivity(params, **kwargs)``, unless its request was abandoned before it started."""
+    check_stop_token(stop_token)
+    return sensitivity(params, **kwargs)
+
+
 def sweep_task(params: ModelParams, mu: np.ndarray, *, stop_token: str | None = None, **kwargs: Any) -> Sweep:
     """``squeal_model.sweep(params, mu, **kwargs)`` that stops when the file ``stop_token`` is gone.
 
@@ -43,9 +116,9 @@ def sweep_task(params: ModelParams, mu: np.ndarray, *, stop_token: str | None = 
     """
 
     def progress(done: int, total: int) -> None:
-        if stop_token is not None and not os.path.exists(stop_token):
-            raise SyncStoppedError(f"after {done} of {total} friction coefficients")
+        check_stop_token(stop_token, f"after {done} of {total} friction coefficients")
 
+    check_stop_token(stop_token)
     return sweep(params, mu, progress=progress, **kwargs)
 
 

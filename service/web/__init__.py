@@ -30,6 +30,7 @@ from squeal_model import ModelParams, analyse, preset_names
 from ..api import analyses
 from ..api.deps import CurrentKey, ManagerDep, SettingsDep
 from ..errors import ApiError
+from ..jobs.tasks import check_stop_token
 from ..schemas import AnalysisCreate, Kernel, Marginal
 
 __all__ = ["router"]
@@ -113,9 +114,15 @@ class _AnalysisWithPressure:
 
 
 def _analysis_with_pressure(
-    params: ModelParams, *, mu: float, modulus_pa: np.ndarray | None, tolerance: float
+    params: ModelParams,
+    *,
+    mu: float,
+    modulus_pa: np.ndarray | None,
+    tolerance: float,
+    stop_token: str | None = None,
 ) -> _AnalysisWithPressure:
     """The analysis and its contact pressure map (MPa, rows along z, columns along x); runs on a worker."""
+    check_stop_token(stop_token)
     result = analyse(params, mu=mu, modulus_pa=modulus_pa, tolerance=tolerance)
     pressure = {
         "x_mm": (params.column_x_m * 1e3).round(6).tolist(),
@@ -128,7 +135,7 @@ def _analysis_with_pressure(
 @router.post("/ui/api/analysis")
 async def analysis_with_map(
     body: AnalysisCreate, request: Request, key: CurrentKey, settings: SettingsDep, manager: ManagerDep
-) -> dict[str, Any]:
+) -> Response:
     """``POST /v1/analyses`` and the contact pressure map of its equilibrium (the page's analysis view).
 
     The same preparation, worker call, limits (concurrency cap, time limit, dropped when the client
@@ -143,4 +150,5 @@ async def analysis_with_map(
         modulus_pa=modulus,
         tolerance=body.tolerance,
         disconnected=request.is_disconnected,
+        stoppable=True,
     )

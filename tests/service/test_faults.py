@@ -13,6 +13,7 @@ Read top to bottom, this module is what the service guarantees when things go wr
    (``tests/service/test_keys.py``, SQLite and PostgreSQL).
 5. A client that disconnects from a synchronous sweep stops its work: the sweep stops in its worker
    between two batches of friction coefficients, and its slot is free at once for the next request.
+   Queued analyses of clients that have gone never compute.
 6. PostgreSQL stopped and started under a running study: the study waits for the database and goes
    on, nothing is lost, and the result is exactly ``squeal study``'s.
 
@@ -241,8 +242,10 @@ def _metric(text: str, name: str) -> float:
 def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Path) -> None:
     # Limits raised so that one sweep computes for many seconds: 50 001 friction coefficients at 2000
     # columns (5-15 s; the task looks at its stop token after every 2048 of them).
+    # One pool worker: the next request is served only once the abandoned sweep has left it.
     env = {
         **server_env(tmp_path),
+        "SQUEAL_WORKERS": "1",
         "SQUEAL_MAX_SYNC_REQUESTS": "1",
         "SQUEAL_MAX_SWEEP_POINTS": "100001",
         "SQUEAL_MAX_SWEEP_COST": str(10**10),
@@ -327,3 +330,47 @@ def test_a_database_restart_under_a_running_study_loses_nothing(tmp_path: Path) 
             small = {**body, "samples": 1024}
             sid2 = c.post("/v1/studies", json=small).json()["id"]
             wait_for(c, sid2, lambda s: s["status"] == "succeeded", timeout=120)
+
+
+def test_queued_analyses_of_clients_that_disconnect_are_dropped(tmp_path: Path) -> None:
+    # One pool worker, busy with a long sweep: analyses queue behind it. Their clients give up; the
+    # analyses never compute, on /v1/analyses and on the page's route: the one still in the pool's
+    # queue is cancelled, the one the pool has already handed to its worker's call queue (where it
+    # cannot be cancelled) sees its stop token gone when it starts, after the sweep.
+    env = {
+        **server_env(tmp_path),
+        "SQUEAL_WORKERS": "1",
+        "SQUEAL_MAX_SYNC_REQUESTS": "3",
+        "SQUEAL_MAX_SWEEP_POINTS": "100001",
+        "SQUEAL_MAX_SWEEP_COST": str(10**10),
+    }
+    key = create_key(env)
+    headers = {"Authorization": f"Bearer {key}"}
+    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 2e-5, "params": {"nx": 2000, "nz": 10}}
+    analysis = {"mu": 0.3, "field": {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}}
+    with (
+        service_process(env, tmp_path / "server.log") as server,
+        httpx.Client(base_url=server.url, headers=headers, timeout=300) as c,
+    ):
+        assert c.post("/v1/analyses", json=analysis).status_code == 200
+        answers: list[int] = []
+        busy = threading.Thread(target=lambda: answers.append(c.post("/v1/sweeps", json=big).status_code))
+        busy.start()
+        time.sleep(1.0)  # the sweep holds the runner's one thread
+        for path in ("/v1/analyses", "/ui/api/analysis"):
+            with pytest.raises(httpx.ReadTimeout):
+                httpx.post(f"{server.url}{path}", json=analysis, headers=headers, timeout=1.5)
+        deadline = time.monotonic() + 10
+        while (stopped := _metric(c.get("/metrics").text, 'squeal_sync_stopped_total{reason="disconnected"}')) < 1:
+            assert time.monotonic() < deadline, stopped
+            time.sleep(0.1)
+        assert busy.is_alive(), "one analysis was dropped while the sweep still computed"
+        busy.join(timeout=300)
+        assert answers == [200]
+        deadline = time.monotonic() + 10
+        while (stopped := _metric(c.get("/metrics").text, 'squeal_sync_stopped_total{reason="disconnected"}')) < 2:
+            assert time.monotonic() < deadline, stopped
+            time.sleep(0.1)
+        metrics = c.get("/metrics").text
+        assert _metric(metrics, 'squeal_sync_abandoned_total{reason="disconnected"}') == 2
+        assert _metric(metrics, 'squeal_sync_stopped_total{reason="disconnected"}') == 2

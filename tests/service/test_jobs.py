@@ -211,3 +211,26 @@ async def test_database_calls_wait_for_the_database_then_give_up(sessions: store
     finally:
         await manager.stop()
         runner.close()
+
+
+def test_a_process_pool_task_that_has_started_cannot_be_cancelled() -> None:
+    import time
+
+    from service.jobs.runners import ProcessRunner
+
+    runner = ProcessRunner(1)
+    try:
+        first = runner.submit(time.sleep, 3.0)
+        deadline = time.monotonic() + 60
+        while not first.current[0].running():  # type: ignore[attr-defined]  # handed to the worker
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        second = runner.submit(time.sleep, 0.0)  # handed to the pool's call queue: it cannot be cancelled
+        third = runner.submit(time.sleep, 0.0)  # waiting in the pool's own queue
+        time.sleep(0.5)
+        # A started task runs on: its future is not cancelled (the sync cap frees its slot when it ends).
+        assert not first.cancel() and not first.cancelled()
+        assert third.cancel() and third.cancelled()
+        assert first.result(timeout=60) is None and second.result(timeout=60) is None
+    finally:
+        runner.close()
