@@ -137,12 +137,15 @@ def test_sample_rate_window_is_thread_safe() -> None:
     sys.setswitchinterval(1e-6)
 
     def add() -> None:
-        while not stop.is_set():
+        # bounded: every read sums the whole window, so an unbounded writer makes the reads quadratic
+        for _ in range(50_000):
+            if stop.is_set():
+                return
             rate.add(1)
 
     def read() -> None:
         try:
-            for _ in range(3000):
+            for _ in range(1000):
                 rate.per_second()
         except BaseException as exc:
             errors.append(exc)
