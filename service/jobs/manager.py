@@ -84,6 +84,21 @@ class _Rate:
         return total / self._window
 
 
+async def _outcome(fut: concurrent.futures.Future[T]) -> T:
+    """The result of an executor task; a task cancelled by the executor (not by us) is an error.
+
+    A study's task group ignores a child that ends cancelled, so a chunk cancelled under it
+    would leave the study ``running`` for ever; as an error it fails the study with a reason.
+    """
+    try:
+        return await asyncio.wrap_future(fut)
+    except asyncio.CancelledError:
+        task = asyncio.current_task()
+        if task is not None and task.cancelling():
+            raise
+        raise RuntimeError("the executor cancelled a task of this study") from None
+
+
 class _Slots:
     """A semaphore whose size ``limit()`` is read again whenever a slot is requested or freed."""
 
@@ -409,7 +424,7 @@ class JobManager:
     ) -> None:
         try:
             fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
-            data: bytes = await asyncio.wrap_future(fut)
+            data: bytes = await _outcome(fut)
         finally:
             release()
         if not await self._writer.save(store.ChunkData(study_id, index, a, b, data)):
@@ -435,12 +450,12 @@ class JobManager:
             try:
                 layout = await asyncio.to_thread(write_chunk_file, path, encoded)
                 del encoded
-                result = await asyncio.wrap_future(self.runner.submit(summarise_chunk_file, path, layout))
+                result = await _outcome(self.runner.submit(summarise_chunk_file, path, layout))
             finally:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
-            result = await asyncio.wrap_future(self.runner.submit(summarise_chunks, encoded))
+            result = await _outcome(self.runner.submit(summarise_chunks, encoded))
         stored = await self._db(self._write, store.finish_point, study_id, index, coords, result)
         if not stored:
             raise _StoppedError(study_id)

@@ -96,8 +96,10 @@ class _Resubmitted(concurrent.futures.Future[T]):
     def __init__(self) -> None:
         super().__init__()
         self.current: list[concurrent.futures.Future[T]] = []
+        self.cancel_requested = False
 
     def cancel(self) -> bool:
+        self.cancel_requested = True
         for inner in list(self.current):
             if not inner.cancel():
                 return False
@@ -166,7 +168,14 @@ class ProcessRunner:
 
             def done(f: concurrent.futures.Future[T]) -> None:
                 if f.cancelled():
-                    out.cancel()
+                    if out.cancel_requested:
+                        out.cancel()
+                    elif n < self._retries:
+                        # Cancelled by the pool, not by the caller (a broken pool shut down while it is
+                        # replaced): run it again, or a chunk reported cancelled would stall its study.
+                        self._repairer.submit(resubmit, n + 1)
+                    elif out.set_running_or_notify_cancel():
+                        out.set_exception(RuntimeError(f"the task was cancelled by its process pool {n + 1} times"))
                     return
                 exc = f.exception()
                 if isinstance(exc, concurrent.futures.process.BrokenProcessPool) and n < self._retries:
@@ -184,6 +193,9 @@ class ProcessRunner:
 
         def retry(broken: concurrent.futures.ProcessPoolExecutor, n: int) -> None:
             self._replace(broken)
+            resubmit(n)
+
+        def resubmit(n: int) -> None:
             if out.cancelled():
                 return
             try:

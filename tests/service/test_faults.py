@@ -240,8 +240,10 @@ def _metric(text: str, name: str) -> float:
 
 
 def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Path) -> None:
-    # Limits raised so that one sweep computes for many seconds: 50 001 friction coefficients at 2000
-    # columns (5-15 s; the task looks at its stop token after every 2048 of them).
+    # Limits raised so that one sweep computes for seconds: 100 001 friction coefficients at 2000
+    # columns (about 4 s of computing on a quiet machine, then seconds of JSON, where the stop token
+    # is not looked at; with 50 001 the computing could end before the client left, and the answer
+    # was then made in full); the task looks at its stop token after every 2048 of them.
     # One pool worker: the next request is served only once the abandoned sweep has left it.
     env = {
         **server_env(tmp_path),
@@ -251,7 +253,7 @@ def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Pa
         "SQUEAL_MAX_SWEEP_COST": str(10**10),
     }
     key = create_key(env)
-    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 2e-5, "params": {"nx": 2000, "nz": 10}}
+    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 1e-5, "params": {"nx": 2000, "nz": 10}}
     small = {"mu_start": 0.1, "mu_stop": 0.5, "mu_step": 0.05, "params": SMALL}
     headers = {"Authorization": f"Bearer {key}"}
     with (
@@ -259,8 +261,8 @@ def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Pa
         httpx.Client(base_url=server.url, headers=headers, timeout=60) as c,
     ):
         assert c.post("/v1/sweeps", json=small).status_code == 200  # the pool's workers have started
-        with pytest.raises(httpx.ReadTimeout):  # the client gives up after 2 s and closes its connection
-            httpx.post(f"{server.url}/v1/sweeps", json=big, headers=headers, timeout=2.0)
+        with pytest.raises(httpx.ReadTimeout):  # the client gives up after 1 s and closes its connection
+            httpx.post(f"{server.url}/v1/sweeps", json=big, headers=headers, timeout=1.0)
         gone = time.monotonic()
         # The one synchronous slot is busy while the sweep computes; it is free again once the sweep
         # has stopped, long before the sweep would have finished.
@@ -346,7 +348,7 @@ def test_queued_analyses_of_clients_that_disconnect_are_dropped(tmp_path: Path) 
     }
     key = create_key(env)
     headers = {"Authorization": f"Bearer {key}"}
-    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 2e-5, "params": {"nx": 2000, "nz": 10}}
+    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 1e-5, "params": {"nx": 2000, "nz": 10}}
     analysis = {"mu": 0.3, "field": {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}}
     with (
         service_process(env, tmp_path / "server.log") as server,
