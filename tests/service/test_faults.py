@@ -239,21 +239,29 @@ def _metric(text: str, name: str) -> float:
     raise AssertionError(f"{name} not in /metrics:\n{text}")
 
 
-def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Path) -> None:
-    # Limits raised so that one sweep computes for seconds: 100 001 friction coefficients at 2000
-    # columns (about 4 s of computing on a quiet machine, then seconds of JSON, where the stop token
-    # is not looked at; with 50 001 the computing could end before the client left, and the answer
-    # was then made in full); the task looks at its stop token after every 2048 of them.
-    # One pool worker: the next request is served only once the abandoned sweep has left it.
-    env = {
+#: A sweep that computes for seconds: 100 001 friction coefficients at 2000 columns (about 4 s of
+#: computing on a quiet machine, then seconds of JSON, where the stop token is not looked at; with
+#: 50 001 the computing could end before the client left, and the answer was then made in full).
+#: The task looks at its stop token after every 2048 of them.
+BIG_SWEEP = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 1e-5, "params": {"nx": 2000, "nz": 10}}
+
+
+def _one_worker_env(tmp_path: Path, sync_requests: int) -> dict[str, str]:
+    """A server with one pool worker and limits raised for :data:`BIG_SWEEP`."""
+    return {
         **server_env(tmp_path),
         "SQUEAL_WORKERS": "1",
-        "SQUEAL_MAX_SYNC_REQUESTS": "1",
+        "SQUEAL_MAX_SYNC_REQUESTS": str(sync_requests),
         "SQUEAL_MAX_SWEEP_POINTS": "100001",
         "SQUEAL_MAX_SWEEP_COST": str(10**10),
     }
+
+
+def test_a_client_that_disconnects_from_a_sync_sweep_stops_its_work(tmp_path: Path) -> None:
+    # One pool worker: the next request is served only once the abandoned sweep has left it.
+    env = _one_worker_env(tmp_path, sync_requests=1)
     key = create_key(env)
-    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 1e-5, "params": {"nx": 2000, "nz": 10}}
+    big = BIG_SWEEP
     small = {"mu_start": 0.1, "mu_stop": 0.5, "mu_step": 0.05, "params": SMALL}
     headers = {"Authorization": f"Bearer {key}"}
     with (
@@ -339,16 +347,10 @@ def test_queued_analyses_of_clients_that_disconnect_are_dropped(tmp_path: Path) 
     # analyses never compute, on /v1/analyses and on the page's route: the one still in the pool's
     # queue is cancelled, the one the pool has already handed to its worker's call queue (where it
     # cannot be cancelled) sees its stop token gone when it starts, after the sweep.
-    env = {
-        **server_env(tmp_path),
-        "SQUEAL_WORKERS": "1",
-        "SQUEAL_MAX_SYNC_REQUESTS": "3",
-        "SQUEAL_MAX_SWEEP_POINTS": "100001",
-        "SQUEAL_MAX_SWEEP_COST": str(10**10),
-    }
+    env = _one_worker_env(tmp_path, sync_requests=3)
     key = create_key(env)
     headers = {"Authorization": f"Bearer {key}"}
-    big = {"mu_start": 0.0, "mu_stop": 1.0, "mu_step": 1e-5, "params": {"nx": 2000, "nz": 10}}
+    big = BIG_SWEEP
     analysis = {"mu": 0.3, "field": {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}}
     with (
         service_process(env, tmp_path / "server.log") as server,
