@@ -178,6 +178,8 @@ def _run_sums(
 
 #: Columns per block of :class:`_RunSums` (a power of two: blocks are summed as a tree).
 _BLOCK = 16
+#: Numbers in each buffer of a run-sum pass (small enough to be reused from the heap, not freshly mapped).
+_SLAB_NUMBERS = 16384
 
 
 def _tree_sum(a: np.ndarray) -> np.ndarray:
@@ -209,25 +211,46 @@ class _RunSums:
         kt = np.ascontiguousarray(k.T)  # no copy when k is column-major (as the field samplers give it)
         padded = np.zeros(nb * _BLOCK)
         padded[:nx] = x
-        powers = (np.ones_like(padded), padded, padded * padded)
-        block_sums = np.zeros((3, nb + 1, n))
-        full = nx // _BLOCK  # whole blocks, summed all at once ...
-        whole = kt[: full * _BLOCK].reshape(full, _BLOCK, n)
-        sums = [whole] + [whole * powers[r][: full * _BLOCK].reshape(full, _BLOCK, 1) for r in (1, 2)]
-        for r in range(3):
-            block = _tree_sum(np.moveaxis(sums[r], 1, 0))  # (full, n), each block's 16 columns by halving
-            for b in range(full):  # cumulated block by block (a cumsum's additions without its strided loop)
-                block_sums[r, b + 1] = block_sums[r, b] + block[b]
+        self._kt = kt
+        self._nb = nb
+        self._powers = (np.ones_like(padded), padded, padded * padded)
+        self._prefix = np.zeros((3, nb + 1, n))
+        self._fill(0, n)
+
+    def _fill(self, a: int, b: int) -> None:
+        """Block prefix sums of samples ``a <= i < b``."""
+        kt, nb, powers, block_sums = self._kt[:, a:b], self._nb, self._powers, self._prefix[:, :, a:b]
+        nx, n = kt.shape
+        full = nx // _BLOCK  # whole blocks, a few at a time ...
+        half = _BLOCK // 2
+        step = max(1, _SLAB_NUMBERS // (half * max(n, 1)))
+        # two small buffers (reused from block to block: no fresh memory to fault in) for the first
+        # halving, with the products x_j^r formed in them: the same additions as halving the products
+        level_buf, other_buf = np.empty((step, half, n)), np.empty((step, half, n))
+        for j0 in range(0, full, step):
+            j1 = min(full, j0 + step)
+            whole = kt[j0 * _BLOCK : j1 * _BLOCK].reshape(j1 - j0, _BLOCK, n)
+            level, other = level_buf[: j1 - j0], other_buf[: j1 - j0]
+            for r in range(3):
+                if r == 0:
+                    np.add(whole[:, :half], whole[:, half:], out=level)
+                else:
+                    w = powers[r][j0 * _BLOCK : j1 * _BLOCK].reshape(j1 - j0, _BLOCK, 1)
+                    np.multiply(whole[:, :half], w[:, :half], out=level)
+                    np.multiply(whole[:, half:], w[:, half:], out=other)
+                    np.add(level, other, out=level)
+                width = half
+                while width > 1:  # the rest of the halving, in place
+                    width //= 2
+                    np.add(level[:, :width], level[:, width : 2 * width], out=level[:, :width])
+                for j in range(j0, j1):  # cumulated block by block (a cumsum's additions without its strided loop)
+                    block_sums[r, j + 1] = block_sums[r, j] + level[j - j0, 0]
         if full < nb:  # ... and the last one, padded with columns without stiffness
             j0 = full * _BLOCK
             rows = np.concatenate([kt[j0:], np.zeros((_BLOCK - (nx - j0), n))])
             for r in range(3):
                 w = rows if r == 0 else rows * powers[r][j0 : j0 + _BLOCK, None]
                 block_sums[r, nb] = block_sums[r, full] + _tree_sum(w)
-        self._kt = kt
-        self._nb = nb
-        self._powers = powers
-        self._prefix = block_sums
 
     def upto(self, rows: np.ndarray, stop: np.ndarray) -> np.ndarray:
         """``(m, 3)`` sums over ``0 <= j < stop[i]`` of samples ``rows[i]``."""

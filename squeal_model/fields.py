@@ -132,8 +132,8 @@ class _AxisLayout:
     """Patches along one axis grouped by the cells they fall in.
 
     ``members[indptr[g]:indptr[g+1]]`` are the patch indices of group ``g``;
-    ``spread`` is the ``(n_cells, n_groups)`` sparse fraction of each group sum
-    that belongs to each cell.
+    ``(rows, cols, vals)`` are the entries of the ``(n_cells, n_groups)`` fraction
+    of each group sum that belongs to each cell (:meth:`spread`).
     """
 
     lengths: np.ndarray
@@ -141,7 +141,10 @@ class _AxisLayout:
     members: np.ndarray
     sum_w: np.ndarray
     sum_w2: np.ndarray
-    spread: sp.csr_matrix
+    rows: np.ndarray
+    cols: np.ndarray
+    vals: np.ndarray
+    n_cells: int
 
     @property
     def count(self) -> np.ndarray:
@@ -149,12 +152,37 @@ class _AxisLayout:
         count: np.ndarray = self.sum_w**2 / self.sum_w2
         return count
 
+    @property
+    def n_groups(self) -> int:
+        return int(self.sum_w.size)
+
+    def spread(self) -> sp.csr_matrix:
+        """The sparse ``(n_cells, n_groups)`` spreading matrix."""
+        return sp.csr_matrix((self.vals, (self.rows, self.cols)), shape=(self.n_cells, self.n_groups))
+
+    def is_identity(self) -> bool:
+        """Whether each group is exactly one cell, in order (spreading is then the identity)."""
+        n = self.n_cells
+        return bool(
+            self.n_groups == n
+            and self.vals.size == n
+            and np.array_equal(self.rows, np.arange(n))
+            and np.array_equal(self.cols, np.arange(n))
+            and np.all(self.vals == 1.0)
+        )
+
 
 def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     n_patches = max(1, math.ceil(length / patch * (1 - 1e-12)))
     edges = np.minimum(np.arange(n_patches + 1) * patch, length)
     edges[-1] = length
     lengths = np.diff(edges)
+    if n_cells == 1:  # one cell (a column's z extent): every patch inside it, one group
+        indptr = np.array([0, n_patches])
+        whole = np.add.reduceat(lengths, indptr[:-1])
+        squares = np.add.reduceat(lengths * lengths, indptr[:-1])
+        one = np.zeros(1, dtype=np.int64)
+        return _AxisLayout(lengths, indptr, np.arange(n_patches), whole, squares, one, one, np.ones(1), 1)
     cell = length / n_cells
     lo = edges[:-1] / cell
     hi = edges[1:] / cell
@@ -181,7 +209,6 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     overlap = np.minimum(edges[p_st + 1], (cells_st + 1) * cell) - np.maximum(edges[p_st], cells_st * cell)
     overlap = np.clip(overlap, 0.0, None)
     total = np.bincount(owner, weights=overlap, minlength=strad.size)
-    n_groups = n_in + strad.size
     rows = np.concatenate([cells_in, cells_st])
     cols = np.concatenate([np.arange(n_in), n_in + owner])
     vals = np.concatenate([np.ones(n_in), overlap / total[owner]])
@@ -191,8 +218,7 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     w = lengths[flat]
     sum_w = np.add.reduceat(w, indptr[:-1])
     sum_w2 = np.add.reduceat(w * w, indptr[:-1])
-    spread = sp.csr_matrix((vals, (rows, cols)), shape=(n_cells, n_groups))
-    return _AxisLayout(lengths=lengths, indptr=indptr, members=flat, sum_w=sum_w, sum_w2=sum_w2, spread=spread)
+    return _AxisLayout(lengths, indptr, flat, sum_w, sum_w2, rows, cols, vals, n_cells)
 
 
 class PatchSampler:
@@ -240,17 +266,12 @@ class PatchSampler:
         lx = _axis_layout(params.pad_length_m, params.nx, s)
         lz = _axis_layout(params.pad_width_m, params.nz if cells == "cells" else 1, s)
         self._lx, self._lz = lx, lz
-        self._spread_t = lx.spread.T.tocsr()
         # each x-group is exactly one cell, in order (patches no larger than a cell that tile
         # it): spreading is the identity, and multiplying by it is skipped (bit for bit the same)
-        n_gx = lx.spread.shape[1]
-        self._spread_identity = bool(
-            n_gx == params.nx
-            and lx.spread.nnz == n_gx
-            and np.array_equal(lx.spread.indices, np.arange(n_gx))
-            and np.array_equal(lx.spread.indptr, np.arange(n_gx + 1))
-            and np.all(lx.spread.data == 1.0)
-        )
+        self._spread_identity = lx.is_identity()
+        spread_x = lx.spread() if cells == "cells" or not self._spread_identity else None
+        self._spread_t = spread_x.T.tocsr() if spread_x is not None and cells == "columns" else None
+        self._spreads = (lz.spread(), spread_x) if cells == "cells" else None
         count = lx.count[:, None] * lz.count[None, :]
         agg = count >= min_aggregate_count
         self._shape = count.shape
@@ -337,15 +358,19 @@ class PatchSampler:
         if self._spread_identity:
             identity: np.ndarray = g / self.params.pad_thickness_m
             return identity
+        assert self._spread_t is not None
         k: np.ndarray = (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
         return k
 
     def cells_from_sums(self, G: np.ndarray) -> np.ndarray:
         """Cell moduli ``(n, nz, nx)`` (Pa) from group sums (``cells="cells"``)."""
         p = self.params
+        if self._spreads is None:
+            raise InvalidParameterError("cells", "this sampler draws column stiffnesses (cells='columns')")
+        spread_z, spread_x = self._spreads
         out = np.empty((G.shape[0], p.nz, p.nx))
         for i, g in enumerate(G):
-            out[i] = np.asarray(self._lz.spread @ (self._lx.spread @ g).T)
+            out[i] = np.asarray(spread_z @ (spread_x @ g).T)
         return out / (p.dx_m * p.dz_m)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:

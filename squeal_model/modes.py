@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import non_negative_real
+from ._threads import Threads, run_split
 from .contact import _support_terms
 from .params import ModelParams
 
@@ -149,6 +150,7 @@ def complex_modes_batch(
     *,
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
     vectors: bool = False,
+    threads: Threads | None = None,
 ) -> ModesBatch:
     """Complex modes of ``(s^2 M + s C + K) v = 0`` for a batch of stiffness matrices.
 
@@ -163,6 +165,9 @@ def complex_modes_batch(
         A mode is unstable when ``a > tolerance |s|``.
     vectors
         Also compute eigenvectors and kinetic-energy participation.
+    threads
+        Threads that share the eigenvalue computations of an undamped batch without
+        vectors (the result does not depend on them).
 
     Returns
     -------
@@ -179,7 +184,7 @@ def complex_modes_batch(
         if vectors:
             lam, v = np.linalg.eig(A)
         else:
-            lam = np.linalg.eigvals(A)
+            lam = np.concatenate(run_split(lambda a, b: np.linalg.eigvals(A[a:b]), A.shape[0], threads))
             v = None
         root = np.sqrt(lam.astype(complex))  # principal root, Re >= 0
         omega = root.real  # s = j * root has Im(s) = Re(root) >= 0

@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._checks import non_negative_real, whole
 from ._streams import RNG_BLOCK, block_generator
+from ._threads import Threads, study_threads
 from .contact import solve_equilibrium_batch
 from .correlated import CorrelatedSampler, validate_correlated
 from .errors import CancelledError, InvalidParameterError
@@ -136,16 +137,27 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     """Column stiffness ``(stop - start, nx)`` of samples ``start..stop`` of stream ``seed``."""
     if isinstance(sampler, CorrelatedSampler):
         return sampler.columns(seed, start, stop)
+    blocks = range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1)
+    if len(blocks) == 1:
+        return _block_columns(sampler, seed, blocks[0], start, stop)
     # the group sums of every sample (few numbers for large patches), then the columns in one go
     gx, gz = sampler.group_shape
     G = np.empty((stop - start, gx, gz))
-    for block in range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1):
+    for block in blocks:
         b0 = block * RNG_BLOCK
         z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
         # every step works row by row: a sample's stiffness does not depend on the other rows
         G[b0 + lo - start : b0 + hi - start] = sampler.group_sums(z[lo:hi], t[lo:hi])
     return sampler.columns_from_sums(G)
+
+
+def _block_columns(sampler: PatchSampler, seed: int, block: int, start: int, stop: int) -> np.ndarray:
+    """Column stiffness of samples ``start..stop``, all in random-stream block ``block``."""
+    b0 = block * RNG_BLOCK
+    z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
+    lo, hi = start - b0, stop - b0
+    return sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi]))
 
 
 def sample_range(
@@ -181,6 +193,41 @@ def sample_range(
         unstable=np.concatenate(unstable),
         frequency_hz=np.concatenate(freq),
         growth_rate_per_s=np.concatenate(growth),
+    )
+
+
+def _threaded_patch_batch(
+    params: ModelParams,
+    point: StudyPoint,
+    sampler: PatchSampler,
+    start: int,
+    stop: int,
+    tolerance: float,
+    threads: Threads,
+) -> SampleBatch:
+    """Samples ``start..stop`` (whole random-stream blocks but the last) with their heavy steps on ``threads``.
+
+    The threads draw one block's fields each, then share the run sums and the
+    eigenvalues of the batch; the active-set iteration, whose short numpy calls would
+    only contend for the GIL, runs on this thread (see :mod:`._threads`).
+    """
+    k = np.empty((params.nx, stop - start)).T  # column-major, as the run sums read it
+    first = start // RNG_BLOCK
+
+    def draw(lo: int, hi: int) -> None:
+        for block in range(first + lo, first + hi):
+            a, b = max(start, block * RNG_BLOCK), min(stop, (block + 1) * RNG_BLOCK)
+            k[a - start : b - start] = _block_columns(sampler, point.seed, block, a, b)
+
+    threads.map(draw, (stop - 1) // RNG_BLOCK + 1 - first, minimum=1)
+    eq = solve_equilibrium_batch(params, k, point.mu)
+    modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, threads=threads)
+    return SampleBatch(
+        start=start,
+        stop=stop,
+        unstable=modes.system_unstable,
+        frequency_hz=modes.frequency_hz,
+        growth_rate_per_s=modes.growth_rate_per_s,
     )
 
 
@@ -329,12 +376,17 @@ def run_study(
     if workers == 1:
         sampler = point.sampler(params, threads=n_threads)
         blocks = math.ceil(n / RNG_BLOCK)
-        if n_threads > 1 and blocks > 1 and not point.correlated:
-            # whole random-stream blocks per thread, so that no block is drawn twice
-            chunk = min(max(RNG_BLOCK, batch_size // RNG_BLOCK * RNG_BLOCK), math.ceil(blocks / n_threads) * RNG_BLOCK)
-            check()
-            with ThreadPoolExecutor(max_workers=min(n_threads, math.ceil(n / chunk))) as threads_pool:
-                collect(threads_pool, _chunks(n, chunk), sampler)
+        if n_threads > 1 and blocks > 1 and isinstance(sampler, PatchSampler):
+            # batches of whole random-stream blocks, so that no block is drawn twice
+            step = max(RNG_BLOCK, batch_size // RNG_BLOCK * RNG_BLOCK)
+            with study_threads(n_threads) as shared:
+                assert shared is not None
+                for a, b in _chunks(n, step):
+                    check()
+                    batches.append(_threaded_patch_batch(params, point, sampler, a, b, tolerance, shared))
+                    done = b
+                    if progress is not None:
+                        progress(done, n)
             return summarise(batches, histogram_bins=histogram_bins)
         step = min(batch_size, _CORRELATED_CHUNK) if point.correlated else batch_size
         for a, b in _chunks(n, step):
