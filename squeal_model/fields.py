@@ -221,6 +221,26 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     return _AxisLayout(lengths, indptr, flat, sum_w, sum_w2, rows, cols, vals, n_cells)
 
 
+def _spread_gather(spread: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """``(index, weight)``, each ``(m, n_cells)``: cell ``i`` is ``sum_s weight[s, i] g[index[s, i]]``.
+
+    Entries are in increasing group order and padded with zero weights (``x + 0 g = x``
+    for the finite, non-negative group sums), so the terms add up exactly as a sparse
+    product with the spreading matrix adds them.
+    """
+    spread = spread.tocsr()
+    spread.sort_indices()
+    counts = np.diff(spread.indptr)
+    m = max(1, int(counts.max(initial=0)))
+    index = np.zeros((m, spread.shape[0]), dtype=np.intp)
+    weight = np.zeros((m, spread.shape[0]))
+    rows = np.repeat(np.arange(spread.shape[0]), counts)
+    slot = np.arange(spread.nnz) - np.repeat(spread.indptr[:-1], counts)
+    index[slot, rows] = spread.indices
+    weight[slot, rows] = spread.data
+    return index, weight
+
+
 class PatchSampler:
     """Draws group sums of a patch field for a fixed geometry and patch size.
 
@@ -270,7 +290,7 @@ class PatchSampler:
         # it): spreading is the identity, and multiplying by it is skipped (bit for bit the same)
         self._spread_identity = lx.is_identity()
         spread_x = lx.spread() if cells == "cells" or not self._spread_identity else None
-        self._spread_t = spread_x.T.tocsr() if spread_x is not None and cells == "columns" else None
+        self._gather = _spread_gather(spread_x) if spread_x is not None and cells == "columns" else None
         self._spreads = (lz.spread(), spread_x) if cells == "cells" else None
         count = lx.count[:, None] * lz.count[None, :]
         agg = count >= min_aggregate_count
@@ -344,7 +364,9 @@ class PatchSampler:
         z = rng.standard_normal((n, self.n_normal + self.n_truncated))
         t = z[:, self.n_normal :]
         if t.size:
-            rows, cols = np.nonzero(np.abs(t) > TRUNCATION)  # in C order, as a boolean mask assigns
+            # in C order, as a boolean mask assigns (flat indices: faster than a 2-D nonzero;
+            # two comparisons: byte masks instead of a float temporary of the whole draw)
+            rows, cols = np.divmod(np.flatnonzero((t > TRUNCATION) | (t < -TRUNCATION)), t.shape[1])
             while rows.size:  # only the redrawn values are checked again
                 redrawn = rng.standard_normal(rows.size)
                 t[rows, cols] = redrawn
@@ -358,8 +380,13 @@ class PatchSampler:
         if self._spread_identity:
             identity: np.ndarray = g / self.params.pad_thickness_m
             return identity
-        assert self._spread_t is not None
-        k: np.ndarray = (self._spread_t.__rmatmul__(g)) / self.params.pad_thickness_m
+        assert self._gather is not None
+        index, weight = self._gather
+        # each column's few group terms, in increasing group order (a sparse product's additions)
+        k: np.ndarray = g[:, index[0]] * weight[0]
+        for s in range(1, index.shape[0]):
+            k += g[:, index[s]] * weight[s]
+        k /= self.params.pad_thickness_m
         return k
 
     def cells_from_sums(self, G: np.ndarray) -> np.ndarray:
