@@ -179,7 +179,7 @@ def _run_sums(
 #: Columns per block of :class:`_RunSums` (a power of two: blocks are summed as a tree).
 _BLOCK = 16
 #: Numbers in each buffer of a run-sum pass (small enough to be reused from the heap, not freshly mapped).
-_SLAB_NUMBERS = 16384
+_SLAB_NUMBERS = 8192
 
 
 def _tree_sum(a: np.ndarray) -> np.ndarray:
