@@ -122,7 +122,7 @@ _POLY_DEGREE = 27
 #: in units of sigma (checked on a dense grid by the tests).
 TRANSFORM_ERROR = 1e-13
 #: Cells transformed per vectorised pass (a few arrays of this size stay in cache).
-_TRANSFORM_CHUNK = 16384
+_TRANSFORM_CHUNK = 131072
 _MIN_L = 1e-9
 _MAX_L = 1e3
 

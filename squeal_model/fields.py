@@ -174,7 +174,9 @@ class _AxisLayout:
 
 def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     n_patches = max(1, math.ceil(length / patch * (1 - 1e-12)))
-    edges = np.minimum(np.arange(n_patches + 1) * patch, length)
+    edges = np.arange(n_patches + 1, dtype=float)  # (in place below: long arrays for tiny patches)
+    edges *= patch
+    np.minimum(edges, length, out=edges)
     edges[-1] = length
     lengths = np.diff(edges)
     if n_cells == 1:  # one cell (a column's z extent): every patch inside it, one group
@@ -185,16 +187,21 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
         return _AxisLayout(lengths, indptr, np.arange(n_patches), whole, squares, one, one, np.ones(1), 1)
     cell = length / n_cells
     lo = edges[:-1] / cell
+    lo += _SNAP
+    j_lo = np.clip(np.floor(lo, out=lo), 0, n_cells - 1, out=lo).astype(np.int64)
     hi = edges[1:] / cell
-    j_lo = np.clip(np.floor(lo + _SNAP), 0, n_cells - 1).astype(np.int64)
-    j_hi = np.clip(np.ceil(hi - _SNAP) - 1, 0, n_cells - 1).astype(np.int64)
-    j_hi = np.maximum(j_hi, j_lo)
+    hi -= _SNAP
+    np.ceil(hi, out=hi)
+    hi -= 1
+    j_hi = np.clip(hi, 0, n_cells - 1, out=hi).astype(np.int64)
+    np.maximum(j_hi, j_lo, out=j_hi)
     inside = j_lo == j_hi
 
     # groups of patches lying inside one cell: one group per such cell (patches are in x order)
     inside_idx = np.flatnonzero(inside)
+    every = inside_idx.size == n_patches  # no patch straddles a cell boundary (small patches that tile)
     # j_lo is sorted (patches in x order): the cells are the starts of its runs of equal values
-    inside_cells = j_lo[inside_idx]
+    inside_cells = j_lo if every else j_lo[inside_idx]
     run_starts = np.flatnonzero(np.r_[True, inside_cells[1:] != inside_cells[:-1]]) if inside_cells.size else inside_idx
     cells_in = inside_cells[run_starts]
     counts_in = np.diff(np.r_[run_starts, inside_cells.size])
@@ -214,8 +221,8 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     vals = np.concatenate([np.ones(n_in), overlap / total[owner]])
     sizes = np.concatenate([counts_in, np.ones(strad.size, dtype=np.int64)])
     indptr = np.concatenate([[0], np.cumsum(sizes)])
-    flat = np.concatenate([inside_idx, strad])
-    w = lengths[flat]
+    flat = inside_idx if every else np.concatenate([inside_idx, strad])
+    w = lengths if every else lengths[flat]
     sum_w = np.add.reduceat(w, indptr[:-1])
     sum_w2 = np.add.reduceat(w * w, indptr[:-1])
     return _AxisLayout(lengths, indptr, flat, sum_w, sum_w2, rows, cols, vals, n_cells)
