@@ -130,7 +130,8 @@ def _det3(K: np.ndarray) -> np.ndarray:
         - a[:, 1] * (b[:, 0] * c[:, 2] - b[:, 2] * c[:, 0])
         + a[:, 2] * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
     )
-    norms = np.sqrt((K * K).sum(axis=2)).prod(axis=1)
+    rows = np.einsum("nij,nij->ni", K, K)  # squared row norms
+    norms = np.sqrt(rows[:, 0] * rows[:, 1] * rows[:, 2])
     relative: np.ndarray = det / np.where(norms > 0, norms, 1.0)
     return relative
 
@@ -425,13 +426,14 @@ def solve_equilibrium_batch(
     q = np.empty((n, 3))
     K_out = np.empty((n, 3, 3))
     S_out = np.empty((n, 2))
+    singular = np.zeros(n, dtype=bool)  # of each sample's last solve (the matrix in K_out)
     pending = np.arange(n)
     sums = _RunSums(k, x)
     for _ in range(_MAX_ITERATIONS):
         S = sums.between(pending, start[pending], stop[pending])
         s0, s1, s2 = S[:, 0], S[:, 1], S[:, 2]
         K = assemble_stiffness(params, s0, s1, s2, mu_arr[pending])
-        qp, _ = _solve(K, f)
+        qp, singular[pending] = _solve(K, f)
         q[pending], K_out[pending] = qp, K
         S_out[pending, 0], S_out[pending, 1] = s0, s1
         new_start, new_stop = _active_runs(qp, x)
@@ -466,10 +468,9 @@ def solve_equilibrium_batch(
         S = sums.between(np.array([i]), start[i : i + 1], stop[i : i + 1])
         s0, s1, s2 = S[:, 0], S[:, 1], S[:, 2]
         K = assemble_stiffness(params, s0, s1, s2, mu_arr[i : i + 1])
-        q[i : i + 1], _ = _solve(K, f)
+        q[i : i + 1], singular[i : i + 1] = _solve(K, f)
         K_out[i], S_out[i] = K[0], (s0[0], s1[0])
 
-    singular = ~(np.abs(_det3(K_out)) > _SINGULAR_RCOND)
     if singular.any():
         bad = int(np.flatnonzero(singular)[0])
         raise SingularSystemError(

@@ -309,7 +309,17 @@ class FrequencyStats:
     @classmethod
     def of(cls, values: np.ndarray, bins: int | None = None) -> FrequencyStats:
         """Statistics of ``values`` (Hz); a histogram with ``bins`` bins on request."""
-        p05, p50, p95 = np.percentile(values, [5, 50, 95])
+        return cls._of(values, np.percentile(values, [5, 50, 95]), bins)
+
+    @classmethod
+    def of_modes(cls, values: np.ndarray, bins: int | None = None) -> tuple[FrequencyStats, ...]:
+        """Statistics of each column of ``values`` ``(samples, modes)``: :meth:`of` of each, percentiles in one pass."""
+        percentiles = np.percentile(values, [5, 50, 95], axis=0)
+        return tuple(cls._of(values[:, m], percentiles[:, m], bins) for m in range(values.shape[1]))
+
+    @classmethod
+    def _of(cls, values: np.ndarray, percentiles: np.ndarray, bins: int | None) -> FrequencyStats:
+        p05, p50, p95 = percentiles
         hist = None
         if bins:
             counts, edges = np.histogram(values, bins=bins)
