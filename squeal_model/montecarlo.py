@@ -324,10 +324,11 @@ def run_study(
     workers
         Processes; ``1`` computes in this process. Does not change the result.
     threads
-        Threads of a patch-field study computed in this process (``workers=1``): the
-        samples are split at random-stream blocks between them (a correlated study's
-        sampler splits each chunk's units between them). ``None``: two, or one on
-        a single-CPU machine. Does not change the result.
+        Threads of a study computed in this process (``workers=1``): a patch-field
+        study draws its random-stream blocks and computes its eigenvalues on all of
+        them and solves the statics on the calling thread (see ``squeal_model._threads``);
+        a correlated study's sampler splits each chunk's units between them. ``None``:
+        two, or one on a single-CPU machine. Does not change the result.
     progress
         Called as ``progress(done, total)`` after each batch.
     cancelled

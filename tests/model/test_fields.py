@@ -293,3 +293,20 @@ def test_invalid_random_field_parameters(small, sigma, patch, name: str) -> None
 def test_sigma_at_the_limit_e0_over_three_is_allowed(small) -> None:
     E = sample_cell_modulus(small, small.young_modulus_pa / 3, 1e-3, np.random.default_rng(0))
     assert E.min() >= 0
+
+
+@pytest.mark.parametrize("patch_mm", [0.03, 0.07, 0.13, 0.7, 1.3, 2.6, 45.0])
+def test_columns_spread_the_group_sums_exactly_as_the_sparse_product(patch_mm: float) -> None:
+    """The gather of each column's group terms adds them in the sparse product's order, bit for bit."""
+    p = _coarse()
+    sampler = PatchSampler(p, SIGMA, patch_mm * 1e-3)
+    G = sampler.group_sums(*sampler.draw_normals(np.random.default_rng(7), 40))
+    spread = sampler._lx.spread()
+    expected = np.asarray((spread @ G.sum(axis=2).T).T) / p.pad_thickness_m
+    np.testing.assert_array_equal(sampler.columns_from_sums(G), expected)
+
+
+def test_a_column_sampler_has_no_cell_maps(small) -> None:
+    sampler = PatchSampler(small, SIGMA, 1e-3)
+    with pytest.raises(InvalidParameterError, match="cells"):
+        sampler.cells_from_sums(sampler.group_sums(*sampler.draw_normals(np.random.default_rng(1), 2)))

@@ -252,3 +252,34 @@ def test_run_studies_gives_each_point_its_run_study_result_bit_for_bit(coarse) -
         np.testing.assert_array_equal(result.unstable_mask, alone.unstable_mask)
         np.testing.assert_array_equal(result.frequency_hz, alone.frequency_hz)
         np.testing.assert_array_equal(result.growth_rate_per_s, alone.growth_rate_per_s)
+
+
+def test_frequency_statistics_of_all_modes_at_once_are_those_of_each_mode() -> None:
+    from squeal_model.results import FrequencyStats
+
+    values = np.random.default_rng(3).random((1001, 3)) * 1e4
+    assert FrequencyStats.of_modes(values, 12) == tuple(FrequencyStats.of(values[:, m], 12) for m in range(3))
+
+
+@pytest.mark.parametrize(("count", "n", "minimum"), [(2, 1000, 128), (2, 200, 128), (3, 7, 1), (2, 1, 1), (4, 4, 1)])
+def test_study_threads_cover_every_item_once_and_start_on_the_calling_thread(count: int, n: int, minimum: int) -> None:
+    import threading
+
+    from squeal_model._threads import study_threads
+
+    calls: list[tuple[int, int, str]] = []
+    with study_threads(count) as threads:
+        assert threads is not None
+        threads.map(lambda a, b: calls.append((a, b, threading.current_thread().name)), n, minimum=minimum)
+    covered = sorted(i for a, b, _ in calls for i in range(a, b))
+    assert covered == list(range(n))
+    assert len(calls) == max(1, min(count, n // minimum))
+    first = min(calls)
+    assert first[0] == 0 and first[2] == threading.current_thread().name
+
+
+def test_one_study_thread_is_none() -> None:
+    from squeal_model._threads import study_threads
+
+    with study_threads(1) as threads:
+        assert threads is None
