@@ -74,6 +74,7 @@ from scipy.special import ndtr, ndtri
 
 from ._checks import real, whole
 from ._streams import RNG_BLOCK
+from ._threads import Threads
 from .errors import InvalidParameterError
 from .fields import TRUNCATION
 from .params import ModelParams
@@ -571,12 +572,20 @@ class CorrelatedSampler:
         self._each_batch(seed, start, stop, keep)
         return out
 
-    def _each_batch(self, seed: int, start: int, stop: int, consume: Callable[[int, np.ndarray], None]) -> None:
+    def _each_batch(
+        self,
+        seed: int,
+        start: int,
+        stop: int,
+        consume: Callable[[int, np.ndarray], None],
+        threads: Threads | None = None,
+    ) -> None:
         """Call ``consume(first sample, fields)`` on sub-batches of fields covering samples ``start..stop``.
 
         Every unit draws from its own generator (:func:`unit_generator`), so the units are
-        split between threads in contiguous parts; ``consume`` is called from those threads,
-        on disjoint ranges, and may overwrite the fields (a scratch buffer).
+        split between threads in contiguous parts (on ``threads``, a study's, when given; else
+        on a pool of :attr:`threads` made for the call); ``consume`` is called from those
+        threads, on disjoint ranges, and may overwrite the fields (a scratch buffer).
         """
         if stop <= start:
             return
@@ -602,6 +611,9 @@ class CorrelatedSampler:
                 lo, hi = max(s0, start), min(u1 * spu, stop)
                 consume(lo, g[lo - s0 : hi - s0])
 
+        if threads is not None:
+            threads.map(lambda a, b: work(u_lo + a, u_lo + b), u_hi - u_lo, minimum=1)
+            return
         if parts == 1:
             work(u_lo, u_hi)
             return
@@ -647,8 +659,11 @@ class CorrelatedSampler:
         self._each_batch(seed, start, stop, moduli)
         return out
 
-    def columns(self, seed: int, start: int, stop: int) -> np.ndarray:
-        """Column stiffness ``(m, nx)`` (N/m) of samples ``start <= i < stop`` (the fields of :meth:`cells`)."""
+    def columns(self, seed: int, start: int, stop: int, *, threads: Threads | None = None) -> np.ndarray:
+        """Column stiffness ``(m, nx)`` (N/m) of samples ``start <= i < stop`` (the fields of :meth:`cells`).
+
+        ``threads``: a study's threads to draw on (else a pool of :attr:`threads` for the call).
+        """
         p = self.params
         out = np.empty((stop - start, p.nx))
         factor = p.dx_m * p.dz_m / p.pad_thickness_m
@@ -661,5 +676,5 @@ class CorrelatedSampler:
             else:
                 out[i : i + g.shape[0]] = self.modulus(g).sum(axis=1) * factor
 
-        self._each_batch(seed, start, stop, column_sums)
+        self._each_batch(seed, start, stop, column_sums, threads)
         return out

@@ -178,21 +178,33 @@ def sample_range(
         Unstable flags ``(m,)`` and frequencies and growth rates ``(m, 3)``, sorted by frequency.
     """
     sampler = sampler or point.sampler(params)
-    unstable, freq, growth = [], [], []
-    for b0 in range(start, stop, batch_size):
-        b1 = min(stop, b0 + batch_size)
-        k = _column_draws(sampler, point.seed, b0, b1)
-        eq = solve_equilibrium_batch(params, k, point.mu)
-        modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
-        unstable.append(modes.system_unstable)
-        freq.append(modes.frequency_hz)
-        growth.append(modes.growth_rate_per_s)
+    parts = [
+        _solve_batch(
+            params, point.mu, b0, _column_draws(sampler, point.seed, b0, min(stop, b0 + batch_size)), tolerance
+        )
+        for b0 in range(start, stop, batch_size)
+    ]
     return SampleBatch(
         start=start,
         stop=stop,
-        unstable=np.concatenate(unstable),
-        frequency_hz=np.concatenate(freq),
-        growth_rate_per_s=np.concatenate(growth),
+        unstable=np.concatenate([b.unstable for b in parts]),
+        frequency_hz=np.concatenate([b.frequency_hz for b in parts]),
+        growth_rate_per_s=np.concatenate([b.growth_rate_per_s for b in parts]),
+    )
+
+
+def _solve_batch(
+    params: ModelParams, mu: float, start: int, k: np.ndarray, tolerance: float, threads: Threads | None = None
+) -> SampleBatch:
+    """Equilibria and modes of the samples from ``start`` with column stiffnesses ``k`` (one vectorised batch)."""
+    eq = solve_equilibrium_batch(params, k, mu)
+    modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, threads=threads)
+    return SampleBatch(
+        start=start,
+        stop=start + k.shape[0],
+        unstable=modes.system_unstable,
+        frequency_hz=modes.frequency_hz,
+        growth_rate_per_s=modes.growth_rate_per_s,
     )
 
 
@@ -220,15 +232,7 @@ def _threaded_patch_batch(
             k[a - start : b - start] = _block_columns(sampler, point.seed, block, a, b)
 
     threads.map(draw, (stop - 1) // RNG_BLOCK + 1 - first, minimum=1)
-    eq = solve_equilibrium_batch(params, k, point.mu)
-    modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance, threads=threads)
-    return SampleBatch(
-        start=start,
-        stop=stop,
-        unstable=modes.system_unstable,
-        frequency_hz=modes.frequency_hz,
-        growth_rate_per_s=modes.growth_rate_per_s,
-    )
+    return _solve_batch(params, point.mu, start, k, tolerance, threads)
 
 
 def sample_cells(params: ModelParams, point: StudyPoint, start: int, stop: int) -> np.ndarray:
@@ -376,28 +380,29 @@ def run_study(
 
     if workers == 1:
         sampler = point.sampler(params, threads=n_threads)
-        blocks = math.ceil(n / RNG_BLOCK)
-        if n_threads > 1 and blocks > 1 and isinstance(sampler, PatchSampler):
-            # batches of whole random-stream blocks, so that no block is drawn twice
+        # a patch study on several threads: batches of whole random-stream blocks (no block drawn twice)
+        threaded_patch = n_threads > 1 and n > RNG_BLOCK and isinstance(sampler, PatchSampler)
+        if threaded_patch:
             step = max(RNG_BLOCK, batch_size // RNG_BLOCK * RNG_BLOCK)
-            with study_threads(n_threads) as shared:
-                assert shared is not None
-                for a, b in _chunks(n, step):
-                    check()
-                    batches.append(_threaded_patch_batch(params, point, sampler, a, b, tolerance, shared))
-                    done = b
-                    if progress is not None:
-                        progress(done, n)
-            return summarise(batches, histogram_bins=histogram_bins)
-        step = min(batch_size, _CORRELATED_CHUNK) if point.correlated else batch_size
-        for a, b in _chunks(n, step):
-            check()
-            batches.append(
-                sample_range(params, point, a, b, tolerance=tolerance, batch_size=batch_size, sampler=sampler)
-            )
-            done += b - a
-            if progress is not None:
-                progress(done, n)
+        else:
+            step = min(batch_size, _CORRELATED_CHUNK) if point.correlated else batch_size
+        with study_threads(n_threads if threaded_patch or point.correlated else 1) as shared:
+            for a, b in _chunks(n, step):
+                check()
+                if shared is not None and isinstance(sampler, PatchSampler):
+                    batch = _threaded_patch_batch(params, point, sampler, a, b, tolerance, shared)
+                elif isinstance(sampler, CorrelatedSampler):  # its units drawn on the study's threads
+                    batch = _solve_batch(
+                        params, point.mu, a, sampler.columns(point.seed, a, b, threads=shared), tolerance
+                    )
+                else:
+                    batch = sample_range(
+                        params, point, a, b, tolerance=tolerance, batch_size=batch_size, sampler=sampler
+                    )
+                batches.append(batch)
+                done = b
+                if progress is not None:
+                    progress(done, n)
         return summarise(batches, histogram_bins=histogram_bins)
 
     chunk = max(1, min(batch_size, math.ceil(n / workers)))
@@ -484,18 +489,6 @@ def run_studies(
                 for b, (z, t) in zip(blocks, draws[shape], strict=True):
                     b0, b1 = b * RNG_BLOCK, min(n, (b + 1) * RNG_BLOCK)
                     k[b0:b1] = sampler.columns_from_sums(sampler.group_sums(z[: b1 - b0], t[: b1 - b0]))
-            batches = []
-            for a, b in _chunks(n, 1024):  # run_study's default batches (the result does not depend on them)
-                eq = solve_equilibrium_batch(params, k[a:b], point.mu)
-                modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
-                batches.append(
-                    SampleBatch(
-                        start=a,
-                        stop=b,
-                        unstable=modes.system_unstable,
-                        frequency_hz=modes.frequency_hz,
-                        growth_rate_per_s=modes.growth_rate_per_s,
-                    )
-                )
-            finish(i, summarise(batches))
+            # run_study's default batches (the result does not depend on them)
+            finish(i, summarise([_solve_batch(params, point.mu, a, k[a:b], tolerance) for a, b in _chunks(n, 1024)]))
     return [r for r in results if r is not None]
