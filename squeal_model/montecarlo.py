@@ -219,9 +219,10 @@ def _threaded_patch_batch(
 ) -> SampleBatch:
     """Samples ``start..stop`` (whole random-stream blocks but the last) with their heavy steps on ``threads``.
 
-    The threads draw one block's fields each, then share the run sums and the
-    eigenvalues of the batch; the active-set iteration, whose short numpy calls would
-    only contend for the GIL, runs on this thread (see :mod:`._threads`).
+    The threads draw the blocks' fields (each its share of whole blocks), this thread
+    solves the statics of the whole batch (the active-set iteration's short numpy calls
+    would only contend for the GIL if split), and the threads share its eigenvalue calls
+    (see :mod:`._threads`).
     """
     k = np.empty((params.nx, stop - start)).T  # column-major, as the run sums read it
     first = start // RNG_BLOCK
