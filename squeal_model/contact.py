@@ -216,11 +216,11 @@ class _RunSums:
         self._nb = nb
         self._powers = (np.ones_like(padded), padded, padded * padded)
         self._prefix = np.zeros((3, nb + 1, n))
-        self._fill(0, n)
+        self._fill()
 
-    def _fill(self, a: int, b: int) -> None:
-        """Block prefix sums of samples ``a <= i < b``."""
-        kt, nb, powers, block_sums = self._kt[:, a:b], self._nb, self._powers, self._prefix[:, :, a:b]
+    def _fill(self) -> None:
+        """The block prefix sums of every sample."""
+        kt, nb, powers, block_sums = self._kt, self._nb, self._powers, self._prefix
         nx, n = kt.shape
         full = nx // _BLOCK  # whole blocks, a few at a time ...
         half = _BLOCK // 2
