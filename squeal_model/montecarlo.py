@@ -140,16 +140,13 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     blocks = range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1)
     if len(blocks) == 1:
         return _block_columns(sampler, seed, blocks[0], start, stop)
-    # the group sums of every sample (few numbers for large patches), then the columns in one go
-    gx, gz = sampler.group_shape
-    G = np.empty((stop - start, gx, gz))
+    # block by block (every step works row by row: a sample's stiffness does not depend on the
+    # other rows), into a column-major array, as the statics' run sums read it
+    k = np.empty((sampler.params.nx, stop - start)).T
     for block in blocks:
-        b0 = block * RNG_BLOCK
-        z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
-        lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
-        # every step works row by row: a sample's stiffness does not depend on the other rows
-        G[b0 + lo - start : b0 + hi - start] = sampler.group_sums(z[lo:hi], t[lo:hi])
-    return sampler.columns_from_sums(G)
+        a, b = max(start, block * RNG_BLOCK), min(stop, (block + 1) * RNG_BLOCK)
+        k[a - start : b - start] = _block_columns(sampler, seed, block, a, b)
+    return k
 
 
 def _block_columns(sampler: PatchSampler, seed: int, block: int, start: int, stop: int) -> np.ndarray:
