@@ -1,6 +1,9 @@
 """Benchmark: one 1000-sample study point at 300 x 200 springs, across patch sizes.
 
-Run: .venv/bin/python benchmarks/core_study.py [--repeat N]
+Run: .venv/bin/python benchmarks/core_study.py [--repeat N] [--threads T]
+
+``--threads 1`` times the one-thread path that the service's worker processes run
+(``sample_range`` over a chunk); the default is ``run_study``'s default (two threads).
 
 Prints the median wall time of ``run_study`` per patch size, its peak traced
 memory, and the speed-up over the plain reference implementation
@@ -45,6 +48,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--reference-samples", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=None, help="run_study's threads (default: its default, two)")
     args = parser.parse_args()
     params = sm.make_params("paper")
     print(
@@ -55,22 +59,23 @@ def main() -> int:
     worst = 0.0
     for patch in PATCHES_MM:
         point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=patch * 1e-3, n_samples=args.samples, seed=1)
-        t = _time(lambda point=point: sm.run_study(params, point), args.repeat)
+        t = _time(lambda point=point: sm.run_study(params, point, threads=args.threads), args.repeat)
         tracemalloc.start()
-        sm.run_study(params, point)
+        sm.run_study(params, point, threads=args.threads)
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
         worst = max(worst, t)
         print(f"{patch:9.3f} {t * 1e3:10.2f} {peak:9.1f}")
     print(
-        f"worst patch size: {worst * 1e3:.2f} ms per {args.samples}-sample point (target {TARGET_MS:g} ms); "
+        f"worst patch size: {worst * 1e3:.2f} ms per {args.samples}-sample point (target {TARGET_MS:g} ms, "
+        f"default threads); threads {args.threads or 'default'}; "
         f"load average {os.getloadavg()[0]:.2f}"
     )
 
     from tests.model.reference import analyse as reference_analyse
 
     point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
-    fast = _time(lambda: sm.run_study(params, point), args.repeat) / args.samples
+    fast = _time(lambda: sm.run_study(params, point, threads=args.threads), args.repeat) / args.samples
     rng = np.random.default_rng(0)
     fields = [sm.sample_cell_modulus(params, 500e6, 1.5e-3, rng) for _ in range(args.reference_samples)]
     t0 = time.perf_counter()

@@ -342,11 +342,18 @@ class PatchSampler:
         """Truncated normals drawn per sample (patches drawn one by one)."""
         return int(self._ind_w.size)
 
-    def group_sums(self, normals: np.ndarray, truncated: np.ndarray) -> np.ndarray:
-        """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from :meth:`draw_normals`' numbers."""
+    def group_sums(self, normals: np.ndarray, truncated: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
+        """Group sums ``G`` (Pa m^2), ``(n, n_gx, n_gz)``, from :meth:`draw_normals`' numbers.
+
+        ``overwrite``: the sums may be computed in ``normals`` itself (when every group is
+        drawn as one normal, in order; the same operations, no new array).
+        """
         n = normals.shape[0]
         mean = self._mean.ravel()
-        if self._agg_in_order:
+        if self._agg_in_order and overwrite:
+            G = np.multiply(normals, self._agg_std, out=normals)
+            G += mean
+        elif self._agg_in_order:
             G = normals * self._agg_std + mean
         elif self._agg_index.size == mean.size:
             G = normals[:, self._inverse] * self._agg_std_full + mean
@@ -360,15 +367,24 @@ class PatchSampler:
         sums: np.ndarray = G.reshape(n, *self._shape)
         return sums
 
-    def draw_normals(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def draw_normals(
+        self, rng: np.random.Generator, n: int, *, out: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Draw the random numbers of ``n`` samples from ``rng``.
 
         Returns ``(normals, truncated)``: ``(n, n_normal)`` standard normals for the
         aggregated groups and ``(n, n_truncated)`` standard normals truncated to
         ``+-3`` (by rejection: out-of-range values are redrawn in place, in order)
-        for the patches drawn one by one.
+        for the patches drawn one by one; views of ``out`` (C-contiguous,
+        ``(n, n_normal + n_truncated)``) when given, which is filled with the same numbers.
         """
-        z = rng.standard_normal((n, self.n_normal + self.n_truncated))
+        shape = (n, self.n_normal + self.n_truncated)
+        if out is None:
+            z = rng.standard_normal(shape)
+        else:
+            if out.shape != shape:
+                raise InvalidParameterError("out", f"must have shape {shape}, got {out.shape}")
+            z = rng.standard_normal(out=out)
         t = z[:, self.n_normal :]
         if t.size:
             # in C order, as a boolean mask assigns (flat indices: faster than a 2-D nonzero;
@@ -381,19 +397,20 @@ class PatchSampler:
                 rows, cols = rows[still], cols[still]
         return z[:, : self.n_normal], t
 
-    def columns_from_sums(self, G: np.ndarray) -> np.ndarray:
-        """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``)."""
+    def columns_from_sums(self, G: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+        """Column stiffness ``(n, nx)`` (N/m) from group sums (``cells="columns"``), into ``out`` if given."""
         g = G.sum(axis=2) if G.shape[2] > 1 else G[:, :, 0]  # z is one group
+        t = self.params.pad_thickness_m
         if self._spread_identity:
-            identity: np.ndarray = g / self.params.pad_thickness_m
+            identity: np.ndarray = np.divide(g, t, out=out)
             return identity
         assert self._gather is not None
         index, weight = self._gather
         # each column's few group terms, in increasing group order (a sparse product's additions)
-        k: np.ndarray = g[:, index[0]] * weight[0]
+        k: np.ndarray = np.multiply(g[:, index[0]], weight[0], out=out)
         for s in range(1, index.shape[0]):
             k += g[:, index[s]] * weight[s]
-        k /= self.params.pad_thickness_m
+        k /= t
         return k
 
     def cells_from_sums(self, G: np.ndarray) -> np.ndarray:

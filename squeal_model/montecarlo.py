@@ -143,10 +143,23 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     # block by block (every step works row by row: a sample's stiffness does not depend on the
     # other rows), into a column-major array, as the statics' run sums read it
     k = np.empty((sampler.params.nx, stop - start)).T
-    for block in blocks:
-        a, b = max(start, block * RNG_BLOCK), min(stop, (block + 1) * RNG_BLOCK)
-        k[a - start : b - start] = _block_columns(sampler, seed, block, a, b)
+    _blocks_into(k, sampler, seed, start, stop, blocks)
     return k
+
+
+def _blocks_into(k: np.ndarray, sampler: PatchSampler, seed: int, start: int, stop: int, blocks: range) -> None:
+    """Column stiffnesses of the samples of ``blocks`` within ``start..stop`` into ``k`` (row 0: sample ``start``).
+
+    One scratch array takes each block's draws in turn, and the group sums are formed in
+    it where they can be: no fresh memory per block (a fresh array is mapped and faulted in).
+    """
+    scratch = np.empty((RNG_BLOCK, sampler.n_normal + sampler.n_truncated))
+    for block in blocks:
+        b0 = block * RNG_BLOCK
+        z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK, out=scratch)
+        lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
+        G = sampler.group_sums(z[lo:hi], t[lo:hi], overwrite=True)
+        sampler.columns_from_sums(G, out=k[b0 + lo - start : b0 + hi - start])
 
 
 def _block_columns(sampler: PatchSampler, seed: int, block: int, start: int, stop: int) -> np.ndarray:
@@ -154,7 +167,7 @@ def _block_columns(sampler: PatchSampler, seed: int, block: int, start: int, sto
     b0 = block * RNG_BLOCK
     z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
     lo, hi = start - b0, stop - b0
-    return sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi]))
+    return sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi], overwrite=True))
 
 
 def sample_range(
@@ -225,9 +238,7 @@ def _threaded_patch_batch(
     first = start // RNG_BLOCK
 
     def draw(lo: int, hi: int) -> None:
-        for block in range(first + lo, first + hi):
-            a, b = max(start, block * RNG_BLOCK), min(stop, (block + 1) * RNG_BLOCK)
-            k[a - start : b - start] = _block_columns(sampler, point.seed, block, a, b)
+        _blocks_into(k, sampler, point.seed, start, stop, range(first + lo, first + hi))
 
     threads.map(draw, (stop - 1) // RNG_BLOCK + 1 - first, minimum=1)
     return _solve_batch(params, point.mu, start, k, tolerance, threads)
