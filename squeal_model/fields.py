@@ -228,24 +228,33 @@ def _axis_layout(length: float, n_cells: int, patch: float) -> _AxisLayout:
     return _AxisLayout(lengths, indptr, flat, sum_w, sum_w2, rows, cols, vals, n_cells)
 
 
-def _spread_gather(spread: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
-    """``(index, weight)``, each ``(m, n_cells)``: cell ``i`` is ``sum_s weight[s, i] g[index[s, i]]``.
+@dataclass(frozen=True, slots=True)
+class _Gather:
+    """Cell ``i`` of a spread is ``sum_s weight_s[i] g[index_s[i]]``, its terms in increasing group order.
 
-    Entries are in increasing group order and padded with zero weights (``x + 0 g = x``
-    for the finite, non-negative group sums), so the terms add up exactly as a sparse
-    product with the spreading matrix adds them.
+    ``first`` holds every cell's first term (``(index, weight)``, each ``(n_cells,)``);
+    ``rest[s]`` the ``s + 1``-th terms of the cells that have one (``(cells, index, weight)``).
+    The terms add up exactly as a sparse product with the spreading matrix adds them.
     """
+
+    first: tuple[np.ndarray, np.ndarray]
+    rest: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+
+
+def _spread_gather(spread: sp.csr_matrix) -> _Gather:
     spread = spread.tocsr()
     spread.sort_indices()
     counts = np.diff(spread.indptr)
-    m = max(1, int(counts.max(initial=0)))
-    index = np.zeros((m, spread.shape[0]), dtype=np.intp)
-    weight = np.zeros((m, spread.shape[0]))
-    rows = np.repeat(np.arange(spread.shape[0]), counts)
-    slot = np.arange(spread.nnz) - np.repeat(spread.indptr[:-1], counts)
-    index[slot, rows] = spread.indices
-    weight[slot, rows] = spread.data
-    return index, weight
+    n = spread.shape[0]
+    index, weight = np.zeros(n, dtype=np.intp), np.zeros(n)  # a cell without a term: 0 g (exact zero)
+    has = counts > 0
+    index[has], weight[has] = spread.indices[spread.indptr[:-1][has]], spread.data[spread.indptr[:-1][has]]
+    rest = []
+    for s in range(1, int(counts.max(initial=0))):
+        cells = np.flatnonzero(counts > s)
+        at = spread.indptr[cells] + s
+        rest.append((cells, spread.indices[at].astype(np.intp), spread.data[at]))
+    return _Gather((index, weight), tuple(rest))
 
 
 class PatchSampler:
@@ -405,11 +414,12 @@ class PatchSampler:
             identity: np.ndarray = np.divide(g, t, out=out)
             return identity
         assert self._gather is not None
-        index, weight = self._gather
-        # each column's few group terms, in increasing group order (a sparse product's additions)
-        k: np.ndarray = np.multiply(g[:, index[0]], weight[0], out=out)
-        for s in range(1, index.shape[0]):
-            k += g[:, index[s]] * weight[s]
+        index, weight = self._gather.first
+        # each column's few group terms, in increasing group order (a sparse product's additions);
+        # the further terms only where a column has them (the boundaries of the patches)
+        k: np.ndarray = np.multiply(g[:, index], weight, out=out)
+        for cells, idx, w in self._gather.rest:
+            k[:, cells] += g[:, idx] * w
         k /= t
         return k
 
