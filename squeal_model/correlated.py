@@ -65,7 +65,6 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,7 +73,7 @@ from scipy.special import ndtr, ndtri
 
 from ._checks import real, whole
 from ._streams import RNG_BLOCK
-from ._threads import Threads
+from ._threads import Threads, study_threads
 from .errors import InvalidParameterError
 from .fields import TRUNCATION
 from .params import ModelParams
@@ -593,8 +592,6 @@ class CorrelatedSampler:
         spu, npu = plan.samples_per_unit, plan.numbers_per_unit
         u_lo, u_hi = start // spu, -(-stop // spu)
         per_draw = max(1, _SUB_BATCH_NUMBERS // npu)
-        parts = min(self.threads, u_hi - u_lo)
-        edges = [u_lo + (u_hi - u_lo) * k // parts for k in range(parts + 1)]
 
         def work(a: int, b: int) -> None:
             buffer = np.empty((min(per_draw, b - a), npu))
@@ -611,15 +608,17 @@ class CorrelatedSampler:
                 lo, hi = max(s0, start), min(u1 * spu, stop)
                 consume(lo, g[lo - s0 : hi - s0])
 
-        if threads is not None:
-            threads.map(lambda a, b: work(u_lo + a, u_lo + b), u_hi - u_lo, minimum=1)
+        def run(on: Threads | None) -> None:
+            if on is None:
+                work(u_lo, u_hi)
+            else:
+                on.map(lambda a, b: work(u_lo + a, u_lo + b), u_hi - u_lo, minimum=1)
+
+        if threads is not None or self.threads == 1 or u_hi - u_lo == 1:
+            run(threads)
             return
-        if parts == 1:
-            work(u_lo, u_hi)
-            return
-        with ThreadPoolExecutor(max_workers=parts) as pool:
-            for fut in [pool.submit(work, edges[k], edges[k + 1]) for k in range(parts)]:
-                fut.result()
+        with study_threads(self.threads) as own:
+            run(own)
 
     # -- marginal ---------------------------------------------------------------------------
     def modulus(self, g: np.ndarray) -> np.ndarray:

@@ -138,8 +138,6 @@ def _column_draws(sampler: Sampler, seed: int, start: int, stop: int) -> np.ndar
     if isinstance(sampler, CorrelatedSampler):
         return sampler.columns(seed, start, stop)
     blocks = range(start // RNG_BLOCK, (stop - 1) // RNG_BLOCK + 1)
-    if len(blocks) == 1:
-        return _block_columns(sampler, seed, blocks[0], start, stop)
     # block by block (every step works row by row: a sample's stiffness does not depend on the
     # other rows), into a column-major array, as the statics' run sums read it
     k = np.empty((sampler.params.nx, stop - start)).T
@@ -160,14 +158,6 @@ def _blocks_into(k: np.ndarray, sampler: PatchSampler, seed: int, start: int, st
         lo, hi = max(start, b0) - b0, min(stop, b0 + RNG_BLOCK) - b0
         G = sampler.group_sums(z[lo:hi], t[lo:hi], overwrite=True)
         sampler.columns_from_sums(G, out=k[b0 + lo - start : b0 + hi - start])
-
-
-def _block_columns(sampler: PatchSampler, seed: int, block: int, start: int, stop: int) -> np.ndarray:
-    """Column stiffness of samples ``start..stop``, all in random-stream block ``block``."""
-    b0 = block * RNG_BLOCK
-    z, t = sampler.draw_normals(block_generator(seed, block), RNG_BLOCK)
-    lo, hi = start - b0, stop - b0
-    return sampler.columns_from_sums(sampler.group_sums(z[lo:hi], t[lo:hi], overwrite=True))
 
 
 def sample_range(
