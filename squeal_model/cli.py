@@ -324,10 +324,12 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     names = [n for n in DOF_NAMES if n in result.branch_names]
     freq = [result.branch(n, result.frequency_hz) for n in names]
     growth = result.growth_rate_per_s.max(axis=1)
-    print("      mu  state    " + "".join(f"{'f_' + n + '_Hz':>20s}" for n in names) + "  max_growth_1/s")
+    headers = [f"f_{n}_Hz" for n in names]
+    width = max(len(h) for h in headers) + 2  # right-aligned columns, always at least two spaces apart
+    print("      mu  state    " + "".join(f"{h:>{width}s}" for h in headers) + "  max_growth_1/s")
     for i in range(len(result)):
         state = "UNSTABLE" if result.unstable[i] else "stable"
-        columns = "".join(f"{f[i]:20.1f}" for f in freq)
+        columns = "".join(f"{f[i]:{width}.1f}" for f in freq)
         print(f"  {result.mu[i]:6.4f}  {state:8s}{columns}  {_no_negative_zero(growth[i]):14.3f}")
     if not result.lock_in:
         print("no mode lock-in in this range")

@@ -35,6 +35,8 @@ _FINITE = ("support_displacement_m", "pad_offset_m")
 # -- damping (spec section 10): viscous damping ratios, default 0 (the paper's undamped model) --
 _DAMPING_RATIOS = ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio")
 # -- pad geometry (spec section 12): chamfers and a slot remove columns of springs, default none --
+#: A column centre this close to a chamfer or slot boundary (in column widths) lies on it (spec section 12).
+_ON_BOUNDARY = 1e-9
 _GEOMETRY_LENGTHS = ("chamfer_leading_m", "chamfer_trailing_m", "slot_width_m")
 
 
@@ -179,11 +181,14 @@ class ModelParams:
     @property
     def spring_columns(self) -> np.ndarray:
         """``(nx,)`` whether each column carries springs (not removed by a chamfer or the slot, spec 12)."""
-        s = (np.arange(self.nx) + 0.5) * self.dx_m  # column centre from the leading edge
-        length = self.pad_length_m
-        removed = s < self.chamfer_leading_m
-        removed |= length - s < self.chamfer_trailing_m
-        removed |= np.abs(s - length / 2 - self.slot_position_m) < self.slot_width_m / 2
+        # In units of the column width, where column centres are exact half-integers: a centre
+        # within _ON_BOUNDARY of a chamfer or slot boundary is on it, and keeps its springs
+        # (only a centre strictly within the removed length is cut), whatever the round-off.
+        dx = self.dx_m
+        s = np.arange(self.nx) + 0.5  # column centre from the leading edge (columns)
+        removed = s < self.chamfer_leading_m / dx - _ON_BOUNDARY
+        removed |= self.nx - s < self.chamfer_trailing_m / dx - _ON_BOUNDARY
+        removed |= np.abs(s - self.nx / 2 - self.slot_position_m / dx) < self.slot_width_m / (2 * dx) - _ON_BOUNDARY
         return ~removed
 
     @property
