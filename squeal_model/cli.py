@@ -326,7 +326,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
     growth = result.growth_rate_per_s.max(axis=1)
     headers = [f"f_{n}_Hz" for n in names]
     width = max(len(h) for h in headers) + 2  # right-aligned columns, always at least two spaces apart
-    print("      mu  state    " + "".join(f"{h:>{width}s}" for h in headers) + "  max_growth_1/s")
+    print("      mu  state   " + "".join(f"{h:>{width}s}" for h in headers) + "  max_growth_1/s")
     for i in range(len(result)):
         state = "UNSTABLE" if result.unstable[i] else "stable"
         columns = "".join(f"{f[i]:{width}.1f}" for f in freq)
