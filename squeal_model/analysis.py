@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from .modes import (
 )
 from .params import ModelParams
 from .results import Analysis, Equilibrium, LockInWindow, Mode, Sweep
-from .tracking import branch_names, match_modes
+from .tracking import branch_names, match_across, match_modes
 
 __all__ = ["SWEEP_CHUNK", "analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
 
@@ -190,10 +191,10 @@ class _Stability:
     def unstable_at(self, mu: float) -> bool:
         return bool(self.modes(np.array([mu]), vectors=False)[1].system_unstable[0])
 
-    def vectors_at(self, mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def roots_at(self, mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         modes = self.modes(mus, vectors=True)[1]
         assert modes.vectors is not None
-        return modes.vectors, modes.frequency_hz
+        return modes.vectors, modes.growth_rate_per_s + 2j * np.pi * modes.frequency_hz
 
 
 def locate_lock_in(
@@ -313,55 +314,187 @@ def sweep(
         vectors[a:b] = modes.vectors
         if progress is not None:
             progress(b, n)
-    perm = match_modes(mass_diagonal(params), mus, vectors, out["frequency_hz"], check.vectors_at)
+    roots = out["growth_rate_per_s"] + 2j * np.pi * out["frequency_hz"]
+    found = _scan_windows(check, mus, out["unstable"], p)
+    branch_mode, at_start = _track(params, check, mus, vectors, roots, out["unstable"], found)
     del vectors
-    branch_mode = np.empty((n, 3), dtype=np.int64)
-    current = [0, 1, 2]
-    branch_mode[0] = current
-    for t, row in enumerate(perm.tolist(), start=1):
-        current = [row[c] for c in current]
-        branch_mode[t] = current
     names = branch_names(out["participation"][0])
-    windows = _windows(mus, out, branch_mode, names, check, p)
+    windows = [
+        LockInWindow(
+            mu_start=w.start,
+            mu_end=w.end,
+            modes=_coalescing_branches(at_start[i], names),
+            open_start=w.open_start,
+            open_end=w.open_end,
+        )
+        for i, w in enumerate(found)
+    ]
     return Sweep(mu=mus, branch_names=names, branch_mode=branch_mode, lock_in=tuple(windows), **out)
 
 
-def _coalescing_branches(
-    i: int, out: dict[str, np.ndarray], branch_mode: np.ndarray, names: tuple[str, ...]
-) -> tuple[str, ...]:
-    """The two branches locked at unstable point ``i``: the fastest-growing mode and its nearest in frequency."""
-    f, g = out["frequency_hz"][i], out["growth_rate_per_s"][i]
+#: Lock-in windows and stable gaps between them at least this wide in ``mu`` are found whatever the
+#: sweep's step (spec section 14): stability is known on a lattice at most this fine.
+NARROWEST = 1e-4
+
+
+def _scan_step(precision: float) -> float:
+    """Step of the stability lattice: a multiple or an integer fraction of ``precision``, at most :data:`NARROWEST`."""
+    if precision <= NARROWEST:
+        return precision * math.floor(NARROWEST / precision * (1 + 1e-9))
+    return precision / math.ceil(precision / NARROWEST * (1 - 1e-9))
+
+
+@dataclass(frozen=True, slots=True)
+class _Found:
+    """A window found on the lattice: its ends, and the stable points just outside (``nan`` if open)."""
+
+    start: float
+    end: float
+    open_start: bool
+    open_end: bool
+    before: float
+    after: float
+
+
+def _scan_windows(check: _Stability, mus: np.ndarray, flags: np.ndarray, precision: float) -> list[_Found]:
+    """The lock-in windows: runs of unstable points of the sweep's ends and the lattice between.
+
+    Every multiple of the lattice step (:func:`_scan_step`) inside the sweep's range is analysed
+    (grid points that are lattice points are reused), so that a window or a gap at least
+    :data:`NARROWEST` wide is found at any step. Edges are the first and last unstable points of
+    each run; with a ``precision`` finer than the lattice they are bisected on its multiples.
+    """
+    d = _scan_step(precision)
+    first, last = float(mus[0]), float(mus[-1])
+    lo, hi = math.ceil(first / d - 1e-9), math.floor(last / d + 1e-9)
+    lattice = np.round(np.arange(lo, hi + 1) * d, 12)
+    lattice = lattice[(lattice > first + 1e-9 * d) & (lattice < last - 1e-9 * d)]
+    at = np.minimum(np.searchsorted(mus, lattice), mus.size - 1)
+    near = np.abs(mus[at] - lattice) <= 1e-9 * d
+    near |= np.abs(mus[np.maximum(at - 1, 0)] - lattice) <= 1e-9 * d
+    known = np.where(np.abs(mus[at] - lattice) <= 1e-9 * d, at, np.maximum(at - 1, 0))
+    lattice_flags = np.empty(lattice.size, dtype=bool)
+    lattice_flags[near] = flags[known[near]]
+    todo = np.flatnonzero(~near)
+    for a in range(0, todo.size, SWEEP_CHUNK):
+        idx = todo[a : a + SWEEP_CHUNK]
+        lattice_flags[idx] = check.modes(lattice[idx], vectors=False)[1].system_unstable
+    if mus.size == 1:
+        points, unstable = mus[:1], flags[:1]
+    else:
+        points = np.concatenate([[first], lattice, [last]])
+        unstable = np.concatenate([flags[:1], lattice_flags, flags[-1:]])
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], unstable, [False]]).astype(np.int8)))
+    bisect = precision < d
+    found = []
+    for i, stop in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
+        j = stop - 1
+        if i == 0:
+            start, before = first, math.nan
+        else:
+            start = _lattice_edge(check.unstable_at, points[i - 1], points[i], precision) if bisect else points[i]
+            before = max(float(points[i - 1]), round(start - (precision if bisect else d), 12))
+        if stop == points.size:
+            end, after = last, math.nan
+        else:
+            end = _lattice_edge(check.unstable_at, points[j + 1], points[j], precision) if bisect else points[j]
+            after = min(float(points[j + 1]), round(end + (precision if bisect else d), 12))
+        found.append(_Found(float(start), float(end), i == 0, stop == points.size, before, after))
+    return found
+
+
+def _track(
+    params: ModelParams,
+    check: _Stability,
+    mus: np.ndarray,
+    vectors: np.ndarray,
+    roots: np.ndarray,
+    flags: np.ndarray,
+    found: list[_Found],
+) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """The branches at the sweep's points, and the modes at each window's start.
+
+    The points tracked are the sweep's and, for each window, its ends and the stable points
+    just outside it (so that what the branches do there does not depend on the step). Through
+    an undamped window with both ends inside the sweep, the branches leaving it are matched to
+    those entering it by the MAC between those stable points (spec section 14): the match of the
+    window's last unclear interval (its exit coalescence) is set so that the match across the
+    window is that one.
+
+    Returns ``(n, 3)`` branch modes and, per window, ``(branch modes, frequencies, growth rates)``
+    at its start.
+    """
+    extra_mu = np.array(sorted({m for w in found for m in (w.before, w.start, w.end, w.after) if math.isfinite(m)}))
+    if extra_mu.size:
+        pos = np.searchsorted(mus, extra_mu)
+        hit = (np.abs(mus[np.minimum(pos, mus.size - 1)] - extra_mu) <= 1e-12) | (
+            np.abs(mus[np.maximum(pos - 1, 0)] - extra_mu) <= 1e-12
+        )
+        extra_mu = extra_mu[~hit]
+    if extra_mu.size:
+        _, modes = check.modes(extra_mu, vectors=True)
+        assert modes.vectors is not None
+        extra_roots = modes.growth_rate_per_s + 2j * np.pi * modes.frequency_hz
+        order = np.argsort(np.concatenate([mus, extra_mu]), kind="stable")
+        q_mu = np.concatenate([mus, extra_mu])[order]
+        q_vectors = np.concatenate([vectors, modes.vectors])[order]
+        q_roots = np.concatenate([roots, extra_roots])[order]
+        q_flags = np.concatenate([flags, modes.system_unstable])[order]
+        grid_at = np.empty(mus.size, dtype=np.int64)
+        grid_at[order[order < mus.size]] = np.flatnonzero(order < mus.size)
+    else:
+        q_mu, q_vectors, q_roots, q_flags = mus, vectors, roots, flags
+        grid_at = np.arange(mus.size)
+    mass = mass_diagonal(params)
+    perm, clear = match_modes(mass, q_mu, q_vectors, q_roots, check.roots_at)
+    if not params.damped:
+        for w in found:
+            if not (math.isfinite(w.before) and math.isfinite(w.after)):
+                continue
+            lo, hi = (int(np.argmin(np.abs(q_mu - m))) for m in (w.before, w.after))
+            _match_through(perm, clear, q_flags, lo, hi, match_across(mass, q_vectors[lo], q_vectors[hi]))
+    q_branch = np.empty((q_mu.size, 3), dtype=np.int64)
+    current = [0, 1, 2]
+    q_branch[0] = current
+    for t, row in enumerate(perm.tolist(), start=1):
+        current = [row[c] for c in current]
+        q_branch[t] = current
+    at_start = []
+    for w in found:
+        k = int(np.argmin(np.abs(q_mu - w.start)))
+        at_start.append((q_branch[k], q_roots[k].imag / (2 * np.pi), q_roots[k].real))
+    return q_branch[grid_at], at_start
+
+
+def _match_through(
+    perm: np.ndarray, clear: np.ndarray, flags: np.ndarray, lo: int, hi: int, across: np.ndarray
+) -> None:
+    """Set the exit of the window between points ``lo`` and ``hi`` so that the match across it is ``across``."""
+    composed = np.arange(3)
+    for t in range(lo, hi):
+        composed = perm[t][composed]
+    if (composed == across).all():
+        return
+    inside = [t for t in range(lo, hi) if flags[t]]
+    unclear = [t for t in range(lo, hi) if not clear[t] and t >= (inside[-1] if inside else lo)]
+    exit_ = unclear[-1] if unclear else (inside[-1] if inside else hi - 1)
+    before = np.arange(3)  # modes of point lo -> modes of point exit_
+    for t in range(lo, exit_):
+        before = perm[t][before]
+    after = np.arange(3)  # modes of point exit_ + 1 -> modes of point hi
+    for t in range(exit_ + 1, hi):
+        after = perm[t][after]
+    inverse_after = np.argsort(after)
+    fixed = np.empty(3, dtype=np.int64)
+    fixed[before] = inverse_after[across]
+    perm[exit_] = fixed
+
+
+def _coalescing_branches(at: tuple[np.ndarray, np.ndarray, np.ndarray], names: tuple[str, ...]) -> tuple[str, ...]:
+    """The two branches locked at a window's start: the fastest-growing mode and its nearest in frequency."""
+    branch_mode, f, g = at
     u = int(np.argmax(g))
     partner = min((k for k in range(3) if k != u), key=lambda k: (abs(f[k] - f[u]), k))
-    branch_of_mode = {int(branch_mode[i, b]): name for b, name in enumerate(names)}
+    branch_of_mode = {int(branch_mode[b]): name for b, name in enumerate(names)}
     pair = {branch_of_mode[u], branch_of_mode[partner]}
     return tuple(n for n in DOF_NAMES if n in pair)
-
-
-def _windows(
-    mus: np.ndarray,
-    out: dict[str, np.ndarray],
-    branch_mode: np.ndarray,
-    names: tuple[str, ...],
-    check: _Stability,
-    precision: float,
-) -> list[LockInWindow]:
-    flags = out["unstable"]
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], flags, [False]]).astype(np.int8)))
-    windows = []
-    n = mus.size
-    for i, stop in zip(edges[::2], edges[1::2], strict=True):
-        j = int(stop) - 1
-        i = int(i)
-        start = float(mus[i]) if i == 0 else _lattice_edge(check.unstable_at, mus[i - 1], mus[i], precision)
-        end = float(mus[j]) if j + 1 == n else _lattice_edge(check.unstable_at, mus[j + 1], mus[j], precision)
-        windows.append(
-            LockInWindow(
-                mu_start=start,
-                mu_end=end,
-                modes=_coalescing_branches(i, out, branch_mode, names),
-                open_start=i == 0,
-                open_end=j + 1 == n,
-            )
-        )
-    return windows

@@ -1,21 +1,33 @@
 """Mode tracking through a friction sweep (spec section 14).
 
-Modes sorted by frequency swap identity where branches cross or veer. Between two
-neighbouring friction coefficients the modes are matched by the modal assurance
-criterion (MAC) of their mass-normalised eigenvectors,
+Modes sorted by frequency swap identity where branches cross or veer. A branch is a continuous
+curve of its root ``s = a + j omega`` in the complex plane, carried by a continuously changing
+eigenvector. Between two neighbouring friction coefficients the modes are matched by two
+measures:
 
-    MAC(a, b) = |a^H M b|^2 / ((a^H M a) (b^H M b)),
+- the modal assurance criterion (MAC) of their mass-normalised eigenvectors,
 
-with the optimal one-to-one assignment (:func:`scipy.optimize.linear_sum_assignment`).
-Where the match is not clear (a branch's MAC below :data:`CONFIDENT_MAC`, or a
-competitor within :data:`CONFIDENT_MARGIN`), the interval is halved and matched
-again, down to :data:`MIN_TRACKING_STEP` (at most :data:`REFINE_BUDGET` halvings per
-interval), so that the branches do not depend on the sweep's step. Two modes locked
-or about to lock (relative frequency gap below :data:`CLOSE_PAIR`) have coalescing
-eigenvectors that no MAC tells apart: they are matched as a pair, in frequency order.
-Each branch is named once, at the first point of the sweep, by the degree of freedom
-with the largest kinetic-energy participation (an optimal assignment, so that two
-branches never share a name).
+      MAC(a, b) = |a^H M b|^2 / ((a^H M a) (b^H M b)),
+
+  with the optimal one-to-one assignment (:func:`scipy.optimize.linear_sum_assignment`); it is
+  clear when every matched MAC reaches :data:`CONFIDENT_MAC` and no rival comes within
+  :data:`CONFIDENT_MARGIN` of it;
+- the distance of the roots ``|s_a - s_b|`` (1/s): the assignment of the nearest roots is clear
+  when each matched root lies at most :data:`CONTINUITY_RATIO` as far as any rival.
+
+A clear MAC match is taken unless the roots contradict it (a rival root closer than
+:data:`CONTRADICTION_RATIO` times the matched one: a veering or a crossing between the two
+points); a clear root match is taken where the eigenvectors cannot tell (near a coalescence,
+where they become parallel). Any other interval is halved and matched again, down to
+:data:`MIN_TRACKING_STEP` and at most :data:`REFINE_BUDGET` halvings per interval of the sweep.
+An interval left unclear there (a coalescence of an undamped pair, where roots and eigenvectors
+both merge) takes the assignment of the nearest roots, the sorted order where that is a tie, and
+is reported as such, so that the sweep can match the branches through an undamped lock-in window
+by the MAC across it (:func:`match_across`).
+
+Each branch is named once, at the first point of the sweep, by the degree of freedom with the
+largest kinetic-energy participation (an optimal assignment, so that two branches never share a
+name).
 """
 
 from __future__ import annotations
@@ -28,27 +40,36 @@ from scipy.optimize import linear_sum_assignment
 from .modes import DOF_NAMES
 
 __all__ = [
-    "CLOSE_PAIR",
     "CONFIDENT_MAC",
     "CONFIDENT_MARGIN",
+    "CONTINUITY_RATIO",
+    "CONTRADICTION_RATIO",
     "MIN_TRACKING_STEP",
     "REFINE_BUDGET",
     "branch_names",
     "mac_matrices",
+    "match_across",
     "match_modes",
 ]
 
-#: A match is clear when every branch's MAC reaches this ...
+#: A MAC match is clear when every branch's MAC reaches this ...
 CONFIDENT_MAC = 0.9
-#: ... and no other mode of the next point comes within this of it.
-CONFIDENT_MARGIN = 0.2
+#: ... and no other mode comes within this of it (spec section 14).
+CONFIDENT_MARGIN = 0.1
+#: A match of the nearest roots is clear when each matched root lies at most this fraction of the
+#: distance to any rival root.
+CONTINUITY_RATIO = 0.25
+#: A MAC match is contradicted when a rival root lies closer than this fraction of the matched one.
+CONTRADICTION_RATIO = 0.5
 #: Smallest friction interval that is halved to clear up a match.
 MIN_TRACKING_STEP = 1e-7
-#: Relative frequency gap below which two modes are a (nearly) locked pair.
-CLOSE_PAIR = 0.05
-_CHUNK = 4096
 #: Most extra analyses spent on clearing up one interval of the sweep.
 REFINE_BUDGET = 256
+_CHUNK = 4096
+_IDENTITY = np.arange(3)
+
+#: Eigenvectors and roots at some friction coefficients: ``(k, 3, 3)`` vectors, ``(k, 3)`` complex roots.
+ModesAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def mac_matrices(mass: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -70,60 +91,125 @@ def mac_matrices(mass: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return mac
 
 
-def _clear(mac: np.ndarray) -> np.ndarray:
-    """``(n,)`` whether the identity is the clear match of each ``(3, 3)`` MAC matrix."""
+def _root_distances(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+    """``(n, 3, 3)`` ``|s_a[i] - s_b[j]|`` of ``(n, 3)`` roots."""
+    dist: np.ndarray = np.abs(sa[:, :, None] - sb[:, None, :])
+    return dist
+
+
+def _rivals(m: np.ndarray) -> np.ndarray:
+    """``(n, 3, 3)`` with the diagonal masked (``nan``)."""
+    off = m.astype(float, copy=True)
+    off[:, _IDENTITY, _IDENTITY] = np.nan
+    return off
+
+
+def _mac_clear(mac: np.ndarray) -> np.ndarray:
+    """``(n,)`` whether the identity is the clear MAC match of each ``(3, 3)`` matrix."""
     diag = np.diagonal(mac, axis1=1, axis2=2)
-    off = mac.copy()
-    idx = np.arange(3)
-    off[:, idx, idx] = -np.inf
-    rival = np.maximum(off.max(axis=2), off.max(axis=1))
+    off = _rivals(mac)
+    with np.errstate(invalid="ignore"):
+        rival = np.maximum(np.nanmax(off, axis=2), np.nanmax(off, axis=1))
     result: np.ndarray = (diag >= CONFIDENT_MAC).all(axis=1) & ((diag - rival) >= CONFIDENT_MARGIN).all(axis=1)
     return result
 
 
-def _assign(mac: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The optimal match of one ``(3, 3)`` MAC matrix, and whether it is clear."""
-    rows, cols = linear_sum_assignment(mac, maximize=True)
+def _roots_clear(dist: np.ndarray) -> np.ndarray:
+    """``(n,)`` whether the identity is the clear match of the nearest roots."""
+    diag = np.diagonal(dist, axis1=1, axis2=2)
+    off = _rivals(dist)
+    rival = np.minimum(np.nanmin(off, axis=2), np.nanmin(off, axis=1))
+    result: np.ndarray = (diag <= CONTINUITY_RATIO * rival).all(axis=1)
+    return result
+
+
+def _contradicted(dist: np.ndarray) -> np.ndarray:
+    """``(n,)`` whether a rival root lies much closer than the identity's (a veering or a crossing)."""
+    diag = np.diagonal(dist, axis1=1, axis2=2)
+    off = _rivals(dist)
+    rival = np.minimum(np.nanmin(off, axis=2), np.nanmin(off, axis=1))
+    result: np.ndarray = (rival < CONTRADICTION_RATIO * diag).any(axis=1)
+    return result
+
+
+def _fast_clear(mac: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """``(n,)`` intervals where the sorted order is the clear match (the common case, vectorised)."""
+    result: np.ndarray = (_mac_clear(mac) & ~_contradicted(dist)) | (_roots_clear(dist) & ~_mac_clear(mac))
+    return result
+
+
+def _permuted(m: np.ndarray, perm: np.ndarray) -> np.ndarray:
+    return m[None][:, :, perm]
+
+
+def _best(cost: np.ndarray, *, maximize: bool) -> np.ndarray:
+    rows, cols = linear_sum_assignment(cost, maximize=maximize)
     perm = np.empty(3, dtype=int)
     perm[rows] = cols
-    permuted = mac[:, perm]
-    return perm, bool(_clear(permuted[None])[0])
+    return perm
 
 
-def _close_pair(frequency_hz: np.ndarray) -> int | None:
-    """``k`` when modes ``k`` and ``k + 1`` are locked or about to lock (:data:`CLOSE_PAIR`), else ``None``."""
-    gaps = [abs(frequency_hz[k + 1] - frequency_hz[k]) / max(abs(frequency_hz[k + 1]), 1.0) for k in range(2)]
-    k = int(np.argmin(gaps))
-    return k if gaps[k] <= CLOSE_PAIR else None
+def _decide(mac: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The match of one interval from its ``(3, 3)`` MAC and root distances, and whether it is clear.
 
-
-def _match(mac: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The optimal match of one interval and whether it is clear.
-
-    A pair locked or about to lock at both ends (spec section 4: one frequency, growth
-    rates ``+a`` and ``-a``; its eigenvectors coalesce, so their MAC cannot tell the two
-    apart) is matched as a whole and keeps its frequency order inside.
+    When it is not clear the match returned is the fallback: the nearest roots (the sorted order
+    where its total distance ties with theirs to 1e-9).
     """
-    ka, kb = _close_pair(fa), _close_pair(fb)
-    if ka is not None and ka == kb:
-        other = 2 if ka == 0 else 0
-        pair = [ka, ka + 1]
-        m = np.array(
-            [[mac[np.ix_(pair, pair)].max(), mac[pair, other].max()], [mac[other, pair].max(), mac[other, other]]]
-        )
-        if m[0, 0] + m[1, 1] >= m[0, 1] + m[1, 0]:
-            return np.arange(3), bool(min(m[0, 0], m[1, 1]) >= CONFIDENT_MAC)
-    return _assign(mac)
+    by_mac = _best(mac, maximize=True)
+    by_roots = _best(dist, maximize=False)
+    d_roots = _permuted(dist, by_roots)
+    mac_clear = bool(_mac_clear(_permuted(mac, by_mac))[0])
+    roots_clear = bool(_roots_clear(d_roots)[0])
+    if mac_clear and not bool(_contradicted(_permuted(dist, by_mac))[0]):
+        return by_mac, True
+    if roots_clear and not mac_clear:
+        return by_roots, True
+    if roots_clear:
+        return by_roots, False
+    total = float(np.trace(d_roots[0]))
+    if float(np.trace(dist)) <= total * (1 + 1e-9) + 1e-300:
+        return _IDENTITY.copy(), False
+    return by_roots, False
+
+
+_End = tuple[float, np.ndarray, np.ndarray]
+
+
+class _Node:
+    """One interval of the tracking: its ends, its match, and its halves once split."""
+
+    __slots__ = ("a", "b", "budget", "children", "clear", "perm")
+
+    def __init__(self, mass: np.ndarray, a: _End, b: _End, budget: list[int]) -> None:
+        self.a, self.b, self.budget = a, b, budget
+        mac = mac_matrices(mass, a[1][None], b[1][None])[0]
+        dist = _root_distances(a[2][None], b[2][None])[0]
+        self.perm, self.clear = _decide(mac, dist)
+        self.children: tuple[_Node, _Node] | None = None
+
+    def needs_halving(self) -> bool:
+        if self.clear or self.b[0] - self.a[0] <= MIN_TRACKING_STEP or self.budget[0] <= 0:
+            return False
+        self.budget[0] -= 1
+        return True
+
+    def resolve(self) -> tuple[np.ndarray, bool]:
+        """The composed match and whether every piece of it was clear."""
+        if self.children is None:
+            return self.perm, self.clear
+        (p1, c1), (p2, c2) = (c.resolve() for c in self.children)
+        composed: np.ndarray = p2[p1]
+        return composed, c1 and c2
 
 
 def match_modes(
     mass: np.ndarray,
     mu: np.ndarray,
     vectors: np.ndarray,
-    frequency_hz: np.ndarray,
-    modes_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-) -> np.ndarray:
-    """``(n - 1, 3)`` match between neighbouring points: mode ``perm[t, i]`` of point ``t + 1`` continues mode ``i``.
+    roots: np.ndarray,
+    modes_at: ModesAt,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Match the modes of neighbouring points.
 
     Parameters
     ----------
@@ -133,69 +219,61 @@ def match_modes(
         ``(n,)`` increasing friction coefficients.
     vectors
         ``(n, 3, 3)`` eigenvectors of the sorted modes at ``mu``.
-    frequency_hz
-        ``(n, 3)`` their frequencies.
+    roots
+        ``(n, 3)`` their roots ``s = a + j omega`` (1/s).
     modes_at
-        ``(vectors, frequencies)`` at other friction coefficients ``(k,)``, used to halve
-        unclear intervals.
+        ``(vectors, roots)`` at other friction coefficients ``(k,)``, used to halve unclear
+        intervals.
+
+    Returns
+    -------
+    perm
+        ``(n - 1, 3)``: mode ``perm[t, i]`` of point ``t + 1`` continues mode ``i`` of point ``t``.
+    clear
+        ``(n - 1,)`` whether the match of each interval was clear (else it is the fallback of
+        the finest halving: a coalescence).
     """
     n = mu.size
-    perm = np.tile(np.arange(3), (max(n - 1, 0), 1))
+    perm = np.tile(_IDENTITY, (max(n - 1, 0), 1))
+    clear = np.ones(max(n - 1, 0), dtype=bool)
     if n < 2:
-        return perm
-    roots: dict[int, _Node] = {}
+        return perm, clear
+    roots_of: dict[int, _Node] = {}
     for c in range(0, n - 1, _CHUNK):  # in chunks: the MAC of all pairs at once would dwarf the sweep
         d = min(n - 1, c + _CHUNK)
         mac = mac_matrices(mass, vectors[c:d], vectors[c + 1 : d + 1])
-        for t in (c + np.flatnonzero(~_clear(mac))).tolist():
-            a = (float(mu[t]), vectors[t], frequency_hz[t])
-            b = (float(mu[t + 1]), vectors[t + 1], frequency_hz[t + 1])
-            roots[t] = _Node(a, b, mac[t - c], [REFINE_BUDGET])
-    frontier = list(roots.values())
+        dist = _root_distances(roots[c:d], roots[c + 1 : d + 1])
+        for t in (c + np.flatnonzero(~_fast_clear(mac, dist))).tolist():
+            a = (float(mu[t]), vectors[t], roots[t])
+            b = (float(mu[t + 1]), vectors[t + 1], roots[t + 1])
+            roots_of[t] = _Node(mass, a, b, [REFINE_BUDGET])
+    frontier = list(roots_of.values())
     while frontier:
         # halve every unclear interval of this level with one batch of analyses
         split = [node for node in frontier if node.needs_halving()]
         if not split:
             break
         mids = np.array([0.5 * (node.a[0] + node.b[0]) for node in split])
-        vm, fm = modes_at(mids)
+        vm, sm = modes_at(mids)
         frontier = []
-        for node, mid, v, f in zip(split, mids.tolist(), vm, fm, strict=True):
-            m = (mid, v, f)
-            first = _Node(node.a, m, mac_matrices(mass, node.a[1][None], v[None])[0], node.budget)
-            second = _Node(m, node.b, mac_matrices(mass, v[None], node.b[1][None])[0], node.budget)
+        for node, mid, v, s in zip(split, mids.tolist(), vm, sm, strict=True):
+            m = (mid, v, s)
+            first, second = _Node(mass, node.a, m, node.budget), _Node(mass, m, node.b, node.budget)
             node.children = (first, second)
             frontier += [first, second]
-    for t, node in roots.items():
-        perm[t] = node.resolve()
-    return perm
+    for t, node in roots_of.items():
+        perm[t], clear[t] = node.resolve()
+    return perm, clear
 
 
-_End = tuple[float, np.ndarray, np.ndarray]
+def match_across(mass: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """``(3,)`` the optimal MAC match of the ``(3, 3)`` eigenvectors ``before`` to those ``after``.
 
-
-class _Node:
-    """One interval of the tracking: its ends, their MAC, and its halves once split."""
-
-    __slots__ = ("a", "b", "budget", "children", "clear", "mac", "perm")
-
-    def __init__(self, a: _End, b: _End, mac: np.ndarray, budget: list[int]) -> None:
-        self.a, self.b, self.mac, self.budget = a, b, mac, budget
-        self.perm, self.clear = _match(mac, a[2], b[2])
-        self.children: tuple[_Node, _Node] | None = None
-
-    def needs_halving(self) -> bool:
-        if self.clear or self.b[0] - self.a[0] <= MIN_TRACKING_STEP or self.budget[0] <= 0:
-            return False
-        self.budget[0] -= 1
-        return True
-
-    def resolve(self) -> np.ndarray:
-        if self.children is None:
-            return self.perm
-        first, second = (c.resolve() for c in self.children)
-        composed: np.ndarray = second[first]
-        return composed
+    Through an undamped lock-in window (spec section 14) the two locked modes' eigenvectors
+    coincide at the window's ends: the branches that leave the window are those of the last
+    stable point before it that the first stable point after it resembles most.
+    """
+    return _best(mac_matrices(mass, before[None], after[None])[0], maximize=True)
 
 
 def branch_names(participation: np.ndarray) -> tuple[str, ...]:
