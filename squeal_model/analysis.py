@@ -454,11 +454,14 @@ def _track(
             lo, hi = (int(np.argmin(np.abs(q_mu - m))) for m in (w.before, w.after))
             _match_through(perm, clear, q_flags, lo, hi, match_across(mass, q_vectors[lo], q_vectors[hi]))
     q_branch = np.empty((q_mu.size, 3), dtype=np.int64)
-    current = [0, 1, 2]
+    current = np.arange(3)
     q_branch[0] = current
-    for t, row in enumerate(perm.tolist(), start=1):
-        current = [row[c] for c in current]
-        q_branch[t] = current
+    start = 1
+    for t in np.flatnonzero((perm != np.arange(3)).any(axis=1)).tolist():  # the branches change modes only here
+        q_branch[start : t + 1] = current
+        current = perm[t][current]
+        start = t + 1
+    q_branch[start:] = current
     at_start = []
     for w in found:
         k = int(np.argmin(np.abs(q_mu - w.start)))

@@ -97,44 +97,48 @@ def _root_distances(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
     return dist
 
 
-def _rivals(m: np.ndarray) -> np.ndarray:
-    """``(n, 3, 3)`` with the diagonal masked (``nan``)."""
-    off = m.astype(float, copy=True)
-    off[:, _IDENTITY, _IDENTITY] = np.nan
-    return off
+_NEXT, _AFTER = (_IDENTITY + 1) % 3, (_IDENTITY + 2) % 3
+
+
+def _rival_max(m: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` the largest entry of each ``(3, 3)`` matrix off the diagonal, in row ``i`` or column ``i``."""
+    row = np.maximum(m[:, _IDENTITY, _NEXT], m[:, _IDENTITY, _AFTER])
+    col = np.maximum(m[:, _NEXT, _IDENTITY], m[:, _AFTER, _IDENTITY])
+    result: np.ndarray = np.maximum(row, col)
+    return result
+
+
+def _rival_min(m: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` the smallest entry of each ``(3, 3)`` matrix off the diagonal, in row ``i`` or column ``i``."""
+    row = np.minimum(m[:, _IDENTITY, _NEXT], m[:, _IDENTITY, _AFTER])
+    col = np.minimum(m[:, _NEXT, _IDENTITY], m[:, _AFTER, _IDENTITY])
+    result: np.ndarray = np.minimum(row, col)
+    return result
 
 
 def _mac_clear(mac: np.ndarray) -> np.ndarray:
     """``(n,)`` whether the identity is the clear MAC match of each ``(3, 3)`` matrix."""
-    diag = np.diagonal(mac, axis1=1, axis2=2)
-    off = _rivals(mac)
-    with np.errstate(invalid="ignore"):
-        rival = np.maximum(np.nanmax(off, axis=2), np.nanmax(off, axis=1))
-    result: np.ndarray = (diag >= CONFIDENT_MAC).all(axis=1) & ((diag - rival) >= CONFIDENT_MARGIN).all(axis=1)
+    diag = mac[:, _IDENTITY, _IDENTITY]
+    result: np.ndarray = ((diag >= CONFIDENT_MAC) & (diag - _rival_max(mac) >= CONFIDENT_MARGIN)).all(axis=1)
     return result
 
 
 def _roots_clear(dist: np.ndarray) -> np.ndarray:
     """``(n,)`` whether the identity is the clear match of the nearest roots."""
-    diag = np.diagonal(dist, axis1=1, axis2=2)
-    off = _rivals(dist)
-    rival = np.minimum(np.nanmin(off, axis=2), np.nanmin(off, axis=1))
-    result: np.ndarray = (diag <= CONTINUITY_RATIO * rival).all(axis=1)
-    return result
+    near: np.ndarray = dist[:, _IDENTITY, _IDENTITY] <= CONTINUITY_RATIO * _rival_min(dist)
+    return np.asarray(near.all(axis=1))
 
 
 def _contradicted(dist: np.ndarray) -> np.ndarray:
     """``(n,)`` whether a rival root lies much closer than the identity's (a veering or a crossing)."""
-    diag = np.diagonal(dist, axis1=1, axis2=2)
-    off = _rivals(dist)
-    rival = np.minimum(np.nanmin(off, axis=2), np.nanmin(off, axis=1))
-    result: np.ndarray = (rival < CONTRADICTION_RATIO * diag).any(axis=1)
-    return result
+    closer: np.ndarray = _rival_min(dist) < CONTRADICTION_RATIO * dist[:, _IDENTITY, _IDENTITY]
+    return np.asarray(closer.any(axis=1))
 
 
 def _fast_clear(mac: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """``(n,)`` intervals where the sorted order is the clear match (the common case, vectorised)."""
-    result: np.ndarray = (_mac_clear(mac) & ~_contradicted(dist)) | (_roots_clear(dist) & ~_mac_clear(mac))
+    by_mac = _mac_clear(mac)
+    result: np.ndarray = np.where(by_mac, ~_contradicted(dist), _roots_clear(dist))
     return result
 
 
