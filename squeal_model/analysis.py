@@ -24,7 +24,7 @@ from .params import ModelParams
 from .results import Analysis, Equilibrium, LockInWindow, Mode, Sweep
 from .tracking import branch_names, match_across, match_modes
 
-__all__ = ["SWEEP_CHUNK", "analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
+__all__ = ["NARROWEST", "SWEEP_CHUNK", "analyse", "analyse_many", "locate_lock_in", "mu_grid", "sweep"]
 
 
 def _validate_mu(mu: float) -> float:
@@ -256,7 +256,9 @@ def sweep(
         Instability tolerance.
     precision
         Lattice of the window edges: each edge is the first (or last) unstable multiple
-        of ``precision``.
+        of ``precision``. Windows are found on the multiples of 1e-4 (:data:`NARROWEST`)
+        whatever the step; a ``precision`` coarser than that is divided into a step of at
+        most 1e-4, on which the edges are then reported.
     progress
         Called as ``progress(done, total)`` after each batch of :data:`SWEEP_CHUNK` points.
 
@@ -265,6 +267,14 @@ def sweep(
     Sweep
         Per-point arrays (no pressure maps: a sweep keeps only what it reports), the
         branches of spec section 14 and each lock-in window ``[mu_start, mu_end]``.
+
+    Notes
+    -----
+    Spec section 14: windows and stable gaps at least 1e-4 wide are found at any step, the
+    branches are continuous (:mod:`squeal_model.tracking`), and through an undamped window
+    the branches leaving it are matched to those entering it by the MAC between the stable
+    lattice points just outside it, so that windows, names and branches are those of a
+    sweep of step 1e-5.
     """
     p = _validate_precision(precision)
     tol = validate_tolerance(tolerance)
