@@ -207,3 +207,19 @@ def test_figure_3_colours_the_continuous_branches(paper: ModelParams) -> None:
     disc, tilt = (s.branch_mode[i, s.branch_names.index(n)] for n in ("disc", "pad_tilt"))
     assert s.participation[i, disc, 0] > 0.9 and s.participation[i, tilt, 2] > 0.6
     assert s.frequency_hz[i, tilt] < s.frequency_hz[i, disc]
+
+
+def test_a_finer_precision_bisects_the_lattice_and_a_coarser_one_is_divided() -> None:
+    p = make_params("paper-as-printed")
+    base = sweep(p, mu_grid(0.05, 1.0, 0.05))
+    fine = sweep(p, mu_grid(0.05, 1.0, 0.05), precision=1e-5)
+    assert len(fine.lock_in) == len(base.lock_in) == 2
+    for w, v in zip(fine.lock_in, base.lock_in, strict=True):
+        for edge in (w.mu_start, w.mu_end):
+            assert edge == pytest.approx(round(edge / 1e-5) * 1e-5, abs=1e-12)
+        assert v.mu_start - 1e-4 < w.mu_start <= v.mu_start and v.mu_end <= w.mu_end < v.mu_end + 1e-4
+        assert not _stable_at(p, w.mu_start) and _stable_at(p, round(w.mu_start - 1e-5, 12))
+        assert not _stable_at(p, w.mu_end) and _stable_at(p, round(w.mu_end + 1e-5, 12))
+    # a precision of 1e-3 still finds the 1e-3-wide second window, its ends on the 1e-4 lattice
+    coarse = sweep(p, mu_grid(0.05, 1.0, 0.05), precision=1e-3)
+    assert _windows(coarse) == _windows(base)
