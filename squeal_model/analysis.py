@@ -379,12 +379,10 @@ def _scan_windows(check: _Stability, mus: np.ndarray, flags: np.ndarray, precisi
     lo, hi = math.ceil(first / d - 1e-9), math.floor(last / d + 1e-9)
     lattice = np.round(np.arange(lo, hi + 1) * d, 12)
     lattice = lattice[(lattice > first + 1e-9 * d) & (lattice < last - 1e-9 * d)]
-    at = np.minimum(np.searchsorted(mus, lattice), mus.size - 1)
-    near = np.abs(mus[at] - lattice) <= 1e-9 * d
-    near |= np.abs(mus[np.maximum(at - 1, 0)] - lattice) <= 1e-9 * d
-    known = np.where(np.abs(mus[at] - lattice) <= 1e-9 * d, at, np.maximum(at - 1, 0))
+    at = np.minimum(np.searchsorted(mus, lattice - 1e-9 * d), mus.size - 1)  # first grid point not below
+    near = np.abs(mus[at] - lattice) <= 1e-9 * d  # a grid point is this lattice point: reuse its flag
     lattice_flags = np.empty(lattice.size, dtype=bool)
-    lattice_flags[near] = flags[known[near]]
+    lattice_flags[near] = flags[at[near]]
     todo = np.flatnonzero(~near)
     for a in range(0, todo.size, SWEEP_CHUNK):
         idx = todo[a : a + SWEEP_CHUNK]
