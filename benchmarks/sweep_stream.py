@@ -43,25 +43,27 @@ def _measure(step: float) -> dict[str, Any]:
     params = sm.make_params("paper")
     mus = sm.mu_grid(0.1, 1.1, step)
     before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     result = sm.sweep(params, mus)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kept = sum(v.nbytes for v in (getattr(result, f) for f in result.__dataclass_fields__) if isinstance(v, np.ndarray))
-    t = time.perf_counter()
+    t, coarse_cpu = time.perf_counter(), time.process_time()
     coarse = sm.sweep(params, sm.mu_grid(0.05, 1.0, 0.01))
-    coarse_wall = time.perf_counter() - t
+    coarse_wall, coarse_cpu = time.perf_counter() - t, time.process_time() - coarse_cpu
     return {
         "machine": f"{platform.platform()}, Python {platform.python_version()}, numpy {np.__version__}",
         "points": len(result),
         "lock_in": ", ".join(f"{w.mu_start:.4f}-{w.mu_end:.4f} ({'+'.join(w.modes)})" for w in result.lock_in),
         "wall_s": wall,
+        "cpu_s": cpu,
         "peak_mb": peak_mb,
         "before_mb": before_mb,
         "kept_mb": kept / 1024**2,
         "bytes_per_point": kept / len(result),
         "coarse_points": len(coarse),
         "coarse_wall_s": coarse_wall,
+        "coarse_cpu_s": coarse_cpu,
     }
 
 
@@ -69,7 +71,7 @@ def _report(m: dict[str, Any]) -> bool:
     wall, peak = float(m["wall_s"]), float(m["peak_mb"])
     print(f"machine: {m['machine']}")
     print(f"points: {m['points']}; lock-in: {m['lock_in']}")
-    print(f"wall: {wall:.2f} s (target <= {TARGET_S:g} s)")
+    print(f"wall: {wall:.2f} s (target <= {TARGET_S:g} s), CPU {m['cpu_s']:.2f} s")
     print(f"peak RSS: {peak:.0f} MB, of which {m['before_mb']:.0f} MB before the sweep (target <= {TARGET_MB:g} MB)")
     print(f"kept by the result: {m['kept_mb']:.1f} MB ({m['bytes_per_point']:.0f} bytes per point)")
     print(f"coarse sweep ({m['coarse_points']} points, 0.05 to 1 step 0.01): {m['coarse_wall_s']:.3f} s")
@@ -105,20 +107,25 @@ def _compare(commit: str, rounds: int, step: float) -> int:
                 m = _child(tree, step)
                 runs[name].append(m)
                 print(
-                    f"round {r + 1} {name}: {float(m['wall_s']):.2f} s, peak {float(m['peak_mb']):.0f} MB, "
-                    f"coarse {float(m['coarse_wall_s']):.3f} s; lock-in {m['lock_in']}"
+                    f"round {r + 1} {name}: {m['wall_s']:.2f} s (CPU {m['cpu_s']:.2f} s), peak {m['peak_mb']:.0f} MB, "
+                    f"coarse {m['coarse_wall_s']:.3f} s; lock-in {m['lock_in']}"
                 )
     med = {
-        k: {q: statistics.median(float(m[q]) for m in v) for q in ("wall_s", "peak_mb", "coarse_wall_s")}
+        k: {
+            q: statistics.median(float(m[q]) for m in v)
+            for q in ("wall_s", "cpu_s", "peak_mb", "coarse_wall_s", "coarse_cpu_s")
+        }
         for k, v in runs.items()
     }
     new, old = med["this tree"], med[commit]
     ratio, coarse_ratio = new["wall_s"] / old["wall_s"], new["coarse_wall_s"] / old["coarse_wall_s"]
     print(f"median wall: this tree {new['wall_s']:.2f} s, {commit} {old['wall_s']:.2f} s: ratio {ratio:.2f}")
+    cpu_ratio = new["cpu_s"] / old["cpu_s"]
+    print(f"median CPU: this tree {new['cpu_s']:.2f} s, {commit} {old['cpu_s']:.2f} s: ratio {cpu_ratio:.2f}")
     print(f"median peak RSS: this tree {new['peak_mb']:.0f} MB, {commit} {old['peak_mb']:.0f} MB")
     print(
         f"median coarse sweep: this tree {new['coarse_wall_s']:.3f} s, {commit} {old['coarse_wall_s']:.3f} s: "
-        f"ratio {coarse_ratio:.1f}"
+        f"ratio {coarse_ratio:.1f} (CPU {new['coarse_cpu_s']:.3f} s, {old['coarse_cpu_s']:.3f} s)"
     )
     ok = new["wall_s"] <= TARGET_S and new["peak_mb"] <= TARGET_MB
     print("PASS" if ok else "FAIL")
