@@ -11,6 +11,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response
 from fastapi.responses import StreamingResponse
+from sqlalchemy import func, select
 from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
@@ -119,7 +120,18 @@ async def create_study(
     """Queue a Monte-Carlo study; every grid point uses the study's seed.
 
     Repeating a request with the same ``Idempotency-Key`` and body returns the same study.
+
+    The key's quota is checked first (a key at its limit gets ``429`` before any validation
+    work), then the request's limits and numerics (bounded: :func:`..jobs.specs.study_spec`).
     """
+    active = await run_in_threadpool(_active_studies, sessions, key.id, idempotency_key)
+    if active is not None and active >= settings.max_running_per_key:
+        raise ApiError(
+            429,
+            f"this key already has {active} unfinished studies (limit {settings.max_running_per_key}, "
+            "SQUEAL_MAX_RUNNING_PER_KEY); wait for one to finish or cancel one",
+            {"Retry-After": str(settings.retry_after_s)},
+        )
     spec = await run_in_threadpool(specs.study_spec, body, settings)
     try:
         study, created = await run_in_threadpool(
@@ -142,6 +154,23 @@ async def create_study(
         manager.launch(study.id)
     response.headers["Location"] = f"/v1/studies/{study.id}"
     return study_public(study)
+
+
+def _active_studies(sessions: store.Sessions, key_id: int, idempotency_key: str | None) -> int | None:
+    """Unfinished studies of a key, or ``None`` when ``idempotency_key`` names one of its studies already.
+
+    The quick look before a study is validated; :func:`..jobs.store.create_study` counts again in
+    the transaction that stores it.
+    """
+    with sessions() as s:
+        if idempotency_key is not None:
+            known = s.scalar(select(Study.id).where(Study.key_id == key_id, Study.idempotency_key == idempotency_key))
+            if known is not None:
+                return None
+        count = s.scalar(
+            select(func.count()).select_from(Study).where(Study.key_id == key_id, Study.status.in_(store.ACTIVE))
+        )
+        return int(count or 0)
 
 
 @router.get("", response_model=StudiesPublic, summary="List your studies", responses={401: _ERRORS[401]})

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from squeal_model import ModelParams, SquealError, StudyPoint, make_params
-from squeal_model.analysis import analyse_many
+from squeal_model.contact import solve_equilibrium_batch
+from squeal_model.fields import column_stiffness
+from squeal_model.modes import complex_modes_batch, validate_tolerance
 
 from ..errors import RequestInvalidError, from_core
 from ..schemas import StudyCreate
@@ -22,6 +23,7 @@ __all__ = [
     "NUMERIC_ERRORS",
     "model_params",
     "numerics_error",
+    "probe_mus",
     "probe_numerics",
     "request_hash",
     "study_point",
@@ -76,22 +78,54 @@ def numerics_error(exc: BaseException) -> RequestInvalidError:
     )
 
 
+PROBE_MAX_COLUMNS = 1 << 20
+"""Friction coefficients x columns (``nx``) the submit-time probe solves at most; it solves at most
+:data:`PROBE_CHUNK_COLUMNS` of them at once (its memory: a few arrays of that many numbers)."""
+PROBE_CHUNK_COLUMNS = 1 << 16
+
+
+def probe_mus(mus: list[float], nx: int) -> list[float]:
+    """The friction coefficients the probe solves, in increasing order.
+
+    All of ``mus`` within :data:`PROBE_MAX_COLUMNS` columns, else as many as fit spread evenly
+    over them, the smallest and the largest included.
+    """
+    ordered = sorted(set(mus))
+    budget = max(2, PROBE_MAX_COLUMNS // max(nx, 1))
+    if len(ordered) <= budget:
+        return ordered
+    picks = np.unique(np.linspace(0, len(ordered) - 1, budget).round().astype(int))
+    return [ordered[i] for i in picks]
+
+
 def probe_numerics(params: ModelParams, mus: list[float], tolerance: float) -> None:
-    """Solve the homogeneous model at each of ``mus``; ``422`` when the numerics break down.
+    """Solve the homogeneous model's equilibrium and modes at ``mus``; ``422`` when the numerics break down.
 
     Overflow, division by zero and invalid operations count as a breakdown (``numpy`` errors,
-    not warnings), as do non-finite frequencies or growth rates.
+    not warnings), as do non-finite frequencies or growth rates. The probe works on the columns
+    only (no cell field, no pressure map) and is bounded: at most :data:`PROBE_MAX_COLUMNS`
+    friction coefficients x columns (:func:`probe_mus`), :data:`PROBE_CHUNK_COLUMNS` at once.
+    A point whose numerics break down at a friction coefficient the probe skipped fails in its
+    worker with the same message.
     """
+    probed = probe_mus(mus, params.nx)
+    chunk = max(1, PROBE_CHUNK_COLUMNS // params.nx)
     try:
         with np.errstate(over="raise", divide="raise", invalid="raise"):
-            results = analyse_many(params, mus, tolerance=tolerance)
+            tol = validate_tolerance(tolerance)
+            # every column of a homogeneous pad: the stiffness of one column of nz cells at E0
+            k = column_stiffness(params, np.full((params.nz, 1), params.young_modulus_pa))[0]
+            for a in range(0, len(probed), chunk):
+                mu = np.array(probed[a : a + chunk], dtype=float)
+                eq = solve_equilibrium_batch(params, np.full((mu.size, params.nx), k), mu)
+                modes = complex_modes_batch(params, eq.stiffness, tolerance=tol, vectors=True)
+                finite = np.isfinite(modes.frequency_hz).all() and np.isfinite(modes.growth_rate_per_s).all()
+                if not finite:
+                    raise ArithmeticError("non-finite modes")
     except SquealError as exc:
         raise from_core(exc) from None
     except NUMERIC_ERRORS as exc:
         raise numerics_error(exc) from None
-    for mode in (m for r in results for m in r.modes):
-        if not (math.isfinite(mode.frequency_hz) and math.isfinite(mode.growth_rate_per_s)):
-            raise numerics_error(ArithmeticError("non-finite modes"))
 
 
 def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
@@ -132,7 +166,7 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
                     study_point(stored, mu, sigma, size, body.samples, body.seed).validate(params)
     except SquealError as exc:
         raise from_core(exc) from None
-    # The homogeneous model at every friction coefficient: cheap next to the study.
+    # The homogeneous model at the friction coefficients (bounded: see probe_numerics).
     probe_numerics(params, list(grid.mu), body.tolerance)
     return StudySpec(
         preset=body.preset,

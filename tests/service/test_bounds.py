@@ -1,0 +1,121 @@
+"""Issue 23: every request's work is bounded in time and memory before it starts, and checked against
+the key's quota and the limits first; heavy work runs in the workers, never in the API process."""
+
+from __future__ import annotations
+
+import tracemalloc
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from service import Settings
+from service.jobs import specs, store
+from squeal_model import make_params
+
+from .conftest import SMALL, Api, running_api, sqlite_url
+
+pytestmark = pytest.mark.service
+
+WORST_STUDY: dict[str, Any] = {
+    "params": {"nx": 1000, "nz": 1000},
+    "grid": {"mu": [round(i * 0.001, 3) for i in range(1000)], "sigma_mpa": [0], "patch_mm": [1]},
+    "samples": 1,
+    "seed": 1,
+}
+
+
+@pytest.fixture
+async def one_study(tmp_path: Path) -> AsyncIterator[Api]:
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_running_per_key=1, retry_after_s=3)
+    async with running_api(settings) as a:
+        yield a
+
+
+def _queue_study_behind_the_manager(api: Api, max_active: int = 1) -> str:
+    """A queued study of the first key that the manager does not run (stored after its start)."""
+    sessions = api.app.state.sessions
+    key = store.find_key(sessions, api.key)
+    assert key is not None
+    spec = store.StudySpec(
+        preset="paper",
+        params=dict(SMALL),
+        grid={"mu": [0.3], "sigma_mpa": [100.0], "patch_mm": [3.0]},
+        samples=1,
+        seed=0,
+        tolerance=1e-6,
+        chunk_samples=1024,
+    )
+    study, created = store.create_study(
+        sessions, key.id, spec, request_hash="x", idempotency_key=None, max_active=max_active
+    )
+    assert created
+    return study.id
+
+
+async def test_a_key_at_its_limit_gets_429_before_any_validation_work(
+    one_study: Api, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _queue_study_behind_the_manager(one_study)
+    validated: list[Any] = []
+    real_spec = specs.study_spec
+
+    def spy(body: Any, settings: Settings) -> Any:
+        validated.append(body)
+        return real_spec(body, settings)
+
+    monkeypatch.setattr(specs, "study_spec", spy)
+    async with one_study.client() as c:
+        r = await c.post("/v1/studies", json=WORST_STUDY)
+        assert r.status_code == 429, r.text
+        assert r.headers["retry-after"] == "3"
+        assert r.json()["detail"].startswith("this key already has 1 unfinished studies (limit 1")
+        assert validated == []  # neither the limits nor the numerics probe ran for it
+        # another key is not at its limit: its request is validated as before
+        async with one_study.client(one_study.other_key) as other:
+            r = await other.post("/v1/studies", json={**WORST_STUDY, "samples": 0})
+            assert r.status_code == 422, r.text
+        assert len(validated) == 0  # a schema error stops before study_spec too
+
+
+async def test_an_idempotent_retry_at_the_limit_returns_its_study(one_study: Api) -> None:
+    body = {"params": SMALL, "grid": {"mu": [0.3], "sigma_mpa": [100.0], "patch_mm": [3.0]}, "samples": 1, "seed": 0}
+    async with one_study.client() as c:
+        first = await c.post("/v1/studies", json=body, headers={"Idempotency-Key": "k1"})
+        assert first.status_code == 202, first.text
+        _queue_study_behind_the_manager(one_study, max_active=2)  # the key is at its limit now
+        again = await c.post("/v1/studies", json=body, headers={"Idempotency-Key": "k1"})
+        assert again.status_code == 202, again.text
+        assert again.json()["id"] == first.json()["id"]
+        r = await c.post("/v1/studies", json=body, headers={"Idempotency-Key": "k2"})
+        assert r.status_code == 429, r.text
+
+
+def _peak_bytes(fn: Any) -> int:
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_the_submit_probe_builds_no_pressure_maps_and_is_bounded() -> None:
+    # 300 friction coefficients at the paper's 300 x 200 cells: the probe once built a pressure
+    # map per coefficient (300 x 60 000 numbers, 144 MB) in the API process.
+    params = make_params("paper", {})
+    mus = [round(0.001 * i, 3) for i in range(300)]
+    peak = _peak_bytes(lambda: specs.probe_numerics(params, mus, 1e-6))
+    assert peak < 32 << 20, peak
+
+
+def test_the_probe_solves_a_bounded_number_of_columns() -> None:
+    mus = [i * 1e-3 for i in range(1000)]
+    assert specs.probe_mus(mus, 300) == sorted(mus)
+    few = specs.probe_mus(mus, 100_000)
+    assert len(few) * 100_000 <= specs.PROBE_MAX_COLUMNS
+    assert few[0] == 0.0 and few[-1] == mus[-1] and few == sorted(set(few))
+    params = make_params("paper", {"nx": 100_000, "nz": 10})
+    peak = _peak_bytes(lambda: specs.probe_numerics(params, mus, 1e-6))
+    assert peak < 32 << 20, peak
