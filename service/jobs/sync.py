@@ -28,9 +28,9 @@ from typing import Any, Literal, TypeVar
 
 from ..errors import ApiError
 from .runners import Runner
-from .tasks import SyncStoppedError
+from .tasks import SyncStoppedError, check_stop_token
 
-__all__ = ["SyncWork"]
+__all__ = ["SyncWork", "with_field"]
 
 T = TypeVar("T")
 Reason = Literal["disconnected", "timeout"]
@@ -135,6 +135,24 @@ class SyncWork:
             exc = None if future.cancelled() else future.exception()
             how = f"stopped {exc}" if exc is not None else "dropped before it started"
             log.info("synchronous work abandoned (%s): %s; its slot is free", stopped, how)
+
+
+def with_field(fn: Callable[..., T], params: Any, /, *args: Any, modulus_pa: Any = None, **kw: Any) -> T:
+    """``fn(params, *args, modulus_pa=E, **kw)`` on a worker, ``E`` generated there from a field specification.
+
+    ``modulus_pa`` is ``None`` (homogeneous), an array, or a
+    :class:`squeal_model.field_source.FieldSpec` (a random field, an uploaded file's bytes): the
+    service checks a request's field and the worker draws or parses it, after the synchronous
+    requests' cap and within their time limit (the stop token is looked at before and after).
+    """
+    from squeal_model.field_source import FieldSpec
+
+    if isinstance(modulus_pa, FieldSpec):
+        token = kw.get("stop_token")
+        check_stop_token(token)
+        modulus_pa = modulus_pa.modulus(params)
+        check_stop_token(token, "after it generated its field")
+    return fn(params, *args, modulus_pa=modulus_pa, **kw)
 
 
 def _new_token() -> str:

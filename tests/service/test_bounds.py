@@ -119,3 +119,99 @@ def test_the_probe_solves_a_bounded_number_of_columns() -> None:
     params = make_params("paper", {"nx": 100_000, "nz": 10})
     peak = _peak_bytes(lambda: specs.probe_numerics(params, mus, 1e-6))
     assert peak < 32 << 20, peak
+
+
+# -- item 3: fields are generated in the workers, after the synchronous requests' cap --------------
+
+CORRELATED = {"sigma_mpa": 300, "kernel": "exponential", "correlation_mm": 10, "seed": 1}
+PATCHES = {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}
+
+
+def _spy_fields(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Record the thread of every field generation (random fields and uploaded files)."""
+    import threading
+
+    from service.api import analyses
+    from squeal_model.field_source import CorrelatedField, PatchField
+
+    where: list[str] = []
+    for cls in (PatchField, CorrelatedField):
+        real = cls.modulus
+
+        def spy(self: Any, params: Any, _real: Any = real) -> Any:
+            where.append(threading.current_thread().name)
+            return _real(self, params)
+
+        monkeypatch.setattr(cls, "modulus", spy)
+    real_parse = analyses.parse_field
+
+    def parse_spy(*args: Any, **kwargs: Any) -> Any:
+        where.append(threading.current_thread().name)
+        return real_parse(*args, **kwargs)
+
+    monkeypatch.setattr(analyses, "parse_field", parse_spy)
+    return where
+
+
+@pytest.mark.parametrize("field", [CORRELATED, PATCHES])
+async def test_a_field_is_not_generated_before_the_synchronous_cap(
+    api: Api, monkeypatch: pytest.MonkeyPatch, field: dict[str, Any]
+) -> None:
+    where = _spy_fields(monkeypatch)
+    work = api.app.state.manager.sync
+    work.running = work.limit  # every synchronous slot is taken
+    try:
+        async with api.client() as c:
+            for path, body in [
+                ("/v1/analyses", {"mu": 0.3, "params": {"nx": 1000, "nz": 1000}, "field": field}),
+                ("/v1/sweeps", {"mu_start": 0.1, "mu_stop": 0.2, "mu_step": 0.1, "params": SMALL, "field": field}),
+                ("/v1/sensitivity", {"mu": 0.3, "pair": ["pad_translation", "pad_tilt"], "field": field}),
+                ("/ui/api/analysis", {"mu": 0.3, "params": SMALL, "field": field}),
+            ]:
+                r = await c.post(path, json=body)
+                assert r.status_code == 429, (path, r.text)
+    finally:
+        work.running = 0
+    assert where == []
+
+
+async def test_fields_are_generated_by_the_worker(api: Api, monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    import numpy as np
+
+    where = _spy_fields(monkeypatch)
+    params = make_params("paper", SMALL)
+    buf = io.BytesIO()
+    np.save(buf, np.full((params.nz, params.nx), params.young_modulus_pa))
+    async with api.client() as c:
+        for field in (CORRELATED, PATCHES):
+            r = await c.post("/v1/analyses", json={"mu": 0.3, "params": SMALL, "field": field})
+            assert r.status_code == 200, r.text
+        r = await c.post(
+            "/v1/analyses/upload",
+            data={"request": '{"mu": 0.3, "params": {"nx": 30, "nz": 20}}'},
+            files={"field": ("f.npy", buf.getvalue(), "application/octet-stream")},
+        )
+        assert r.status_code == 200, r.text
+        # a bad field is still a 422 naming it, found by the worker
+        r = await c.post(
+            "/v1/analyses/upload",
+            data={"request": '{"mu": 0.3, "params": {"nx": 30, "nz": 20}}'},
+            files={"field": ("f.csv", b"1,2\n3,4\n", "text/csv")},
+        )
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["loc"] == ["body", "field"]
+    assert len(where) == 4 and all(name.startswith("squeal-inline") for name in where), where
+
+
+async def test_a_field_that_cannot_be_drawn_is_422_before_any_work(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post("/v1/analyses", json={"mu": 0.3, "params": SMALL, "field": {"sigma_mpa": 2000, "patch_mm": 2}})
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["loc"] == ["body", "field", "sigma_mpa"]
+        r = await c.post(
+            "/v1/analyses", json={"mu": 0.3, "params": SMALL, "field": {"sigma_mpa": 100, "patch_mm": 1e-6}}
+        )
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["loc"] == ["body", "field", "patch_mm"]
