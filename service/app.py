@@ -13,6 +13,7 @@ from typing import Any
 
 import swagger_ui_bundle  # type: ignore[import-untyped]
 from fastapi import FastAPI
+from fastapi import params as fastapi_params
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
@@ -25,7 +26,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import squeal_model
 
-from .api import analyses, health, sensitivity, studies
+from .api import analyses, bodies, health, sensitivity, studies
 from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
@@ -120,6 +121,76 @@ class _BodyLimit:
         await self.app(scope, replay, send)
 
 
+class _BodyChecks:
+    """Check a JSON body when its route reads it: its media type (``415``) and its bounds (``422``).
+
+    The route is known then (``scope["route"]``); the checks run before FastAPI parses and
+    validates the body (:mod:`.api.bodies`), and raise an ``HTTPException`` that FastAPI passes on.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+        self._kinds: dict[int, str | None] = {}
+
+    def _kind(self, route: Any) -> str | None:
+        """``"form"``, ``"json"`` or ``None`` (no body) for a route."""
+        key = id(route)
+        if key not in self._kinds:
+            dependant = getattr(route, "dependant", None)
+            params = list(getattr(dependant, "body_params", []) or [])
+            if getattr(route, "body_field", None) is None or not params:
+                self._kinds[key] = None
+            else:
+                form = any(isinstance(p.field_info, fastapi_params.Form) for p in params)
+                self._kinds[key] = "form" if form else "json"
+        return self._kinds[key]
+
+    def _check(self, scope: Scope, body: bytes) -> None:
+        kind = self._kind(scope.get("route"))
+        if kind != "json" or not body:
+            return
+        content_type = next((v.decode("latin-1") for k, v in scope["headers"] if k == b"content-type"), None)
+        given = bodies.media_type(content_type)
+        if kind == "json":
+            if content_type is not None and not bodies.is_json(content_type):
+                raise StarletteHTTPException(
+                    415, f"the body must be JSON (Content-Type: application/json), got {given or 'no media type'!r}"
+                )
+            try:
+                bodies.check_json(body)
+            except RequestInvalidError as exc:
+                raise StarletteHTTPException(
+                    422,
+                    [{"loc": exc.loc, "msg": exc.msg, "type": "value_error"}],  # type: ignore[arg-type]
+                ) from None
+        # a form route reads no body of another media type: its own dependency answers 415
+        # (:func:`.api.bodies.form_body`)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        first = True
+
+        async def checked() -> Message:
+            nonlocal first
+            if not first:
+                return await receive()
+            first = False
+            body = bytearray()
+            while True:
+                message = await receive()
+                if message["type"] != "http.request":
+                    return message
+                body += message.get("body", b"")
+                if not message.get("more_body", False):
+                    break
+            self._check(scope, bytes(body))
+            return {"type": "http.request", "body": bytes(body), "more_body": False}
+
+        await self.app(scope, checked, send)
+
+
 async def _no_receive() -> Message:
     return {"type": "http.disconnect"}
 
@@ -173,6 +244,15 @@ def _document_400s(app: FastAPI) -> None:
             for item in doc.get("paths", {}).values():
                 for op in item.values():
                     if isinstance(op, dict) and "requestBody" in op:
+                        op["responses"].setdefault(
+                            "415",
+                            {
+                                "description": "the body's media type is not the one the operation takes",
+                                "content": {
+                                    "application/json": {"schema": {"$ref": "#/components/schemas/ErrorPublic"}}
+                                },
+                            },
+                        )
                         op["responses"].setdefault(
                             "400",
                             {
@@ -333,7 +413,13 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
         # The offending input is not echoed: it may hold NaN or infinity, which JSON cannot carry.
-        errors = [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
+        # At most MAX_ERRORS entries: the first errors, then how many more there are.
+        found, cap = exc.errors(), bodies.MAX_ERRORS
+        shown = found if len(found) <= cap else found[: cap - 1]
+        errors = [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in shown]
+        if len(found) > cap:
+            more = len(found) - len(shown)
+            errors.append({"loc": ["body"], "msg": f"and {more} more errors", "type": "too_many_errors"})
         return JSONResponse({"detail": errors}, status_code=422)
 
     @app.exception_handler(Exception)
@@ -341,6 +427,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
         log.exception("unexpected error on %s %s", request.method, request.url.path)
         return JSONResponse({"detail": f"internal error ({type(exc).__name__}); see the service log"}, 500)
 
+    app.add_middleware(_BodyChecks)
     app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(_Authenticate)
     app.add_middleware(_Latency, metrics=metrics)

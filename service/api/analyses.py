@@ -7,7 +7,7 @@ from dataclasses import field as dataclass_field
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, File, Form, Request, Response, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
@@ -24,6 +24,7 @@ from ..jobs.sync import SyncWork, with_field
 from ..jobs.tasks import NonFiniteResultError, analyse_task, as_json, sweep_task
 from ..schemas import AnalysisCreate, AnalysisPublic, ErrorPublic, SensitivityCreate, SweepCreate, SweepPublic
 from ..settings import Settings
+from .bodies import check_json, form_body
 from .deps import CurrentKey, ManagerDep, SettingsDep
 
 __all__ = ["router"]
@@ -127,7 +128,11 @@ async def create_analysis(
 
 
 @router.post(
-    "/analyses/upload", response_model=AnalysisPublic, summary="One analysis of an uploaded field", responses=_ERRORS
+    "/analyses/upload",
+    response_model=AnalysisPublic,
+    summary="One analysis of an uploaded field",
+    responses={**_ERRORS, 415: {"model": ErrorPublic, "description": "the body is not a multipart form"}},
+    dependencies=[Depends(form_body)],
 )
 async def create_analysis_upload(
     request: Annotated[
@@ -140,6 +145,7 @@ async def create_analysis_upload(
     http: Request,
 ) -> Response:
     """Analyse a user-supplied field (multipart form: ``request`` JSON and ``field`` file)."""
+    check_json(request, ("body", "request"))
     try:
         body = AnalysisCreate.model_validate_json(request)
     except ValidationError as exc:

@@ -215,3 +215,93 @@ async def test_a_field_that_cannot_be_drawn_is_422_before_any_work(api: Api) -> 
         )
         assert r.status_code == 422, r.text
         assert r.json()["detail"][0]["loc"] == ["body", "field", "patch_mm"]
+
+
+# -- items 4 and 14: bodies are bounded before validation; media types and duplicate keys ----------
+
+
+async def test_a_body_of_many_unknown_keys_is_rejected_early_with_a_short_answer(api: Api) -> None:
+    keys = ",".join(f'"k{i}": 0' for i in range(500_000))
+    content = f'{{"mu": 0.3, {keys}}}'.encode()
+    assert len(content) > 5_000_000
+    async with api.client() as c:
+        r = await c.post("/v1/analyses", content=content, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text[:500]
+    assert len(r.content) < 2000, len(r.content)
+    assert "at most" in r.json()["detail"][0]["msg"]
+
+
+async def test_long_lists_are_rejected_before_they_are_validated(api: Api) -> None:
+    content = (
+        '{"grid": {"mu": [' + ",".join(["0.1"] * 2_000_000) + '], "sigma_mpa": [1], "patch_mm": [1]}, '
+        '"samples": 1, "seed": 0}'
+    ).encode()
+    async with api.client() as c:
+        r = await c.post("/v1/studies", content=content, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text[:500]
+    assert r.json()["detail"][0]["msg"].startswith("the body has about 2000")
+
+
+async def test_at_most_20_errors_are_listed(api: Api) -> None:
+    unknown = {f"k{i}": 0 for i in range(200)}
+    async with api.client() as c:
+        r = await c.post("/v1/analyses", json={"mu": 0.3, **unknown})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert len(detail) <= 20, len(detail)
+    assert detail[-1]["msg"].startswith("and ") and detail[-1]["msg"].endswith(" more errors")
+
+
+async def test_deep_nesting_is_422(api: Api) -> None:
+    async with api.client() as c:
+        for depth in (40, 100_000):
+            content = b'{"mu": 0.3, "params": ' + b"[" * depth + b"]" * depth + b"}"
+            r = await c.post("/v1/analyses", content=content, headers={"Content-Type": "application/json"})
+            assert r.status_code == 422, (depth, r.text[:300])
+            assert "nests deeper" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/v1/analyses", '{"mu": 0.3, "mu": 0.5}'),
+        ("/v1/sweeps", '{"mu_start": 0.1, "mu_stop": 0.3, "mu_step": 0.1, "params": {"nx": 30, "nx": 40}}'),
+        (
+            "/v1/studies",
+            '{"grid": {"mu": [0.3], "sigma_mpa": [1], "patch_mm": [1]}, "samples": 1, "seed": 0, "seed": 1}',
+        ),
+        ("/v1/sensitivity", '{"mu": 0.3, "mu": 0.2}'),
+    ],
+)
+async def test_duplicate_keys_are_422(api: Api, path: str, body: str) -> None:
+    async with api.client() as c:
+        r = await c.post(path, content=body, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert "appears twice" in r.json()["detail"][0]["msg"], r.text
+
+
+async def test_duplicate_keys_in_an_upload_request_are_422(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post(
+            "/v1/analyses/upload",
+            data={"request": '{"mu": 0.3, "mu": 0.4}'},
+            files={"field": ("f.csv", b"1,2\n3,4\n", "text/csv")},
+        )
+    assert r.status_code == 422, r.text
+    assert "appears twice" in r.json()["detail"][0]["msg"], r.text
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", "multipart/form-data"])
+async def test_json_sent_as_another_media_type_is_415(api: Api, content_type: str) -> None:
+    async with api.client() as c:
+        for path in ("/v1/analyses", "/v1/studies", "/v1/sweeps", "/v1/sensitivity"):
+            r = await c.post(path, content=b'{"mu": 0.3}', headers={"Content-Type": content_type})
+            assert r.status_code == 415, (path, r.status_code, r.text)
+            assert "must be JSON" in r.json()["detail"]
+
+
+async def test_json_sent_to_the_upload_is_415(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post("/v1/analyses/upload", json={"request": '{"mu": 0.3}'})
+    assert r.status_code == 415, r.text
+    assert "must be a form" in r.json()["detail"]
