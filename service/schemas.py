@@ -69,7 +69,9 @@ _PRESET = Field(
     description="parameter preset",
     json_schema_extra={"enum": list(preset_names())},  # the core names an unknown preset in its 422
 )
-ParamValue = Annotated[float, Field(allow_inf_nan=False)] | int
+_MAX_PARAM_INT = 2**63 - 1
+# A JSON integer is bounded like a float (a 401-digit one overflowed float() in the core: a 500).
+ParamValue = Annotated[float, Field(allow_inf_nan=False)] | Annotated[int, Field(ge=-_MAX_PARAM_INT, le=_MAX_PARAM_INT)]
 
 _PARAMS_DOC = 'overrides of the preset, spec section 7 names in SI units (e.g. {"nx": 100})'
 

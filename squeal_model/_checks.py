@@ -51,9 +51,14 @@ def real(
     """
     if isinstance(value, bool) or not isinstance(value, _REAL_TYPES):
         raise InvalidParameterError(name, f"must be a number, got {value!r}")
-    number = float(value)
     label = f"{what} " if what else ""
     rule = _rule(minimum, maximum, positive)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the floats (a 401-digit one)
+        raise InvalidParameterError(
+            name, f"{label}must be finite{' and ' + rule if rule else ''}, got an integer beyond the floats (1.8e308)"
+        ) from None
     if not math.isfinite(number):
         raise InvalidParameterError(name, f"{label}must be finite{' and ' + rule if rule else ''}, got {value}")
     if (

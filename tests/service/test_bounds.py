@@ -305,3 +305,48 @@ async def test_json_sent_to_the_upload_is_415(api: Api) -> None:
         r = await c.post("/v1/analyses/upload", json={"request": '{"mu": 0.3}'})
     assert r.status_code == 415, r.text
     assert "must be a form" in r.json()["detail"]
+
+
+# -- item 8: integers beyond the floats -------------------------------------------------------------
+
+HUGE = "1" + "0" * 400
+
+
+@pytest.mark.parametrize(
+    ("path", "content"),
+    [
+        ("/v1/analyses", f'{{"mu": 0.3, "params": {{"disc_mass_kg": {HUGE}}}}}'),
+        ("/v1/sweeps", f'{{"mu_start": 0.1, "mu_stop": 0.2, "mu_step": 0.1, "params": {{"disc_mass_kg": {HUGE}}}}}'),
+        ("/v1/sensitivity", f'{{"mu": 0.3, "params": {{"disc_mass_kg": {HUGE}}}}}'),
+        (
+            "/v1/studies",
+            f'{{"grid": {{"mu": [0.3], "sigma_mpa": [1], "patch_mm": [1]}}, "samples": 1, "seed": 0, '
+            f'"params": {{"disc_mass_kg": {HUGE}}}}}',
+        ),
+        ("/ui/api/analysis", f'{{"mu": 0.3, "params": {{"disc_mass_kg": {HUGE}}}}}'),
+    ],
+)
+async def test_a_401_digit_integer_parameter_is_422(api: Api, path: str, content: str) -> None:
+    async with api.client() as c:
+        r = await c.post(path, content=content, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text[:300]
+    assert r.json()["detail"][0]["loc"][:3] == ["body", "params", "disc_mass_kg"], r.text[:300]
+
+
+async def test_a_401_digit_integer_parameter_of_an_upload_is_422(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post(
+            "/v1/analyses/upload",
+            data={"request": f'{{"mu": 0.3, "params": {{"disc_mass_kg": {HUGE}}}}}'},
+            files={"field": ("f.csv", b"1,2\n3,4\n", "text/csv")},
+        )
+    assert r.status_code == 422, r.text[:300]
+    assert r.json()["detail"][0]["loc"][:4] == ["body", "request", "params", "disc_mass_kg"], r.text[:300]
+
+
+@pytest.mark.parametrize("value", [10**400, -(10**400)], ids=["positive", "negative"])
+def test_the_library_rejects_integers_beyond_the_floats(value: int) -> None:
+    from squeal_model import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="disc_mass_kg: must be finite and positive, got an integer beyond"):
+        make_params("paper", {"disc_mass_kg": value})
