@@ -195,6 +195,9 @@ async def _no_receive() -> Message:
     return {"type": "http.disconnect"}
 
 
+_HTTP_METHODS = frozenset(("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS", "CONNECT", "TRACE"))
+
+
 class _Latency:
     """Observe each request's latency in the app's histogram, labelled by route template."""
 
@@ -219,7 +222,10 @@ class _Latency:
         finally:
             route = scope.get("route")
             path = getattr(route, "path", None) or "unmatched"
-            self.metrics.latency.labels(scope["method"], path, str(status)).observe(time.perf_counter() - start)
+            # bounded labels: any method outside HTTP's own is "other", any path outside the routes "unmatched"
+            method = scope["method"] if scope["method"] in _HTTP_METHODS else "other"
+            status_label = str(status) if 100 <= status <= 599 else "other"
+            self.metrics.latency.labels(method, path, status_label).observe(time.perf_counter() - start)
 
 
 def _allowed_methods(app: FastAPI, scope: Scope) -> list[str]:

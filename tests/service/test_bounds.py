@@ -350,3 +350,23 @@ def test_the_library_rejects_integers_beyond_the_floats(value: int) -> None:
 
     with pytest.raises(InvalidParameterError, match="disc_mass_kg: must be finite and positive, got an integer beyond"):
         make_params("paper", {"disc_mass_kg": value})
+
+
+# -- item 9: the metrics' labels are bounded ---------------------------------------------------------
+
+
+async def test_made_up_methods_and_paths_share_one_label_value(api: Api) -> None:
+    import re
+
+    async with api.client() as c:
+        for i in range(60):
+            await c.request(f"X{i}FOO", "/v1/studies")
+            await c.request(f"Y{i}", f"/made/up/{i}")
+            await c.get(f"/nothing-here-{i}")
+        text = (await c.get("/metrics")).text
+    lines = [ln for ln in text.splitlines() if ln.startswith("squeal_http_request_duration_seconds_count")]
+    methods = {m for ln in lines for m in re.findall(r'method="([^"]*)"', ln)}
+    routes = {m for ln in lines for m in re.findall(r'route="([^"]*)"', ln)}
+    assert methods <= {"GET", "POST", "other"}, methods
+    assert not any("made" in r or "nothing" in r for r in routes), routes
+    assert len(lines) < 20, lines
