@@ -65,7 +65,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.fft as sfft
@@ -85,6 +85,7 @@ __all__ = [
     "Embedding",
     "correlation",
     "validate_correlated",
+    "validate_field_tolerance",
 ]
 
 KERNELS = ("exponential", "squared-exponential")
@@ -238,6 +239,24 @@ def validate_correlated(
     return sigma, length
 
 
+def validate_field_tolerance(field_tolerance: object) -> float:
+    """Check a ``field_tolerance`` (spec section 11 amendment): a finite number, ``0 <= t < 1``; return it as a float.
+
+    ``0`` is exact (the default). Above 0 the sampler may give each covariance entry an
+    error of at most ``t`` (the correlation is 1 at distance 0, so ``t`` is also the fraction
+    of the trace of the embedding or factor whose smallest eigenvalues it drops).
+    """
+    if isinstance(field_tolerance, bool) or not isinstance(field_tolerance, int | float | np.integer | np.floating):
+        raise InvalidParameterError("field_tolerance", f"must be a number (0 = exact), got {field_tolerance!r}")
+    value = float(field_tolerance)
+    if not math.isfinite(value) or not 0.0 <= value < 1.0:
+        raise InvalidParameterError(
+            "field_tolerance",
+            f"must be finite, at least 0 (exact) and below 1 (a fraction of the covariance trace), got {value:g}",
+        )
+    return value
+
+
 @dataclass(frozen=True, slots=True)
 class Embedding:
     """How the Gaussian field of a grid and correlation length is drawn.
@@ -258,6 +277,9 @@ class Embedding:
         The constant ``c`` of ``cutoff-circulant`` (0 otherwise).
     numbers_per_sample
         Standard normals drawn per sample.
+    field_tolerance
+        The sampler's ``field_tolerance`` (0: exact). Above 0 ``covariance_error`` is the
+        bound that the tolerance allows (at most ``field_tolerance``, see :func:`validate_field_tolerance`).
     """
 
     method: str
@@ -266,6 +288,7 @@ class Embedding:
     covariance_error: float
     shift: float
     numbers_per_sample: int
+    field_tolerance: float = 0.0
 
 
 def _lags(n: int, m: int, step: float) -> np.ndarray:
@@ -427,7 +450,7 @@ def _reach(rho: Callable[[np.ndarray], np.ndarray], step: float) -> int:
     return hi
 
 
-def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embedding]:
+def _exact_plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embedding]:
     nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
 
     def rho(r: np.ndarray) -> np.ndarray:
@@ -512,6 +535,196 @@ def _plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan, Embed
     )
 
 
+# -- field_tolerance > 0 (spec section 11 amendment): the cheapest plan whose covariance error is within it --
+#: Part of the tolerance a smaller periodic grid may spend on the lags that wrap around.
+_WRAP_SHARE = 0.25
+#: Part of the tolerance that the negative eigenvalues of an embedding (clipped to 0) may take.
+_NEGATIVE_SHARE = 0.5
+#: Rough CPU cost per sample (ns) of a normal, and per periodic point and log2 of an FFT (``_cost``).
+_NS_NORMAL, _NS_FFT, _NS_MULTIPLY_ADD = 12.0, 0.62, 0.2
+
+
+def _cost(plan: _Plan) -> float:
+    """Rough CPU nanoseconds per sample of drawing a plan's fields (to choose between valid plans)."""
+    if isinstance(plan, _Independent):
+        return _NS_NORMAL * plan.nz * plan.nx
+    if isinstance(plan, _Kronecker):
+        (nz, rz), (rx, nx) = (int(n) for n in plan.az.shape), (int(n) for n in plan.ax_t.shape)
+        return _NS_NORMAL * rz * rx + _NS_MULTIPLY_ADD * (nz * rz * rx + nz * nx * rx)
+    mz, mx = plan.shape
+    if plan.layout == "rows":
+        fft = plan.kz.size * mx * math.log2(mx) + mz * plan.nx * math.log2(mz)
+    else:
+        fft = mz * mx * math.log2(mz * mx)
+    return _NS_NORMAL * plan.numbers_per_unit / 2 + _NS_FFT * fft / 2
+
+
+def _drop_smallest(lam: np.ndarray, shift: float, nz: int, nx: int, budget: float) -> tuple[_Circulant, float]:
+    """Circulant plan of the eigenvalues ``lam`` (negatives clipped) without the smallest ones summing to ``<= budget``.
+
+    Frequencies ``k`` and ``-k`` are kept or dropped together (their eigenvalues are equal): the
+    real and imaginary parts of the FFT, two samples of one unit, then stay independent.
+    Returns the plan and the bound its dropped eigenvalues add to any covariance entry (their sum over ``M``).
+    """
+    m = lam.size
+    mz, mx = lam.shape
+    flat = np.clip(lam, 0.0, None).ravel()
+    index = np.arange(m)
+    rz, rx = np.divmod(index, mx)
+    partner = ((-rz) % mz) * mx + (-rx) % mx
+    orbit = np.flatnonzero(index <= partner)  # one frequency of each pair {k, -k}
+    value = flat[orbit] + np.where(partner[orbit] != orbit, flat[partner[orbit]], 0.0)
+    order = np.argsort(value, kind="stable")
+    dropped = int(np.searchsorted(np.cumsum(value[order]), budget, side="right"))
+    dropped = min(dropped, order.size - 1)  # keep at least the largest (a very long correlation's constant)
+    gone = orbit[order[:dropped]]
+    keep_mask = np.ones(m, dtype=bool)
+    keep_mask[gone] = False
+    keep_mask[partner[gone]] = False
+    keep = np.flatnonzero(keep_mask)
+    rows, cols = np.divmod(keep, mx)
+    kz, row_of = np.unique(rows, return_inverse=True)
+    layout = "dense" if keep.size == m else "rows" if 2 * kz.size <= mz else "scatter"
+    plan = _Circulant(np.sqrt(flat[keep] / m), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, layout)
+    return plan, float(flat[~keep_mask].sum()) / m
+
+
+def _low_rank_factor(c: np.ndarray, budget: float) -> tuple[np.ndarray, float]:
+    """``A`` with ``A A^T = c - R``: pivoted Cholesky of ``c``, stopped once ``R``'s diagonal is ``<= budget``.
+
+    ``R`` is the Schur complement of the chosen pivots (positive semi-definite), so every
+    entry of ``R`` is at most its largest diagonal entry, which is returned with ``A``. A few
+    matrix-vector products per column (no LAPACK call whose threads would contend with the
+    sampler's on a busy machine).
+    """
+    n = c.shape[0]
+    d = np.diag(c).astype(float)
+    a = np.zeros((n, n))
+    k = 0
+    while k < n and float(d.max()) > budget:
+        j = int(np.argmax(d))
+        column = (c[:, j] - a[:, :k] @ a[j, :k]) / math.sqrt(d[j])
+        a[:, k] = column
+        d -= column * column
+        d[j] = 0.0
+        k += 1
+    return a[:, :k].copy(), max(float(d.max()), 0.0)
+
+
+def _steps_below(rho: Callable[[np.ndarray], np.ndarray], step: float, level: float) -> int:
+    """Smallest whole number of steps ``r`` with ``rho(r step) <= level`` (``rho`` decreasing), capped at 2^40."""
+    hi = 1
+    while float(rho(np.array(hi * step))[()]) > level:
+        hi *= 2
+        if hi > 1 << 40:
+            return hi
+    lo = hi // 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if float(rho(np.array(mid * step))[()]) > level:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: float) -> tuple[_Plan, Embedding]:
+    """The cheapest plan (by :func:`_cost`) whose bound on every covariance entry's error is at most ``tolerance``.
+
+    Candidates, each with its bound (the sum of its parts, all computed):
+
+    - independent cells, when ``rho`` between the nearest two cells is at most ``tolerance``
+      (the bound: that correlation);
+    - circulant embedding on a periodic grid of ``n - 1 + reach`` points per axis (at most
+      ``2 (n - 1)``), ``reach`` the steps at which ``rho`` falls to ``tolerance / 4`` (every lag
+      that wraps around moves by at most ``rho(reach)``), accepted when that and the clipped
+      negative eigenvalues (their sum over ``M``) take at most half the tolerance;
+    - for the exponential kernel, the cut-off embedding of the exact method (first radius whose
+      negative eigenvalues take at most half the tolerance);
+    - for the squared exponential, the Kronecker product of low-rank factors of ``C_z`` and
+      ``C_x`` (pivoted Cholesky: each factor's remainder is positive semi-definite with diagonal
+      entries of at most ``tolerance / 2``, so the bound is the sum of their largest).
+
+    In the circulant ones the smallest eigenvalues are then dropped while their sum over ``M`` keeps
+    the bound within ``tolerance`` (spec section 11 amendment).
+    """
+    nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
+
+    def rho(r: np.ndarray) -> np.ndarray:
+        return correlation(kernel, r, length)
+
+    # the bound is accumulated in floating point: keep a margin of round-off below the tolerance
+    limit = tolerance * (1.0 - 1e-9)
+    nearest = float(rho(np.array(min(dx, dz)))[()])
+    if nearest <= limit:
+        return _Independent(nz, nx), Embedding("independent", (nz, nx), 1.0, nearest, 0.0, nz * nx, tolerance)
+
+    candidates: list[tuple[_Plan, Embedding]] = []
+
+    def add_circulant(lam: np.ndarray, ratio: float, error: float, shift: float, method: str) -> None:
+        if error > _NEGATIVE_SHARE * limit:
+            return
+        plan, dropped = _drop_smallest(lam, shift, nz, nx, (limit - error) * lam.size)
+        bound = error + dropped
+        candidates.append(
+            (plan, Embedding(method, plan.shape, ratio, bound, shift, plan.numbers_per_unit // 2, tolerance))
+        )
+
+    wrap_level = _WRAP_SHARE * limit
+    reach_z, reach_x = _steps_below(rho, dz, wrap_level), _steps_below(rho, dx, wrap_level)
+    mz = sfft.next_fast_len(min(2 * (nz - 1), nz - 1 + reach_z))
+    mx = sfft.next_fast_len(min(2 * (nx - 1), nx - 1 + reach_x))
+    lam, ratio, negative = _circulant_plan(rho, nz, nx, dz, dx, mz, mx)
+    wraps = mz < 2 * (nz - 1) or mx < 2 * (nx - 1)
+    wrap = float(rho(np.array(min(reach_z * dz, reach_x * dx)))[()]) if wraps else 0.0
+    add_circulant(lam, ratio, negative + wrap, 0.0, "circulant")
+
+    if kernel == "squared-exponential":
+        lags_z = np.abs(np.subtract.outer(np.arange(nz), np.arange(nz))) * dz
+        lags_x = np.abs(np.subtract.outer(np.arange(nx), np.arange(nx))) * dx
+        az, ez = _low_rank_factor(rho(lags_z), limit / 2)
+        ax, ex = _low_rank_factor(rho(lags_x), limit / 2)
+        # Cz (x) Cx - Az Az^T (x) Ax Ax^T = Rz (x) Cx + Az Az^T (x) Rx; |Cx|, |Az Az^T| <= 1 entrywise
+        plan_k = _Kronecker(az, ax.T.copy())
+        shape = (az.shape[1], ax.shape[1])
+        candidates.append((plan_k, Embedding("kronecker", shape, 0.0, ez + ex, 0.0, shape[0] * shape[1], tolerance)))
+    elif not candidates:
+        D = math.hypot((nx - 1) * dx, (nz - 1) * dz)
+        rho_d = math.exp(-D / length)
+        base_z, base_x = 2 * (nz - 1), 2 * (nx - 1)
+        for factor in _CUTOFF_RADII:
+            R = factor * D
+            kappa = 2.0 / (R - D) + 1.0 / D
+            shift = rho_d * (1.0 - 1.0 / (length * kappa))
+            if shift < 0:
+                continue
+            b = (rho_d - shift) * D / (R - D) ** 2
+            cz = sfft.next_fast_len(max(base_z, math.ceil(2 * R / dz)))
+            cx = sfft.next_fast_len(max(base_x, math.ceil(2 * R / dx)))
+            if cz * cx > _MAX_EMBEDDING:
+                break
+
+            def psi(r: np.ndarray, R: float = R, b: float = b, shift: float = shift) -> np.ndarray:
+                tail = b * (R - r) ** 2 / np.maximum(r, D)
+                return np.where(r <= D, rho(r) - shift, np.where(r < R, tail, 0.0))
+
+            lam, ratio, negative = _circulant_plan(psi, nz, nx, dz, dx, cz, cx)
+            add_circulant(lam, ratio, negative, shift, "cutoff-circulant")
+            if candidates:
+                break
+    if not candidates:
+        return _exact_plan(params, kernel, length)  # exact (bound: round-off), tagged with the tolerance below
+    return min(candidates, key=lambda c: _cost(c[0]))
+
+
+def _plan(params: ModelParams, kernel: str, length: float, tolerance: float = 0.0) -> tuple[_Plan, Embedding]:
+    """The plan of a grid, kernel and length: exact for ``tolerance == 0``, else :func:`_tolerant_plan`."""
+    if tolerance == 0.0:
+        return _exact_plan(params, kernel, length)
+    plan, embedding = _tolerant_plan(params, kernel, length, tolerance)
+    return plan, replace(embedding, field_tolerance=tolerance)
+
+
 class CorrelatedSampler:
     """Draws correlated random fields for a fixed grid, kernel, length and marginal.
 
@@ -530,6 +743,11 @@ class CorrelatedSampler:
     threads
         Threads that draw and transform samples (default: the machine's cores, at most 4);
         the fields do not depend on it.
+    field_tolerance
+        ``0`` (default): exact. Above 0 (and below 1): the sampler may drop the smallest
+        eigenvalues of its embedding or factors, or use a smaller embedding, while its bound on
+        the error of any covariance entry stays within it (spec section 11 amendment);
+        :attr:`embedding` gives the bound (``covariance_error``).
     """
 
     def __init__(
@@ -541,15 +759,17 @@ class CorrelatedSampler:
         marginal: str = "truncnormal",
         *,
         threads: int | None = None,
+        field_tolerance: float = 0.0,
     ) -> None:
         sigma, length = validate_correlated(params, sigma_pa, kernel, correlation_m, marginal)
+        self.field_tolerance = validate_field_tolerance(field_tolerance)
         self.threads = _DEFAULT_THREADS if threads is None else whole("threads", threads, minimum=1)
         self.params = params
         self.sigma_pa = sigma
         self.kernel = kernel
         self.correlation_m = length
         self.marginal = marginal
-        self._plan, self.embedding = _plan(params, kernel, length)
+        self._plan, self.embedding = _plan(params, kernel, length, self.field_tolerance)
         # independent cells, truncated normal: draw the truncated normals themselves (rejection)
         self._redraws = self.embedding.method == "independent" and marginal == "truncnormal"
         e0 = params.young_modulus_pa

@@ -30,10 +30,14 @@ import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._checks import whole
+
+if TYPE_CHECKING:
+    from .correlated import CorrelatedSampler
 from .errors import InvalidParameterError
 from .fields import sample_cell_modulus, validate_field
 from .io import read_field
@@ -141,6 +145,9 @@ class CorrelatedField(FieldSpec):
         Seed of the study's streams (whole number >= 0).
     sample
         Index of the sample in the study (whole number >= 0; 0 for ``squeal analyse``).
+    field_tolerance
+        ``0`` (exact, default) or the error the covariance entries may have (``0 <= t < 1``,
+        spec section 11 amendment; :meth:`covariance_error_bound` gives the bound).
     """
 
     sigma_pa: float
@@ -149,6 +156,7 @@ class CorrelatedField(FieldSpec):
     marginal: str = "truncnormal"
     seed: int = 0
     sample: int = 0
+    field_tolerance: float = 0.0
 
     def modulus(self, params: ModelParams) -> np.ndarray | None:
         """The cell field of :meth:`squeal_model.correlated.CorrelatedSampler.cells` for ``(seed, sample)``."""
@@ -158,12 +166,30 @@ class CorrelatedField(FieldSpec):
 
     def cells(self, params: ModelParams, start: int, stop: int) -> np.ndarray:
         """Cell moduli ``(stop - start, nz, nx)`` (Pa) of samples ``start <= i < stop`` of the study's seed."""
+        seed = whole("seed", self.seed, minimum=0)
+        cells: np.ndarray = self.sampler(params).cells(seed, start, stop)
+        return cells
+
+    def sampler(self, params: ModelParams) -> CorrelatedSampler:
+        """The field's :class:`~squeal_model.correlated.CorrelatedSampler` (``embedding``: how, how exactly)."""
         from .correlated import CorrelatedSampler
 
-        seed = whole("seed", self.seed, minimum=0)
-        sampler = CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal)
-        cells: np.ndarray = sampler.cells(seed, start, stop)
-        return cells
+        return CorrelatedSampler(
+            params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal, field_tolerance=self.field_tolerance
+        )
+
+    def tolerance_report(self, params: ModelParams) -> dict[str, float]:
+        """``{"field_tolerance": t, "covariance_error_bound": b}`` for a field drawn with a tolerance, else ``{}``.
+
+        What a result that used this field adds to its JSON (spec section 11 amendment).
+        """
+        if self.field_tolerance == 0.0:
+            return {}
+        sampler = self.sampler(params)
+        return {
+            "field_tolerance": sampler.field_tolerance,
+            "covariance_error_bound": sampler.embedding.covariance_error,
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,12 +240,13 @@ def study_fields(
     kernel: str | None = None,
     correlation_m: float | None = None,
     marginal: str = "truncnormal",
+    field_tolerance: float = 0.0,
 ) -> CorrelatedField | StudyPatchField:
     """The study-stream field source of a random field: correlated with a kernel, else patches."""
     if kernel is not None:
         if correlation_m is None:
             raise InvalidParameterError("correlation_m", f"the {kernel} kernel needs a correlation length")
-        return CorrelatedField(sigma_pa, kernel, correlation_m, marginal, seed)
+        return CorrelatedField(sigma_pa, kernel, correlation_m, marginal, seed, field_tolerance=field_tolerance)
     if patch_m is None:
         raise InvalidParameterError("patch_m", "give a patch size, or a kernel and a correlation length")
     return StudyPatchField(sigma_pa, patch_m, seed)

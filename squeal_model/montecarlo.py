@@ -13,7 +13,7 @@ import math
 import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from ._checks import non_negative_real, whole
 from ._streams import RNG_BLOCK, block_generator
 from ._threads import Threads, study_threads
 from .contact import solve_equilibrium_batch
-from .correlated import CorrelatedSampler, validate_correlated
+from .correlated import CorrelatedSampler, validate_correlated, validate_field_tolerance
 from .errors import CancelledError, InvalidParameterError
 from .fields import PatchSampler, validate_random_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, complex_modes_batch, validate_tolerance
@@ -39,6 +39,7 @@ __all__ = [
     "sample_range",
     "summarise",
     "wilson_interval",
+    "with_field_tolerance",
 ]
 
 _MAX_SAMPLES = 100_000_000
@@ -77,6 +78,9 @@ class StudyPoint:
         Correlation length ``l`` (m) of a correlated field.
     marginal
         ``"truncnormal"`` (the paper's law; the only one of patch fields) or ``"lognormal"``.
+    field_tolerance
+        ``0`` (exact, default), or the error a correlated field's covariance entries may have
+        (``0 <= t < 1``, spec section 11 amendment); the result then names it and the bound.
     """
 
     mu: float
@@ -87,6 +91,7 @@ class StudyPoint:
     kernel: str | None = None
     correlation_m: float | None = None
     marginal: str = "truncnormal"
+    field_tolerance: float = 0.0
 
     @property
     def correlated(self) -> bool:
@@ -96,6 +101,9 @@ class StudyPoint:
     def validate(self, params: ModelParams) -> None:
         """Check the point against the model parameters (raises InvalidParameterError)."""
         non_negative_real("mu", self.mu, what="friction coefficient")
+        tolerance = validate_field_tolerance(self.field_tolerance)
+        if self.kernel is None and tolerance != 0.0:
+            raise InvalidParameterError("field_tolerance", "applies to correlated fields only (patch fields are exact)")
         if self.kernel is None:
             if self.correlation_m is not None:
                 raise InvalidParameterError("kernel", "a correlation length needs a kernel (exponential, ...)")
@@ -119,7 +127,33 @@ class StudyPoint:
             assert self.patch_m is not None
             return PatchSampler(params, self.sigma_pa, self.patch_m)
         assert self.correlation_m is not None
-        return CorrelatedSampler(params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal, threads=threads)
+        return CorrelatedSampler(
+            params,
+            self.sigma_pa,
+            self.kernel,
+            self.correlation_m,
+            self.marginal,
+            threads=threads,
+            field_tolerance=self.field_tolerance,
+        )
+
+    def covariance_error_bound(self, params: ModelParams) -> float | None:
+        """The bound on any covariance entry's error of a point with a ``field_tolerance`` (``None`` when exact).
+
+        Plans the point's sampler (call :meth:`validate` first).
+        """
+        if self.kernel is None or self.field_tolerance == 0.0:
+            return None
+        sampler = self.sampler(params, threads=1)
+        assert isinstance(sampler, CorrelatedSampler)
+        return sampler.embedding.covariance_error
+
+
+def with_field_tolerance(result: StudyResult, point: StudyPoint, bound: float | None) -> StudyResult:
+    """``result`` naming the point's ``field_tolerance`` and ``bound`` (unchanged for an exact point)."""
+    if bound is None:
+        return result
+    return replace(result, field_tolerance=float(point.field_tolerance), covariance_error_bound=bound)
 
 
 @dataclass(frozen=True, slots=True)
@@ -402,14 +436,19 @@ def run_study(
                 done = b
                 if progress is not None:
                     progress(done, n)
-        return summarise(batches, histogram_bins=histogram_bins)
+        bound = sampler.embedding.covariance_error if isinstance(sampler, CorrelatedSampler) else None
+        return with_field_tolerance(
+            summarise(batches, histogram_bins=histogram_bins), point, bound if point.field_tolerance else None
+        )
 
     chunk = max(1, min(batch_size, math.ceil(n / workers)))
     if point.correlated:
         chunk = min(chunk, 4 * _CORRELATED_CHUNK)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         collect(pool, _chunks(n, chunk), None)
-    return summarise(batches, histogram_bins=histogram_bins)
+    return with_field_tolerance(
+        summarise(batches, histogram_bins=histogram_bins), point, point.covariance_error_bound(params)
+    )
 
 
 def _same_field(a: StudyPoint, b: StudyPoint) -> bool:

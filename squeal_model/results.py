@@ -365,6 +365,9 @@ class StudyResult:
         Frequency statistics per mode (sorted by frequency).
     unstable_mask, frequency_hz, growth_rate_per_s
         Per-sample data: ``(samples,)`` and ``(samples, 3)``; kept for plots, not serialised.
+    field_tolerance, covariance_error_bound
+        A correlated point drawn with a ``field_tolerance`` (spec section 11 amendment): the
+        tolerance and the sampler's bound on the error of any covariance entry; ``None`` when exact.
     """
 
     samples: int
@@ -374,6 +377,8 @@ class StudyResult:
     unstable_mask: np.ndarray = field(repr=False, compare=False)
     frequency_hz: np.ndarray = field(repr=False, compare=False)
     growth_rate_per_s: np.ndarray = field(repr=False, compare=False)
+    field_tolerance: float | None = None
+    covariance_error_bound: float | None = None
 
     @property
     def unstable_fraction(self) -> float:
@@ -381,11 +386,18 @@ class StudyResult:
         return self.unstable / self.samples
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready mapping, the ``squeal study --json`` contract."""
-        return {
+        """JSON-ready mapping, the ``squeal study --json`` contract.
+
+        ``field_tolerance`` and ``covariance_error_bound`` appear when the point used a tolerance.
+        """
+        d: dict[str, Any] = {
             "samples": self.samples,
             "unstable": self.unstable,
             "unstable_fraction": self.unstable_fraction,
             "ci95": list(self.ci95),
             "modes": [{"frequency_hz": m.to_dict()} for m in self.modes],
         }
+        if self.field_tolerance is not None:
+            d["field_tolerance"] = self.field_tolerance
+            d["covariance_error_bound"] = self.covariance_error_bound
+        return d

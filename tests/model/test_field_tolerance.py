@@ -1,0 +1,207 @@
+"""``field_tolerance`` (spec section 11, amendment of 2026-12-18): a bounded covariance error for speed.
+
+The bound the sampler reports must hold (its linear map's covariance against ``rho``, and the
+sample covariance of many draws), tolerance 0 must be today's exact sampler bit for bit, a
+tolerant sampler is reproducible from its seed, and bad tolerances are rejected by name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+
+import squeal_model as sm
+from squeal_model import InvalidParameterError, ModelParams, make_params
+from squeal_model.correlated import KERNELS, CorrelatedSampler, correlation
+from squeal_model.field_source import CorrelatedField
+
+from .test_correlated import _implied_covariance, _periodic_covariance, _target_covariance
+
+LENGTHS_M = tuple(10.0**e for e in np.arange(-6.0, 3.5, 0.5))  # 1 um ... 1 km
+BAD = (-1e-3, 1.0, 1.5, math.inf, -math.inf, math.nan)
+
+
+@pytest.mark.parametrize("tolerance", (1e-3, 3e-2))
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_bound_holds_for_every_length_on_a_coarse_grid(kernel: str, tolerance: float) -> None:
+    """The sampler's linear map gives every covariance entry within the reported bound, itself within the tolerance."""
+    params = make_params("paper", {"nx": 24, "nz": 16})
+    methods = set()
+    for length in LENGTHS_M:
+        sampler = CorrelatedSampler(params, 100e6, kernel, length, field_tolerance=tolerance)
+        e = sampler.embedding
+        methods.add(e.method)
+        assert e.field_tolerance == tolerance
+        assert e.covariance_error <= tolerance, (length, e)
+        error = np.abs(_implied_covariance(sampler) - _target_covariance(params, kernel, length)).max()
+        assert error <= e.covariance_error * (1 + 1e-9) + 1e-12, (length, e, error)
+    assert {"independent", "circulant"} <= methods
+    assert ("kronecker" if kernel == "squared-exponential" else "cutoff-circulant") in methods
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length"),
+    [
+        ("exponential", 1e-4),  # a periodic grid smaller than the exact one (lags wrap around)
+        ("exponential", 1e-3),
+        ("exponential", 3e-3),
+        ("squared-exponential", 3e-4),  # fewer frequencies
+        ("squared-exponential", 3e-3),
+        ("exponential", 1.0),  # cut-off embedding without most of its frequencies
+        ("exponential", 1e3),
+    ],
+)
+def test_bound_holds_at_every_lag_of_the_paper_grid(paper: ModelParams, kernel: str, length: float) -> None:
+    """300 x 200 cells: the drawn periodic field's covariance at every lag between two cells is within the bound."""
+    sampler = CorrelatedSampler(paper, 500e6, kernel, length, field_tolerance=1e-3)
+    e = sampler.embedding
+    assert e.method in ("circulant", "cutoff-circulant") and e.covariance_error <= 1e-3, e
+    exact = CorrelatedSampler(paper, 500e6, kernel, length).embedding
+    assert e.numbers_per_sample < exact.numbers_per_sample  # the tolerance buys fewer normals
+    cov = _periodic_covariance(sampler)
+    mx = e.shape[1]
+    i, j = np.arange(paper.nz)[:, None], np.arange(paper.nx)[None, :]
+    target = correlation(kernel, np.hypot(i * paper.dz_m, j * paper.dx_m), length)
+    error = max(np.abs(cov[i, j] - target).max(), np.abs(cov[i, (mx - j) % mx] - target).max())
+    assert error <= e.covariance_error * (1 + 1e-9) + 1e-13, (error, e)
+
+
+def test_kronecker_bound_holds_on_the_paper_grid(paper: ModelParams) -> None:
+    """Long squared-exponential correlation: the low-rank factors' product is within the bound of rho (per axis)."""
+    for length in (1e-2, 0.1, 10.0):
+        sampler = CorrelatedSampler(paper, 500e6, "squared-exponential", length, field_tolerance=1e-3)
+        e = sampler.embedding
+        assert e.method == "kronecker" and e.covariance_error <= 1e-3, e
+        plan = sampler._plan
+        cz = plan.az @ plan.az.T  # type: ignore[union-attr]
+        cx = plan.ax_t.T @ plan.ax_t  # type: ignore[union-attr]
+        tz = correlation(
+            "squared-exponential",
+            np.abs(np.subtract.outer(np.arange(paper.nz), np.arange(paper.nz))) * paper.dz_m,
+            length,
+        )
+        tx = correlation(
+            "squared-exponential",
+            np.abs(np.subtract.outer(np.arange(paper.nx), np.arange(paper.nx))) * paper.dx_m,
+            length,
+        )
+        # Cz (x) Cx - Az Az^T (x) Ax Ax^T: each entry within the factors' largest errors (summed)
+        worst = np.abs(tz - cz).max() + np.abs(tx - cx).max()
+        assert worst <= e.covariance_error * (1 + 1e-9), (length, worst, e)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("kernel", "length"), [("exponential", 2e-4), ("squared-exponential", 2e-3)])
+def test_sample_covariance_is_within_bound_and_sampling_error(kernel: str, length: float) -> None:
+    """4000 drawn fields with a large tolerance (0.05): sample covariances at several lags within bound + 4.5 SE."""
+    params = make_params("paper", {"nx": 40, "nz": 30})
+    sampler = CorrelatedSampler(params, 100e6, kernel, length, field_tolerance=0.05)
+    bound = sampler.embedding.covariance_error
+    assert 0 < bound <= 0.05
+    g = sampler.gaussian(11, 0, 4000)
+    n = g.shape[0]
+    i0, j0 = params.nz // 3, params.nx // 3
+    for di, dj in ((0, 0), (0, 1), (1, 0), (2, 3), (0, 8), (5, 0)):
+        target = float(correlation(kernel, np.array(math.hypot(di * params.dz_m, dj * params.dx_m)), length))
+        estimate = float((g[:, i0, j0] * g[:, i0 + di, j0 + dj]).mean())
+        se = math.sqrt((1 + target**2) / n)  # standard error of a sample covariance of two standard normals
+        assert abs(estimate - target) <= bound + 4.5 * se, (di, dj, estimate, target, bound)
+
+
+#: sha256 (first 16 hex digits) of ``cells(7, 3, 6)`` on the paper grid, and of a 40-sample study, computed with
+#: the sampler as it was before ``field_tolerance`` existed (commit af12d7a): tolerance 0 must not change a bit.
+_BEFORE = {
+    ("exponential", 1e-4): "40355a6f83c09ab2",
+    ("exponential", 1e-3): "03403dcf915801b4",
+    ("exponential", 3e-2): "bfe6bbdfc13b2b52",
+    ("squared-exponential", 1e-3): "b47f26e10bd55f70",
+    ("squared-exponential", 3e-2): "95c2d0f2131012c9",
+    ("exponential", 1e-6): "107e48fb0bff8f48",
+}
+_BEFORE_STUDY = "cf3a261ae2527e1d"
+
+
+def _digest(*arrays: np.ndarray) -> str:
+    return hashlib.sha256(b"".join(a.tobytes() for a in arrays)).hexdigest()[:16]
+
+
+@pytest.mark.parametrize(("kernel", "length"), list(_BEFORE))
+def test_tolerance_zero_is_the_exact_sampler_bit_for_bit(paper: ModelParams, kernel: str, length: float) -> None:
+    for kwargs in ({}, {"field_tolerance": 0.0}, {"field_tolerance": 0}):
+        sampler = CorrelatedSampler(paper, 500e6, kernel, length, threads=1, **kwargs)
+        assert _digest(sampler.cells(7, 3, 6)) == _BEFORE[(kernel, length)]
+        assert sampler.embedding.field_tolerance == 0.0 and sampler.embedding.covariance_error <= 1e-9
+
+
+def test_tolerance_zero_study_is_unchanged(paper: ModelParams) -> None:
+    point = sm.StudyPoint(
+        mu=0.3, sigma_pa=500e6, kernel="exponential", correlation_m=1e-3, n_samples=40, seed=3, field_tolerance=0.0
+    )
+    r = sm.run_study(paper, point)
+    assert _digest(r.unstable_mask, r.frequency_hz, r.growth_rate_per_s) == _BEFORE_STUDY
+    assert r.field_tolerance is None and "field_tolerance" not in r.to_dict()
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length"), [("exponential", 1e-3), ("squared-exponential", 0.1), ("exponential", 1.0)]
+)
+def test_tolerant_fields_are_reproducible_from_the_seed(paper: ModelParams, kernel: str, length: float) -> None:
+    """Same seed, same fields: whatever the threads or the ranges; another seed, other fields."""
+    one = CorrelatedSampler(paper, 500e6, kernel, length, threads=1, field_tolerance=1e-3)
+    two = CorrelatedSampler(paper, 500e6, kernel, length, threads=2, field_tolerance=1e-3)
+    whole = one.cells(5, 0, 6)
+    np.testing.assert_array_equal(two.cells(5, 0, 6), whole)
+    np.testing.assert_array_equal(np.concatenate([one.cells(5, 0, 3), one.cells(5, 3, 6)]), whole)
+    np.testing.assert_array_equal(two.columns(5, 1, 4), one.columns(5, 1, 4))
+    assert not np.array_equal(one.cells(6, 0, 6), whole)
+    field = CorrelatedField(500e6, kernel, length, seed=5, sample=4, field_tolerance=1e-3)
+    np.testing.assert_array_equal(field.modulus(paper), whole[4])
+
+
+def test_study_names_tolerance_and_bound(paper: ModelParams) -> None:
+    point = sm.StudyPoint(
+        mu=0.3, sigma_pa=500e6, kernel="exponential", correlation_m=1.0, n_samples=24, seed=2, field_tolerance=1e-3
+    )
+    r = sm.run_study(paper, point, batch_size=8)
+    bound = CorrelatedSampler(paper, 500e6, "exponential", 1.0, field_tolerance=1e-3).embedding.covariance_error
+    assert r.field_tolerance == 1e-3 and r.covariance_error_bound == bound <= 1e-3
+    d = r.to_dict()
+    assert d["field_tolerance"] == 1e-3 and d["covariance_error_bound"] == bound
+    again = sm.run_study(paper, point, batch_size=5, threads=1)
+    np.testing.assert_array_equal(again.frequency_hz, r.frequency_hz)
+    assert again.to_dict() == d
+    assert point.covariance_error_bound(paper) == bound
+    # the study's samples are the field source's fields
+    cells = sm.montecarlo.sample_cells(paper, point, 0, 3)
+    np.testing.assert_array_equal(
+        cells, CorrelatedField(500e6, "exponential", 1.0, seed=2, field_tolerance=1e-3).cells(paper, 0, 3)
+    )
+
+
+@pytest.mark.parametrize("value", BAD)
+def test_bad_tolerances_are_rejected_by_name(small: ModelParams, value: float) -> None:
+    with pytest.raises(InvalidParameterError, match="field_tolerance") as info:
+        CorrelatedSampler(small, 100e6, "exponential", 1e-3, field_tolerance=value)
+    assert "below 1" in str(info.value) and "at least 0" in str(info.value)
+    point = sm.StudyPoint(
+        mu=0.3, sigma_pa=1e8, kernel="exponential", correlation_m=1e-3, n_samples=4, seed=0, field_tolerance=value
+    )
+    with pytest.raises(InvalidParameterError, match="field_tolerance"):
+        sm.run_study(small, point)
+    with pytest.raises(InvalidParameterError, match="field_tolerance"):
+        CorrelatedField(1e8, "exponential", 1e-3, field_tolerance=value).modulus(small)
+
+
+@pytest.mark.parametrize("value", ["0.1", None, True])
+def test_non_numbers_are_rejected(small: ModelParams, value: object) -> None:
+    with pytest.raises(InvalidParameterError, match="field_tolerance: must be a number"):
+        CorrelatedSampler(small, 100e6, "exponential", 1e-3, field_tolerance=value)  # type: ignore[arg-type]
+
+
+def test_patch_fields_take_no_tolerance(small: ModelParams) -> None:
+    point = sm.StudyPoint(mu=0.3, sigma_pa=1e8, patch_m=1e-3, n_samples=4, seed=0, field_tolerance=1e-3)
+    with pytest.raises(InvalidParameterError, match="field_tolerance: applies to correlated fields only"):
+        point.validate(small)
