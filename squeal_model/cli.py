@@ -24,8 +24,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .analysis import analyse, mu_grid, sweep
-from .correlated import KERNELS, MARGINALS
-from .errors import EquilibriumError, SquealError
+from .correlated import KERNELS, MARGINALS, validate_field_tolerance
+from .errors import EquilibriumError, InvalidParameterError, SquealError
 from .field_source import CorrelatedField, FieldSpec, FileField, PatchField, resolve_field, study_fields
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES
 from .montecarlo import StudyPoint, run_study
@@ -75,6 +75,14 @@ def _finite(text: str) -> float:
     return value
 
 
+def _field_tolerance(text: str) -> float:
+    """``--field-tolerance``: a finite number, ``0 <= T < 1`` (the core's rule and words)."""
+    try:
+        return validate_field_tolerance(_finite(text))
+    except InvalidParameterError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
+
+
 def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="paper", help=f"parameter preset: {', '.join(preset_names())} (default paper)")
     p.add_argument("--params", type=Path, metavar="FILE.json", help="JSON object of parameter overrides (SI units)")
@@ -100,14 +108,23 @@ def _add_correlated_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--kernel", choices=KERNELS, help="correlated random field with this kernel (instead of patches)")
     p.add_argument("--correlation-mm", type=_finite, help="correlation length l of the kernel (mm)")
     p.add_argument("--marginal", choices=MARGINALS, help="law of the cell modulus (default truncnormal)")
+    p.add_argument(
+        "--field-tolerance",
+        type=_field_tolerance,
+        metavar="T",
+        help="error allowed on every covariance entry of a correlated field, 0 <= T < 1 (default 0: exact); "
+        "faster, and the result names T and the bound reached",
+    )
 
 
 def _random_point(args: argparse.Namespace, *, mu: float, samples: int, seed: int) -> StudyPoint:
     """The study point of ``--sigma-mpa`` with ``--patch-mm`` or ``--kernel/--correlation-mm/--marginal``."""
-    correlated = [args.kernel, args.correlation_mm]
+    correlated = [args.kernel, args.correlation_mm, args.field_tolerance]
     if args.patch_mm is not None:
         if any(v is not None for v in correlated) or args.marginal is not None:
-            raise _UsageError("--patch-mm cannot be combined with --kernel/--correlation-mm/--marginal")
+            raise _UsageError(
+                "--patch-mm cannot be combined with --kernel/--correlation-mm/--marginal/--field-tolerance"
+            )
         return StudyPoint(
             mu=mu, sigma_pa=args.sigma_mpa * 1e6, patch_m=args.patch_mm * 1e-3, n_samples=samples, seed=seed
         )
@@ -123,6 +140,7 @@ def _random_point(args: argparse.Namespace, *, mu: float, samples: int, seed: in
         marginal=args.marginal or "truncnormal",
         n_samples=samples,
         seed=seed,
+        field_tolerance=0.0 if args.field_tolerance is None else args.field_tolerance,
     )
 
 
@@ -243,6 +261,8 @@ def _field_spec(args: argparse.Namespace) -> FieldSpec | None:
 
 
 def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
+    """The cell moduli of the field options; ``args.field_report``: what a result that used a tolerance adds."""
+    args.field_report = {}
     if args.kernel is not None or args.correlation_mm is not None or args.marginal is not None:
         if args.field is not None:
             raise _UsageError("--field cannot be combined with --kernel/--correlation-mm/--marginal")
@@ -251,8 +271,18 @@ def _field(args: argparse.Namespace, params: ModelParams) -> np.ndarray | None:
         point = _random_point(args, mu=0.0, samples=1, seed=args.seed or 0)  # checks the combination
         assert point.kernel is not None and point.correlation_m is not None
         # sample 0 of the study with this seed (squeal field writes the same)
-        spec = CorrelatedField(point.sigma_pa, point.kernel, point.correlation_m, point.marginal, point.seed)
-        return resolve_field(params, spec)
+        spec = CorrelatedField(
+            point.sigma_pa,
+            point.kernel,
+            point.correlation_m,
+            point.marginal,
+            point.seed,
+            field_tolerance=point.field_tolerance,
+        )
+        modulus, args.field_report = spec.modulus_and_report(params)
+        return modulus
+    if args.field_tolerance is not None:
+        raise _UsageError("--field-tolerance applies to correlated fields (--kernel and --correlation-mm)")
     return resolve_field(params, _field_spec(args))
 
 
@@ -263,6 +293,15 @@ def _progress_bar(total: int, unit: str) -> Any:
     except ImportError:
         return None
     return tqdm(total=total, unit=unit, file=sys.stderr, leave=False, disable=None)
+
+
+def _print_tolerance(report: dict[str, Any]) -> None:
+    """The line a text result that used ``--field-tolerance`` ends with."""
+    if report:
+        print(
+            f"  field tolerance {report['field_tolerance']:g}: every covariance entry of the field within "
+            f"{report['covariance_error_bound']:.3g} of rho"
+        )
 
 
 def _print_analysis(d: dict[str, Any]) -> None:
@@ -287,10 +326,12 @@ def _print_analysis(d: dict[str, Any]) -> None:
 def _cmd_analyse(args: argparse.Namespace) -> None:
     params = _load_params(args)
     result = analyse(params, mu=args.mu, modulus_pa=_field(args, params), tolerance=args.tolerance).to_dict()
+    result.update(args.field_report)
     if args.json:
         print(json.dumps(result))
     else:
         _print_analysis(result)
+        _print_tolerance(args.field_report)
 
 
 #: Sweeps with more points than this show a progress bar (unless --no-progress).
@@ -319,7 +360,7 @@ def _cmd_sweep(args: argparse.Namespace) -> None:
         if bar is not None:
             bar.close()
     if args.json:
-        _print_sweep_json(result)
+        _print_sweep_json(result, args.field_report)
         return
     names = [n for n in DOF_NAMES if n in result.branch_names]
     freq = [result.branch(n, result.frequency_hz) for n in names]
@@ -340,7 +381,7 @@ def _no_negative_zero(value: float) -> float:
     return 0.0 if abs(value) < 5e-4 else value
 
 
-def _print_sweep_json(result: Sweep) -> None:
+def _print_sweep_json(result: Sweep, extra: dict[str, Any]) -> None:
     """The ``sweep --json`` object, written point by point (a long sweep never becomes one big string)."""
     out = sys.stdout
     out.write('{"points": [')
@@ -350,7 +391,8 @@ def _print_sweep_json(result: Sweep) -> None:
         {"name": name, "mode_index": result.branch_mode[:, b].tolist()} for b, name in enumerate(result.branch_names)
     ]
     out.write('], "branches": ' + json.dumps(branches))
-    out.write(', "lock_in": ' + json.dumps([w.to_dict() for w in result.lock_in]) + "}\n")
+    out.write(', "lock_in": ' + json.dumps([w.to_dict() for w in result.lock_in]))
+    out.write("".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in extra.items()) + "}\n")
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
@@ -388,6 +430,7 @@ def _cmd_study(args: argparse.Namespace) -> None:
             f"  {i:4d} {s['min']:10.1f} {s['p05']:10.1f} {s['p50']:10.1f} {s['mean']:10.1f} "
             f"{s['p95']:10.1f} {s['max']:10.1f}"
         )
+    _print_tolerance({k: d[k] for k in ("field_tolerance", "covariance_error_bound") if k in d})
 
 
 #: Samples per chunk written by ``squeal field`` (bounds memory).
@@ -413,6 +456,7 @@ def _cmd_field(args: argparse.Namespace) -> None:
         kernel=point.kernel,
         correlation_m=point.correlation_m,
         marginal=point.marginal,
+        field_tolerance=point.field_tolerance,
     )
     for a in range(0, args.samples, _FIELD_CHUNK):
         b = min(args.samples, a + _FIELD_CHUNK)
@@ -420,6 +464,8 @@ def _cmd_field(args: argparse.Namespace) -> None:
     out.flush()
     del out
     print(f"{args.samples} fields of shape ({params.nz}, {params.nx}) in Pa written to {args.out}")
+    if isinstance(source, CorrelatedField):
+        _print_tolerance(source.tolerance_report(params))
 
 
 def _cmd_sensitivity(args: argparse.Namespace) -> None:
@@ -429,7 +475,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> None:
     if args.out is not None:
         _write_sensitivity(args.out, params, result, analyse(params, mu=args.mu, modulus_pa=field).equilibrium)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        print(json.dumps({**result.to_dict(), **args.field_report}))
         return
     a, b = result.pair
     if result.quantity == "growth_rate":

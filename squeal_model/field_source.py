@@ -178,6 +178,21 @@ class CorrelatedField(FieldSpec):
             params, self.sigma_pa, self.kernel, self.correlation_m, self.marginal, field_tolerance=self.field_tolerance
         )
 
+    def modulus_and_report(self, params: ModelParams) -> tuple[np.ndarray, dict[str, float]]:
+        """:meth:`modulus` and :meth:`tolerance_report` from one sampler (planned once)."""
+        i = whole("sample", self.sample, minimum=0)
+        sampler = self.sampler(params)
+        field: np.ndarray = sampler.cells(whole("seed", self.seed, minimum=0), i, i + 1)[0]
+        return field, self._report(sampler)
+
+    def _report(self, sampler: CorrelatedSampler) -> dict[str, float]:
+        if sampler.field_tolerance == 0.0:
+            return {}
+        return {
+            "field_tolerance": sampler.field_tolerance,
+            "covariance_error_bound": sampler.embedding.covariance_error,
+        }
+
     def tolerance_report(self, params: ModelParams) -> dict[str, float]:
         """``{"field_tolerance": t, "covariance_error_bound": b}`` for a field drawn with a tolerance, else ``{}``.
 
@@ -185,11 +200,7 @@ class CorrelatedField(FieldSpec):
         """
         if self.field_tolerance == 0.0:
             return {}
-        sampler = self.sampler(params)
-        return {
-            "field_tolerance": sampler.field_tolerance,
-            "covariance_error_bound": sampler.embedding.covariance_error,
-        }
+        return self._report(self.sampler(params))
 
 
 @dataclass(frozen=True, slots=True)

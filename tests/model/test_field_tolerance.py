@@ -205,3 +205,50 @@ def test_patch_fields_take_no_tolerance(small: ModelParams) -> None:
     point = sm.StudyPoint(mu=0.3, sigma_pa=1e8, patch_m=1e-3, n_samples=4, seed=0, field_tolerance=1e-3)
     with pytest.raises(InvalidParameterError, match="field_tolerance: applies to correlated fields only"):
         point.validate(small)
+
+
+# -- command line --
+_STUDY = ["study", "--mu", "0.3", "--sigma-mpa", "500", "--kernel", "exponential", "--correlation-mm", "1000"]
+_STUDY += ["--samples", "16", "--seed", "1", "--no-progress"]
+
+
+@pytest.mark.parametrize("value", ["-0.001", "1", "1.5", "nan", "inf", "-inf", "x"])
+def test_cli_rejects_bad_tolerances(capsys: pytest.CaptureFixture[str], value: str) -> None:
+    from squeal_model.cli import main
+
+    assert main([*_STUDY, "--field-tolerance", value]) == 2
+    err = capsys.readouterr().err
+    assert "argument --field-tolerance" in err and "Traceback" not in err
+
+
+def test_cli_tolerance_needs_a_correlated_field(capsys: pytest.CaptureFixture[str]) -> None:
+    from squeal_model.cli import main
+
+    assert main(["analyse", "--field-tolerance", "1e-3"]) == 2
+    assert "--field-tolerance applies to correlated fields" in capsys.readouterr().err
+    patch = ["study", "--mu", "0.3", "--sigma-mpa", "500", "--patch-mm", "1", "--samples", "4", "--seed", "1"]
+    assert main([*patch, "--field-tolerance", "1e-3"]) == 2
+    assert "--field-tolerance" in capsys.readouterr().err
+
+
+def test_cli_json_names_tolerance_and_bound(capsys: pytest.CaptureFixture[str], paper: ModelParams) -> None:
+    import json
+
+    from squeal_model.cli import main
+
+    bound = CorrelatedSampler(paper, 500e6, "exponential", 1.0, field_tolerance=1e-3).embedding.covariance_error
+    assert main([*_STUDY, "--field-tolerance", "1e-3", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["field_tolerance"] == 1e-3 and d["covariance_error_bound"] == bound
+    field = ["--sigma-mpa", "500", "--kernel", "exponential", "--correlation-mm", "1000", "--seed", "1"]
+    assert main(["analyse", *field, "--field-tolerance", "1e-3", "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert a["field_tolerance"] == 1e-3 and a["covariance_error_bound"] == bound
+    assert main(["analyse", *field, "--json"]) == 0  # exact: no such keys
+    assert "field_tolerance" not in json.loads(capsys.readouterr().out)
+    sweep = ["sweep", "--mu-start", "0.2", "--mu-stop", "0.3", "--mu-step", "0.05", *field]
+    assert main([*sweep, "--field-tolerance", "1e-3", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["field_tolerance"] == 1e-3 and s["covariance_error_bound"] == bound and len(s["points"]) == 3
+    assert main([*_STUDY, "--field-tolerance", "1e-3"]) == 0
+    assert "field tolerance 0.001: every covariance entry" in capsys.readouterr().out
