@@ -61,6 +61,7 @@ from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
+from .transient import TransientResult, TransientState, TransientSystem, advance_transient, transient
 
 try:
     #: The installed distribution's version, the one version string of the project (pyproject.toml).
@@ -103,6 +104,10 @@ __all__ = [
     "StudyPoint",
     "StudyResult",
     "Sweep",
+    "TransientResult",
+    "TransientState",
+    "TransientSystem",
+    "advance_transient",
     "analyse",
     "analyse_many",
     "assemble_stiffness",
@@ -130,6 +135,7 @@ __all__ = [
     "state_matrix",
     "summarise",
     "sweep",
+    "transient",
     "transition_matrix",
     "truncated_normal_pdf",
     "validate_field",

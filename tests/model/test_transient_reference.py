@@ -1,0 +1,67 @@
+"""Accuracy of the transient against the reference integrator of spec section 15.
+
+Until the first envelope peak the disc displacement must lie within 1e-6 of that peak of
+scipy's DOP853 at rtol 1e-10 on the same equations (tests/model/transient_reference.py).
+The fast cases use a 30 x 20 grid (kinks are ten times rarer, so the reference is
+affordable); the paper's 300 x 200 pad is the slow case.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from squeal_model import column_stiffness, homogeneous_field, make_params, sample_cell_modulus
+from squeal_model.params import ModelParams
+from squeal_model.transient import transient
+
+from .transient_reference import reference_transient
+
+SMALL = make_params("paper", {"nx": 30, "nz": 20})
+
+
+def _check(params: ModelParams, E: np.ndarray | None, mu: float, perturbation: float, max_s: float) -> None:
+    k = column_stiffness(params, homogeneous_field(params) if E is None else E)
+    r = transient(
+        params,
+        mu=mu,
+        duration_s=max_s,
+        column_stiffness=k,
+        perturbation_m=perturbation,
+        stop_at_first_peak=True,
+        name_branch=False,
+    )
+    assert r.first_peak_disc_displacement_m > 2 * perturbation  # it grew
+    until = r.t_s <= r.first_peak_time_s
+    q_eq = r.q[0].copy()
+    q_eq[0] = r.y_d_eq_m
+    ref = reference_transient(params, k, q_eq, r.q[0], r.t_s[until], mu=mu)
+    error = np.abs(ref[:, 0] - r.q[until, 0]).max()
+    assert error <= 1e-6 * r.first_peak_disc_displacement_m, (error, r.first_peak_disc_displacement_m)
+    assert r.min_contact_columns < r.equilibrium_contact_columns  # the kinks were exercised
+
+
+def test_undamped_small_grid() -> None:
+    _check(SMALL, None, 0.3, 1e-8, 0.05)
+
+
+def test_damped_small_grid() -> None:
+    p = SMALL.replace(disc_damping_ratio=0.005, pad_damping_ratio=0.002, tilt_damping_ratio=0.002)
+    _check(p, None, 0.3, 1e-8, 0.08)
+
+
+def test_patch_field_small_grid() -> None:
+    rng = np.random.default_rng(np.random.SeedSequence(1))  # unstable at mu = 0.3 (426 1/s)
+    E = sample_cell_modulus(SMALL, 500e6, 1.5e-3, rng)
+    _check(SMALL, E, 0.3, 1e-8, 0.08)
+
+
+def test_chamfered_small_grid() -> None:
+    p = SMALL.replace(chamfer_trailing_m=1e-3)  # the trailing column removed; still unstable (447 1/s)
+    assert not p.spring_columns[-1]
+    _check(p, None, 0.3, 1e-8, 0.08)
+
+
+@pytest.mark.slow
+def test_undamped_paper_pad_to_its_first_peak() -> None:
+    _check(make_params("paper"), None, 0.3, 1e-9, 0.03)
