@@ -32,6 +32,7 @@ from .montecarlo import StudyPoint, run_study
 from .params import ModelParams, make_params, preset_names
 from .results import Sweep
 from .sensitivity import Sensitivity, sensitivity
+from .transient import DEFAULT_OUTPUT_RATE_HZ, DEFAULT_PERTURBATION_M, TransientResult, transient
 
 __all__ = ["COMMAND_GROUP", "main"]
 
@@ -183,6 +184,38 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="also write sensitivity.png and sensitivity.csv to DIR")
 
+    # -- nonlinear transient (spec section 15) --
+    p = sub.add_parser("transient", help="nonlinear time response from the perturbed equilibrium (growth, saturation)")
+    _add_model_args(p)
+    p.add_argument("--mu", type=_finite, required=True, help="friction coefficient at t = 0")
+    p.add_argument(
+        "--mu-ramp",
+        type=_ramp,
+        metavar="T0:MU0,T1:MU1,...",
+        help="piecewise-linear mu(t) after t = 0 (times in ms; constant after the last point)",
+    )
+    p.add_argument(
+        "--support-displacement-ramp",
+        type=_ramp,
+        metavar="T0:U0,T1:U1,...",
+        help="piecewise-linear support displacement u(t) after t = 0 (times in ms, U in m)",
+    )
+    p.add_argument("--duration-ms", type=_finite, required=True, help="length of the run (ms)")
+    p.add_argument(
+        "--perturbation-m",
+        type=_finite,
+        default=DEFAULT_PERTURBATION_M,
+        help=f"disc displacement added to the equilibrium at t = 0 (m, default {DEFAULT_PERTURBATION_M:g})",
+    )
+    p.add_argument(
+        "--output-rate-hz",
+        type=_finite,
+        default=DEFAULT_OUTPUT_RATE_HZ,
+        help=f"rate of the time series (Hz, default {DEFAULT_OUTPUT_RATE_HZ:g})",
+    )
+    _add_field_args(p)
+    p.add_argument("--out", type=Path, metavar="DIR", help="write timeseries.csv and transient.png/.pdf to DIR")
+
     p = sub.add_parser("reproduce", help="make every figure of the paper, its data and a report of the targets")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     p.add_argument("--samples", type=_positive_int, default=1000, help="samples per study point (default 1000)")
@@ -209,6 +242,23 @@ def _build_parser() -> argparse.ArgumentParser:
             continue  # the package that provides the command is not importable here
         register(sub)
     return parser
+
+
+def _ramp(text: str) -> list[tuple[float, float]]:
+    """``"T0:V0,T1:V1,..."`` (times in ms) as ``[(t_s, value), ...]``."""
+    points = []
+    for item in text.split(","):
+        parts = item.strip().split(":")
+        if len(parts) != 2:
+            raise argparse.ArgumentTypeError(f"expected T:VALUE pairs separated by commas, got {item.strip()!r}")
+        try:
+            t_ms, value = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected numbers in {item.strip()!r}") from None
+        if not (math.isfinite(t_ms) and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"expected finite numbers in {item.strip()!r}")
+        points.append((t_ms * 1e-3, value))
+    return points
 
 
 def _load_params(args: argparse.Namespace) -> ModelParams:
@@ -501,6 +551,107 @@ def _write_sensitivity(out: Path, params: ModelParams, result: Sensitivity, equi
         raise _UsageError(f"--out {str(out)!r}: cannot write sensitivity.png ({exc.strerror})") from None
 
 
+def _cmd_transient(args: argparse.Namespace) -> None:
+    params = _load_params(args)
+    modulus = _field(args, params)
+    if args.out is not None:
+        _plots_available("transient --out")
+    result = transient(
+        params,
+        mu=args.mu,
+        duration_s=args.duration_ms * 1e-3,
+        modulus_pa=modulus,
+        perturbation_m=args.perturbation_m,
+        mu_ramp=args.mu_ramp,
+        support_displacement_ramp=args.support_displacement_ramp,
+        output_rate_hz=args.output_rate_hz,
+        tolerance=args.tolerance,
+    )
+    if args.out is not None:
+        _write_transient(args.out, result)
+    d = result.summary()
+    if args.json:
+        print(json.dumps(d))
+        return
+    fit = d["growth_rate_fit_per_s"]
+    print(f"transient at mu = {d['mu']:g} over {d['duration_s'] * 1e3:g} ms (perturbation {d['perturbation_m']:g} m)")
+    print(f"  modes' largest growth rate {d['cea_growth_rate_per_s']:10.2f} 1/s")
+    print(f"  fitted envelope growth     {'-' if fit is None else f'{fit:10.2f}':>10} 1/s")
+    print(
+        f"  first peak                 {d['first_peak_disc_displacement_m']:10.4g} m at "
+        f"{d['first_peak_time_s'] * 1e3:.2f} ms"
+    )
+    print(f"  peak disc velocity         {d['peak_disc_velocity_m_per_s']:10.4g} m/s")
+    print(f"  RMS disc velocity          {d['rms_disc_velocity_m_per_s']:10.4g} m/s (last half)")
+    print(
+        f"  columns in contact         {d['min_contact_columns']:10d} at least, "
+        f"{d['equilibrium_contact_columns']} at equilibrium{' (separated)' if d['separated'] else ''}"
+    )
+    if d["dominant_frequency_hz"] is not None:
+        branch = f" ({d['dominant_branch']} branch)" if d["dominant_branch"] else ""
+        print(f"  dominant frequency         {d['dominant_frequency_hz']:10.1f} Hz{branch}")
+
+
+#: Header of ``timeseries.csv`` (SI units).
+TIMESERIES_HEADER = "t_s,y_d_m,y_p_m,phi_rad,v_d_m_per_s,v_p_m_per_s,omega_rad_per_s,normal_force_n,contact_columns"
+
+
+def _plots_available(command: str) -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise _UsageError(
+            f"squeal {command} needs the plots extra ({exc.name or exc} is missing): pip install 'squeal[plots]'"
+        ) from None
+
+
+def _write_transient(out: Path, r: TransientResult) -> None:
+    """Write ``timeseries.csv`` (17 significant digits) and ``transient.png`` (300 dpi) / ``transient.pdf``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _UsageError(f"--out {str(out)!r}: cannot create the directory ({exc.strerror})") from None
+    table = np.column_stack([r.t_s, r.q, r.q_dot, r.normal_force_n])
+    lines = [TIMESERIES_HEADER]
+    lines += [
+        ",".join(f"{v:.17g}" for v in row) + f",{int(c)}"
+        for row, c in zip(table.tolist(), r.contact_columns.tolist(), strict=True)
+    ]
+    try:
+        (out / "timeseries.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise _UsageError(f"--out {str(out)!r}: cannot write timeseries.csv ({exc.strerror})") from None
+    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    top, middle, bottom = fig.subplots(3, 1, sharex=True, height_ratios=(1.4, 1.0, 1.0))
+    t_ms = r.t_s * 1e3
+    top.plot(t_ms, (r.q[:, 0] - r.y_d_eq_m) * 1e9, color="C0", linewidth=0.4, label="y_d - y_d,eq")
+    top.plot(r.extreme_t_s * 1e3, r.envelope_m * 1e9, color="C3", linewidth=1.0, label="envelope")
+    top.plot(r.extreme_t_s * 1e3, -r.envelope_m * 1e9, color="C3", linewidth=1.0)
+    top.axvline(r.first_peak_time_s * 1e3, color="0.5", linewidth=0.8, linestyle="--", label="first peak")
+    top.set_ylabel("disc displacement (nm)")
+    top.legend(loc="upper left", fontsize=8)
+    fit = "-" if r.growth_rate_fit_per_s is None else f"{r.growth_rate_fit_per_s:.1f}"
+    top.set_title(
+        f"mu = {r.mu0:g}: modes {r.cea_growth_rate_per_s:.1f} 1/s, envelope {fit} 1/s, "
+        f"first peak {r.first_peak_disc_displacement_m:.3g} m",
+        fontsize=10,
+    )
+    middle.plot(t_ms, r.contact_length_m * 1e3, color="C2", linewidth=0.6)
+    middle.set_ylabel("contact length (mm)")
+    bottom.plot(t_ms, r.normal_force_n, color="C1", linewidth=0.6)
+    bottom.set_ylabel("normal force (N)")
+    bottom.set_xlabel("time (ms)")
+    for name, dpi in (("transient.png", 300), ("transient.pdf", None)):
+        try:
+            fig.savefig(out / name, dpi=dpi)
+        except OSError as exc:
+            raise _UsageError(f"--out {str(out)!r}: cannot write {name} ({exc.strerror})") from None
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> None:
     try:
         from .paper.run import reproduce
@@ -539,6 +690,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "study": _cmd_study,
     "field": _cmd_field,
     "sensitivity": _cmd_sensitivity,
+    "transient": _cmd_transient,
     "reproduce": _cmd_reproduce,
     "calibrate": _cmd_calibrate,
 }
