@@ -65,3 +65,40 @@ def test_chamfered_small_grid() -> None:
 @pytest.mark.slow
 def test_undamped_paper_pad_to_its_first_peak() -> None:
     _check(make_params("paper"), None, 0.3, 1e-9, 0.03)
+
+
+@pytest.mark.slow
+def test_ramps_of_mu_and_u_converge_at_second_order_in_the_hold() -> None:
+    """A ramped mu(t) and u(t) are held at their midpoint over each interval (the exponential
+    midpoint rule): the error against the reference on the true ramps falls as the square of
+    the interval, and at the default 2 us it is a few 1e-6 of the motion."""
+    p = SMALL
+    k = column_stiffness(p, homogeneous_field(p))
+    u0 = p.support_displacement_m
+    errors = []
+    for step in (2e-6, 1e-5):
+        r = transient(
+            p,
+            mu=0.29,
+            mu_ramp=[(0.02, 0.31)],
+            support_displacement_ramp=[(0.02, 1.1 * u0)],
+            duration_s=0.02,
+            perturbation_m=1e-8,
+            name_branch=False,
+            ramp_step_s=step,
+        )
+        q_eq = r.q[0].copy()
+        q_eq[0] = r.y_d_eq_m
+        ref = reference_transient(
+            p,
+            k,
+            q_eq,
+            r.q[0],
+            r.t_s,
+            mu=lambda t: 0.29 + 0.02 * min(t, 0.02) / 0.02,
+            u=lambda t: u0 * (1 + 0.1 * min(t, 0.02) / 0.02),
+        )
+        motion = np.abs(ref[:, 0] - ref[0, 0]).max()
+        errors.append(np.abs(ref[:, 0] - r.q[:, 0]).max() / motion)
+    assert errors[0] < 1e-5
+    assert errors[1] / errors[0] == pytest.approx(25, rel=0.3)  # (1e-5 / 2e-6)^2
