@@ -56,10 +56,27 @@ from .modes import (
     mass_diagonal,
     state_matrices,
 )
-from .montecarlo import StudyPoint, run_studies, run_study, sample_range, summarise, wilson_interval
+from .montecarlo import (
+    StudyPoint,
+    run_studies,
+    run_study,
+    run_transient_study,
+    sample_range,
+    summarise,
+    wilson_interval,
+)
 from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
-from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
+from .results import (
+    Analysis,
+    Equilibrium,
+    FrequencyStats,
+    LockInWindow,
+    Mode,
+    StudyResult,
+    Sweep,
+    TransientStudyResult,
+)
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
 from .transient import TransientResult, TransientState, TransientSystem, advance_transient, transient
 
@@ -106,6 +123,7 @@ __all__ = [
     "Sweep",
     "TransientResult",
     "TransientState",
+    "TransientStudyResult",
     "TransientSystem",
     "advance_transient",
     "analyse",
@@ -126,6 +144,7 @@ __all__ = [
     "resolve_field",
     "run_studies",
     "run_study",
+    "run_transient_study",
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",

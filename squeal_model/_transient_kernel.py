@@ -38,8 +38,8 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def _njit(f: _F) -> _F:
-    """Compile ``f`` (numba, cached on disk) keeping its signature for the type checker."""
-    return cast(_F, _compile(cache=True)(f))
+    """Compile ``f`` (numba, cached on disk, without the GIL: samples run on threads) keeping its signature."""
+    return cast(_F, _compile(cache=True, nogil=True)(f))
 
 
 __all__ = [

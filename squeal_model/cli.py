@@ -28,7 +28,7 @@ from .correlated import KERNELS, MARGINALS
 from .errors import EquilibriumError, SquealError
 from .field_source import CorrelatedField, FieldSpec, FileField, PatchField, resolve_field, study_fields
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, DOF_NAMES
-from .montecarlo import StudyPoint, run_study
+from .montecarlo import DEFAULT_AUDIBLE_VELOCITY_M_PER_S, StudyPoint, run_study, run_transient_study
 from .params import ModelParams, make_params, preset_names
 from .results import Sweep
 from .sensitivity import Sensitivity, sensitivity
@@ -159,6 +159,20 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=_positive_int, default=1024, help="samples per vectorised batch")
     p.add_argument("--histogram-bins", type=_positive_int, help="add frequency histograms to the JSON")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument(
+        "--transient-max-ms",
+        type=_finite,
+        metavar="D",
+        help="also run each sample's nonlinear transient until its first peak or D ms (spec section 15)",
+    )
+    p.add_argument(
+        "--audible-velocity-m-per-s",
+        type=_finite,
+        default=None,
+        metavar="V",
+        help=f"with --transient-max-ms: a sample is audible when its peak disc velocity exceeds V "
+        f"(default {DEFAULT_AUDIBLE_VELOCITY_M_PER_S:g})",
+    )
 
     # -- random fields to a file (spec sections 5 and 11) --
     p = sub.add_parser("field", help="write the random fields of a study to a .npy file, shape (samples, nz, nx), Pa")
@@ -406,6 +420,11 @@ def _print_sweep_json(result: Sweep) -> None:
 def _cmd_study(args: argparse.Namespace) -> None:
     params = _load_params(args)
     point = _random_point(args, mu=args.mu, samples=args.samples, seed=args.seed)
+    if args.transient_max_ms is not None:
+        _transient_study(args, params, point)
+        return
+    if args.audible_velocity_m_per_s is not None:
+        raise _UsageError("--audible-velocity-m-per-s needs --transient-max-ms")
     bar = None if args.no_progress else _progress_bar(args.samples, "sample")
     progress = None if bar is None else (lambda done, total: bar.update(done - bar.n))
 
@@ -437,6 +456,54 @@ def _cmd_study(args: argparse.Namespace) -> None:
         print(
             f"  {i:4d} {s['min']:10.1f} {s['p05']:10.1f} {s['p50']:10.1f} {s['mean']:10.1f} "
             f"{s['p95']:10.1f} {s['max']:10.1f}"
+        )
+
+
+def _transient_study(args: argparse.Namespace, params: ModelParams, point: StudyPoint) -> None:
+    """``squeal study --transient-max-ms``: the modal study and each sample's transient (threads: --workers)."""
+    if args.transient_max_ms <= 0:
+        raise _UsageError(f"--transient-max-ms must be positive, got {args.transient_max_ms:g}")
+    bar = None if args.no_progress else _progress_bar(args.samples, "sample")
+    progress = None if bar is None else (lambda done, total: bar.update(done - bar.n))
+    limit = DEFAULT_AUDIBLE_VELOCITY_M_PER_S if args.audible_velocity_m_per_s is None else args.audible_velocity_m_per_s
+    try:
+        result = run_transient_study(
+            params,
+            point,
+            max_duration_s=args.transient_max_ms * 1e-3,
+            audible_velocity_m_per_s=limit,
+            tolerance=args.tolerance,
+            batch_size=args.batch_size,
+            threads=args.workers if args.workers > 1 else None,
+            progress=progress,
+            histogram_bins=args.histogram_bins,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return
+    t = d["transient"]
+    lo, hi = d["ci95"]
+    print(
+        f"{d['unstable']} of {d['samples']} samples unstable ({100 * d['unstable_fraction']:.1f} %, "
+        f"95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+    )
+    alo, ahi = t["audible_ci95"]
+    print(
+        f"{t['audible']} audible (peak disc velocity > {t['audible_velocity_m_per_s']:g} m/s): "
+        f"{100 * t['audible_fraction']:.1f} %, 95 % CI {100 * alo:.1f}-{100 * ahi:.1f} %"
+    )
+    print(f"  unstable but quiet (saturated below the threshold): {t['unstable_quiet']}")
+    within = f"{t['max_duration_s'] * 1e3:g} ms"
+    print(f"  unstable, not saturated within {within} (counted apart): {t['unstable_unsaturated']}")
+    pv = t["unstable_peak_velocity_m_per_s"]
+    if pv is not None:
+        print(
+            f"  peak disc velocity of the unstable samples (m/s): p05 {pv['p05']:.3g}  p50 {pv['p50']:.3g}  "
+            f"p95 {pv['p95']:.3g}"
         )
 
 

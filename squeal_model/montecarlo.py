@@ -26,15 +26,18 @@ from .errors import CancelledError, InvalidParameterError
 from .fields import PatchSampler, validate_random_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, complex_modes_batch, validate_tolerance
 from .params import ModelParams
-from .results import FrequencyStats, StudyResult
+from .results import FrequencyStats, StudyResult, TransientStudyResult
 
 __all__ = [
+    "DEFAULT_AUDIBLE_VELOCITY_M_PER_S",
+    "DEFAULT_TRANSIENT_MAX_S",
     "RNG_BLOCK",
     "SHARED_MAX_SAMPLES",
     "SampleBatch",
     "StudyPoint",
     "run_studies",
     "run_study",
+    "run_transient_study",
     "sample_cells",
     "sample_range",
     "summarise",
@@ -50,6 +53,11 @@ SHARED_MAX_SAMPLES = 4096
 _DEFAULT_THREADS = 2
 
 Sampler = PatchSampler | CorrelatedSampler
+
+#: A transient study's samples run until their first peak or this long (s, spec section 15).
+DEFAULT_TRANSIENT_MAX_S = 0.2
+#: Peak disc velocity above which a sample counts as audible (m/s, spec section 15).
+DEFAULT_AUDIBLE_VELOCITY_M_PER_S = 1e-3
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -491,3 +499,93 @@ def run_studies(
             # run_study's default batches (the result does not depend on them)
             finish(i, summarise([_solve_batch(params, point.mu, a, k[a:b], tolerance) for a, b in _chunks(n, 1024)]))
     return [r for r in results if r is not None]
+
+
+def run_transient_study(
+    params: ModelParams,
+    point: StudyPoint,
+    *,
+    max_duration_s: float = DEFAULT_TRANSIENT_MAX_S,
+    audible_velocity_m_per_s: float = DEFAULT_AUDIBLE_VELOCITY_M_PER_S,
+    perturbation_m: float = 1e-9,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+    batch_size: int = 1024,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    cancelled: Callable[[], bool] | None = None,
+    histogram_bins: int | None = None,
+) -> TransientStudyResult:
+    """A study point whose every sample also runs the nonlinear transient (spec section 15).
+
+    Sample ``i`` is the field of sample ``i`` of :func:`run_study` with the same point (the
+    same random streams, the same column stiffnesses, the same equilibria and modes); its
+    transient starts from that equilibrium plus a disc displacement ``perturbation_m`` and
+    runs until its first peak or ``max_duration_s``. The samples' transients run on
+    ``threads`` threads (the compiled loop releases the GIL); the result does not depend on
+    their number.
+
+    Returns
+    -------
+    TransientStudyResult
+        The modal study and, per sample, the peak disc velocity and first peak.
+    """
+    from .transient import TransientSystem, saturation
+
+    point.validate(params)
+    validate_tolerance(tolerance)
+    whole("batch_size", batch_size, minimum=1)
+    max_s = non_negative_real("max_duration_s", max_duration_s, what="maximum duration")
+    if max_s <= 0:
+        raise InvalidParameterError("max_duration_s", f"must be positive, got {max_s:g}")
+    limit = non_negative_real("audible_velocity_m_per_s", audible_velocity_m_per_s, what="velocity threshold")
+    n_threads = _thread_count(threads)
+    n = int(point.n_samples)
+    sampler = point.sampler(params)
+    batches: list[SampleBatch] = []
+    peak_v = np.empty(n)
+    peak_y = np.empty(n)
+    peak_t = np.empty(n)
+    saturated = np.empty(n, dtype=bool)
+
+    def one(task: tuple[int, np.ndarray, np.ndarray]) -> None:
+        i, k, q = task
+        r = saturation(
+            TransientSystem(params, k), mu=point.mu, max_duration_s=max_s, perturbation_m=perturbation_m, q_eq=q
+        )
+        peak_v[i] = r.peak_disc_velocity_m_per_s
+        peak_y[i] = r.first_peak_disc_displacement_m
+        peak_t[i] = r.first_peak_time_s
+        saturated[i] = r.saturated
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n_threads) as pool:
+        for a, b in _chunks(n, batch_size):
+            if cancelled is not None and cancelled():
+                raise CancelledError(f"study cancelled after {a} of {n} samples")
+            k = _column_draws(sampler, point.seed, a, b)
+            eq = solve_equilibrium_batch(params, k, point.mu)
+            modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
+            batches.append(
+                SampleBatch(
+                    start=a,
+                    stop=b,
+                    unstable=modes.system_unstable,
+                    frequency_hz=modes.frequency_hz,
+                    growth_rate_per_s=modes.growth_rate_per_s,
+                )
+            )
+            kk = np.ascontiguousarray(k)
+            list(pool.map(one, [(a + j, kk[j], eq.q[j]) for j in range(b - a)]))
+            if progress is not None:
+                progress(b, n)
+    return TransientStudyResult(
+        modal=summarise(batches, histogram_bins=histogram_bins),
+        max_duration_s=max_s,
+        audible_velocity_m_per_s=limit,
+        perturbation_m=perturbation_m,
+        peak_velocity_m_per_s=peak_v,
+        first_peak_m=peak_y,
+        first_peak_time_s=peak_t,
+        saturated=saturated,
+    )

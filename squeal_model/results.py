@@ -11,6 +11,7 @@ import numpy as np
 from .modes import DOF_NAMES
 
 __all__ = [
+    "TRANSIENT_PERCENTILES",
     "Analysis",
     "Equilibrium",
     "FrequencyStats",
@@ -19,6 +20,7 @@ __all__ = [
     "StudyResult",
     "Sweep",
     "SweepPoint",
+    "TransientStudyResult",
 ]
 
 
@@ -389,3 +391,89 @@ class StudyResult:
             "ci95": list(self.ci95),
             "modes": [{"frequency_hz": m.to_dict()} for m in self.modes],
         }
+
+
+#: Percentiles of the saturated peak velocity a transient study reports.
+TRANSIENT_PERCENTILES = (5, 25, 50, 75, 95)
+
+
+def _percentiles(values: np.ndarray) -> dict[str, float] | None:
+    if values.size == 0:
+        return None
+    q = np.percentile(values, TRANSIENT_PERCENTILES)
+    out = {"min": float(values.min())}
+    out.update({f"p{p:02d}": float(v) for p, v in zip(TRANSIENT_PERCENTILES, q, strict=True)})
+    out["max"] = float(values.max())
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class TransientStudyResult:
+    """A Monte-Carlo point with the modes and the transient of every sample (spec section 15).
+
+    Attributes
+    ----------
+    modal
+        The modal study of the same samples (identical to :func:`squeal_model.run_study`'s).
+    max_duration_s, audible_velocity_m_per_s, perturbation_m
+        Each sample's run ends at its first peak or ``max_duration_s``; a sample is audible when
+        its peak disc velocity exceeds ``audible_velocity_m_per_s``.
+    peak_velocity_m_per_s, first_peak_m, first_peak_time_s, saturated
+        Per sample ``(samples,)``: peak disc velocity and first peak until the end of its run,
+        and whether it reached its first peak within ``max_duration_s``.
+    """
+
+    modal: StudyResult
+    max_duration_s: float
+    audible_velocity_m_per_s: float
+    perturbation_m: float
+    peak_velocity_m_per_s: np.ndarray = field(repr=False, compare=False)
+    first_peak_m: np.ndarray = field(repr=False, compare=False)
+    first_peak_time_s: np.ndarray = field(repr=False, compare=False)
+    saturated: np.ndarray = field(repr=False, compare=False)
+
+    @property
+    def audible_mask(self) -> np.ndarray:
+        """Samples whose peak velocity exceeds the threshold (a run that had not saturated can only grow)."""
+        mask: np.ndarray = self.peak_velocity_m_per_s > self.audible_velocity_m_per_s
+        return mask
+
+    @property
+    def audible(self) -> int:
+        """Number of audible samples."""
+        return int(self.audible_mask.sum())
+
+    @property
+    def unstable_quiet(self) -> int:
+        """Samples the modes call unstable that saturate below the threshold (the CEA's over-prediction)."""
+        return int((self.modal.unstable_mask & self.saturated & ~self.audible_mask).sum())
+
+    @property
+    def unstable_unsaturated(self) -> int:
+        """Samples the modes call unstable that had not reached their first peak within the maximum duration."""
+        return int((self.modal.unstable_mask & ~self.saturated).sum())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping: the modal study's keys plus ``transient``."""
+        from .montecarlo import wilson_interval  # results must not import the engine at module level
+
+        n = self.modal.samples
+        sat = self.saturated
+        unstable = self.modal.unstable_mask
+        d = self.modal.to_dict()
+        d["transient"] = {
+            "max_duration_s": self.max_duration_s,
+            "audible_velocity_m_per_s": self.audible_velocity_m_per_s,
+            "perturbation_m": self.perturbation_m,
+            "audible": self.audible,
+            "audible_fraction": self.audible / n,
+            "audible_ci95": list(wilson_interval(self.audible, n)),
+            "unstable_quiet": self.unstable_quiet,
+            "unstable_unsaturated": self.unstable_unsaturated,
+            "stable_audible": int((self.audible_mask & ~unstable).sum()),
+            "saturated": int(sat.sum()),
+            "peak_velocity_m_per_s": _percentiles(self.peak_velocity_m_per_s[sat]),
+            "unstable_peak_velocity_m_per_s": _percentiles(self.peak_velocity_m_per_s[sat & unstable]),
+            "unstable_first_peak_m": _percentiles(self.first_peak_m[sat & unstable]),
+        }
+        return d

@@ -59,10 +59,12 @@ __all__ = [
     "MAX_DURATION_S",
     "MAX_OUTPUT_SAMPLES",
     "PiecewiseLinear",
+    "Saturation",
     "TransientResult",
     "TransientState",
     "TransientSystem",
     "advance_transient",
+    "saturation",
     "transient",
 ]
 
@@ -399,15 +401,19 @@ class TransientSystem:
             return q, 0, 0
         return q, int(closed[0]), int(closed[-1]) + 1
 
-    def initial_state(self, mu: float, u: float, perturbation_m: float) -> TransientState:
+    def initial_state(
+        self, mu: float, u: float, perturbation_m: float, q_eq: np.ndarray | None = None
+    ) -> TransientState:
         """The static equilibrium at ``mu``, ``u`` plus a disc displacement, at rest, at ``t = 0``.
+
+        ``q_eq`` is that equilibrium when the caller has it already (a study's batch).
 
         Raises
         ------
         InvalidParameterError
             When the perturbation opens every spring column.
         """
-        q, _, _ = self.equilibrium(mu, u)
+        q = self.equilibrium(mu, u)[0] if q_eq is None else np.asarray(q_eq, dtype=float)
         z = np.concatenate([q, np.zeros(3)])
         z[0] += perturbation_m
         delta = self.compression(z)
@@ -436,6 +442,57 @@ def advance_transient(
     mu_ = real("mu", mu, minimum=0.0, maximum=MAX_MU, what="friction coefficient")
     u = real("support_displacement_m", support_displacement_m, what="support displacement")
     return system.hold(state, state.t_s + dt, mu_, u)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Saturation:
+    """How far one transient grows before its first peak (spec section 15, the Monte-Carlo use).
+
+    Attributes
+    ----------
+    peak_disc_velocity_m_per_s
+        Largest ``|y_d'|`` until the first peak (or the maximum duration).
+    first_peak_disc_displacement_m, first_peak_time_s
+        The first envelope peak of ``|y_d - y_d,eq|`` and its time.
+    saturated
+        Whether the first peak came within the maximum duration (else the numbers are what the
+        response had reached by then, lower bounds of its saturation).
+    """
+
+    peak_disc_velocity_m_per_s: float
+    first_peak_disc_displacement_m: float
+    first_peak_time_s: float
+    saturated: bool
+
+
+def saturation(
+    system: TransientSystem,
+    *,
+    mu: float,
+    max_duration_s: float,
+    perturbation_m: float = DEFAULT_PERTURBATION_M,
+    q_eq: np.ndarray | None = None,
+) -> Saturation:
+    """Run a transient of ``system`` at ``mu`` (``u`` of its parameters) until its first peak or ``max_duration_s``.
+
+    No output series: only the extrema and the velocity peak are kept (the study's per-sample run).
+    """
+    duration = real("max_duration_s", max_duration_s, positive=True, maximum=MAX_DURATION_S, what="duration")
+    u = system.params.support_displacement_m
+    state = system.initial_state(mu, u, perturbation_m, q_eq)
+    y_eq = float(state.z[0]) - perturbation_m
+    buffers = _Buffers(_NO_TIMES, max(1024, int(4 * duration * 20_000)), system.m)
+    buffers.extremum(0.0, float(state.z[0]), y_eq)
+    state, stopped = system.hold(state, duration, mu, u, buffers, last=True, y_eq=y_eq, stop_at_first_peak=True)
+    n = int(buffers.ext_n[0])
+    env = np.abs(buffers.ext_y[:n] - y_eq)
+    i, _ = first_peak(buffers.ext_t[:n], env)
+    return Saturation(
+        peak_disc_velocity_m_per_s=float(buffers.stats[_k.S_PEAK_V]),
+        first_peak_disc_displacement_m=float(env[i]),
+        first_peak_time_s=float(buffers.ext_t[i]),
+        saturated=stopped,
+    )
 
 
 # --------------------------------------------------------------------------------------
