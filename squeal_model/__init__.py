@@ -61,6 +61,7 @@ from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
+from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
 
 try:
     #: The installed distribution's version, the one version string of the project (pyproject.toml).
@@ -103,6 +104,10 @@ __all__ = [
     "StudyPoint",
     "StudyResult",
     "Sweep",
+    "UQModel",
+    "UQResult",
+    "UQSpec",
+    "UQUnavailableError",
     "analyse",
     "analyse_many",
     "assemble_stiffness",
@@ -116,11 +121,13 @@ __all__ = [
     "make_params",
     "mass_diagonal",
     "mu_grid",
+    "parse_spec",
     "preset_names",
     "propagate",
     "resolve_field",
     "run_studies",
     "run_study",
+    "run_uq",
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",

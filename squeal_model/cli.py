@@ -200,6 +200,16 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
+    # -- uncertainty propagation (spec section 16) --
+    p = sub.add_parser("uq", help="probability of squeal over design tolerances, Sobol' indices, rare events")
+    p.add_argument("--spec", type=Path, required=True, metavar="F.json", help="the uncertainty description (JSON)")
+    p.add_argument("--method", choices=("mc", "qmc", "sobol", "subset", "pce"), default="mc")
+    p.add_argument("--samples", type=_positive_int, required=True, help="samples (sobol: base; subset: per level)")
+    p.add_argument("--seed", type=_non_negative_int, required=True, help="seed of the inputs and the fields")
+    p.add_argument("--workers", type=_positive_int, default=1, help="processes (default 1; the same result)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write report.md, figures (PNG + PDF) and samples.csv")
+
     for name, handler in _COMMANDS.items():
         sub.choices[name].set_defaults(handler=handler)
     for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
@@ -533,7 +543,49 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
     print(f"cost {d['cost']:.3g} after {d['evaluations']} evaluations")
 
 
+def _cmd_uq(args: argparse.Namespace) -> None:
+    from .uq import run_uq
+
+    try:
+        data = json.loads(args.spec.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise _UsageError(f"--spec {str(args.spec)!r}: cannot read it ({exc.strerror})") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise _UsageError(f"--spec {str(args.spec)!r}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise _UsageError(f"--spec {str(args.spec)!r}: expected a JSON object")
+    result = run_uq(data, method=args.method, samples=args.samples, seed=args.seed, workers=args.workers)
+    if args.out is not None:
+        try:
+            from .uq_report import write_report
+        except ImportError as exc:
+            raise _UsageError(
+                f"squeal uq --out needs the plots extra ({exc.name or exc} is missing): pip install 'squeal[plots]'"
+            ) from None
+        try:
+            write_report(args.out, result, data)
+        except OSError as exc:
+            raise _UsageError(f"--out {str(args.out)!r}: cannot write the report ({exc.strerror or exc})") from None
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return
+    lo, hi = d["interval"]
+    print(f"{d['method']}: P({d['quantity']}) = {d['probability']:.4g}, 95 % [{lo:.4g}, {hi:.4g}]")
+    print(f"  {d['samples']} samples, {d['model_evaluations']} model runs, seed {d['seed']}")
+    for kind in ("first", "total"):
+        for name, v in d.get(kind, {}).items():
+            print(f"  {kind:5s} {name:30s} {v['value']:+.4f}  [{v['low']:+.4f}, {v['high']:+.4f}]")
+    if "cov" in d:
+        print(f"  coefficient of variation {d['cov']:.3g} over {len(d['levels'])} levels")
+    if "q2" in d:
+        print(f"  surrogate Q2 (leave-one-out) {d['q2']:.4f}, surrogate probability {d['surrogate_probability']:.4g}")
+    if args.out is not None:
+        print(f"  report written to {args.out / 'report.md'}")
+
+
 _COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
+    "uq": _cmd_uq,
     "analyse": _cmd_analyse,
     "sweep": _cmd_sweep,
     "study": _cmd_study,
