@@ -502,8 +502,9 @@ class UQModel:
             ref_h = p.homogeneous_column_stiffness_n_per_m
             a = (e0 / p.young_modulus_pa) * (p.pad_thickness_m / t)
             b = (sigma / self._sigma_ref()) * (p.pad_thickness_m / t)
-            k = a[:, None] * ref_h + b[:, None] * (k - ref_h)
-            k = np.asfortranarray(k)
+            k -= ref_h  # in place (k is this batch's own array): a k_h + b (k - k_h)
+            k *= b[:, None]
+            k += (a * ref_h)[:, None]
         return k
 
     def _sigma_ref(self) -> float:
@@ -538,12 +539,20 @@ class UQModel:
                 out[rows] = sampler.columns(self.seed, lo, hi, threads=threads)[ids[rows] - lo]
             return out
         assert isinstance(sampler, PatchSampler)
+        first, last = int(ids[0]), int(ids[-1]) + 1
+        contiguous = bool(last - first == ids.size and (np.diff(ids) == 1).all())
 
         def draw(a: int, b: int) -> None:
             scratch = np.empty((RNG_BLOCK, sampler.n_normal + sampler.n_truncated))
             for blk in blocks[a:b].tolist():
-                rows = np.flatnonzero(ids // RNG_BLOCK == blk)
                 z, t = sampler.draw_normals(block_generator(self.seed, blk), RNG_BLOCK, out=scratch)
+                if contiguous:  # consecutive samples (the usual case): slices, sums formed in the scratch
+                    lo, hi = max(first, blk * RNG_BLOCK), min(last, (blk + 1) * RNG_BLOCK)
+                    b0 = blk * RNG_BLOCK
+                    G = sampler.group_sums(z[lo - b0 : hi - b0], t[lo - b0 : hi - b0], overwrite=True)
+                    sampler.columns_from_sums(G, out=out[lo - first : hi - first])
+                    continue
+                rows = np.flatnonzero(ids // RNG_BLOCK == blk)
                 local = ids[rows] - blk * RNG_BLOCK
                 G = sampler.group_sums(z[local], t[local])
                 out[rows] = sampler.columns_from_sums(G)
