@@ -56,6 +56,7 @@ nav:
   - Model notes: model-notes.md
   - Damping & sensitivity: damping-and-sensitivity.md
   - Correlated fields & pad geometry: fields-and-geometry.md
+  - Probability of squeal over tolerances: uq.md
   - FMU: fmu.md
   - Native FMU: fmu-native.md
   - Service: service.md

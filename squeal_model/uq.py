@@ -67,6 +67,9 @@ _INPUT_KEY = 2**40
 _BOOTSTRAP_KEY = 2**40 + 1
 _SURROGATE_KEY = 2**40 + 2
 _DEFAULT_AUDIBLE = 1e-3
+#: Growth rate (1/s) above which the surrogate of ``unstable`` counts a point unstable (the model's own
+#: criterion, ``a > 1e-6 |s|``, is 0.03 1/s at 4.3 kHz: below a polynomial's error).
+_SURROGATE_UNSTABLE = 1.0
 #: OpenTURNS keeps one random generator per process: runs that use it take turns.
 _OT_LOCK = threading.Lock()
 
@@ -325,11 +328,13 @@ class UQOutput:
         ``(n,)`` the largest growth rate of the three modes (1/s, signed).
     margin
         ``(n,)`` the instability margin (1/s): ``max_k (a_k - tol |s_k|)`` where the sample is
-        unstable (then positive), else that number minus the smallest frequency gap between
-        two modes (rad/s): negative, and continuous where two modes coalesce. Positive
-        exactly when the sample is unstable; the rare-event and surrogate methods follow it.
+        unstable (then positive); else minus the distance to coalescence of the undamped
+        eigenvalues ``l`` of ``M^-1 K``, ``|prod_(i<j) (l_i - l_j)^2|^(1/12)`` (rad/s), or, when
+        they have coalesced and damping keeps the sample stable, ``max_k (a_k - tol |s_k|)``
+        (negative). Positive exactly when the sample is unstable; the rare-event and
+        surrogate methods follow it.
     peak_disc_velocity
-        ``(n,)`` saturated peak disc velocity (m/s, spec section 15) when asked for, else ``None``.
+        ``(n,)`` saturated peak disc velocity (m/s, of the nonlinear transient) when asked for, else ``None``.
     """
 
     unstable: np.ndarray
@@ -729,14 +734,14 @@ class UQModel:
         return 0.0 if self.spec.quantity == "unstable" else float(self.threshold)
 
     def surrogate_target(self, out: UQOutput) -> np.ndarray:
-        """What the surrogate learns: the margin for ``unstable``, else the quantity."""
-        return out.margin if self.spec.quantity == "unstable" else self.quantity(out)
+        """What the surrogate learns: the largest growth rate for ``unstable``, else the quantity."""
+        return out.max_growth_rate if self.spec.quantity == "unstable" else self.quantity(out)
 
 
 def _transient() -> Callable[[UQModel, dict[str, np.ndarray], np.ndarray, np.ndarray], np.ndarray]:
-    """The hook of the saturated peak disc velocity (spec section 15)."""
+    """The hook of the saturated peak disc velocity (the nonlinear transient, squeal_model.transient)."""
     raise UQUnavailableError(
-        "peak_disc_velocity needs the nonlinear transient of spec section 15 (squeal_model.transient), "
+        "peak_disc_velocity needs the nonlinear transient (squeal_model.transient), "
         "which this version does not have yet; use 'unstable' or 'max_growth_rate'"
     )
 
@@ -852,9 +857,11 @@ def _modes(
     omega = np.empty((n, 3))
     a = np.empty((n, 3))
     und = np.flatnonzero(~damped)
+    lam_all = np.empty((n, 3), dtype=complex)  # eigenvalues of M^-1 K (the undamped problem)
     if und.size:
         A = K[und] / m[und, :, None]
         lam = np.concatenate(run_split(lambda s, e: np.linalg.eigvals(A[s:e]), A.shape[0], threads))
+        lam_all[und] = lam
         root = np.sqrt(lam.astype(complex))
         om, ar = root.real, -root.imag
         omega[und], a[und] = om, np.where(om == 0.0, np.abs(ar), ar)
@@ -875,13 +882,21 @@ def _modes(
         keep = np.lexsort((-s6.real, -s6.imag), axis=-1)[:, :3]
         s3 = np.take_along_axis(s6, keep, axis=-1)
         omega[dmp], a[dmp] = s3.imag, s3.real
+        Ad = K[dmp] / m[dmp, :, None]
+        lam_all[dmp] = np.concatenate(run_split(lambda s, e: np.linalg.eigvals(Ad[s:e]), dmp.size, threads))
     modulus = np.hypot(a, omega)
     excess = a - tol * modulus
     unstable = (excess > 0).any(axis=1)
     top = excess.max(axis=1)
-    w = np.sort(omega, axis=1)
-    gap = np.diff(w, axis=1).min(axis=1)
-    margin: np.ndarray = np.where(unstable, top, top - gap)
+    # distance to coalescence of the undamped problem: the discriminant prod (l_i - l_j)^2 of the
+    # eigenvalues l of M^-1 K (> 0: three distinct real ones, < 0: a coalesced pair) to the power
+    # 1/12 (rad/s). It varies little with mu away from the window (a slope for the rare-event
+    # method, where the smallest frequency gap first grows and then falls towards the window).
+    l0, l1, l2 = lam_all[:, 0], lam_all[:, 1], lam_all[:, 2]
+    disc = (((l0 - l1) * (l0 - l2) * (l1 - l2)) ** 2).real
+    with np.errstate(invalid="ignore", over="ignore"):
+        distance = np.abs(disc) ** (1.0 / 12.0)
+    margin: np.ndarray = np.where(unstable, top, np.where(disc > 0, -distance, np.minimum(top, 0.0)))
     growth: np.ndarray = a.max(axis=1) + 0.0
     return growth, margin, np.asarray(unstable)
 
@@ -1377,18 +1392,22 @@ def _run_pce(
     with _OT_LOCK:
         ot.RandomGenerator.SetSeed(model.seed % 2**32)
         Xf, yf = ot.Sample(X[:n_fit]), ot.Sample(y[:n_fit, None])
-        degree = _pce_degree(d, n_fit)
         enumerate_fn = ot.LinearEnumerateFunction(d)
         basis = ot.OrthogonalProductPolynomialFactory(
             [ot.StandardDistributionPolynomialFactory(dist.getMarginal(j)) for j in range(d)], enumerate_fn
         )
-        size = enumerate_fn.getBasisSizeFromTotalDegree(degree)
-        adaptive = ot.FixedStrategy(basis, size)
-        projection = ot.LeastSquaresStrategy()  # the full basis: its leave-one-out error is exact and fast
-        algo = ot.FunctionalChaosAlgorithm(Xf, yf, dist, adaptive, projection)
-        algo.run()
-        result = algo.getResult()
-        q2 = float(ot.FunctionalChaosValidation(result).computeR2Score()[0])
+        # the total degree of the best leave-one-out Q2 (full least-squares bases: exact, fast LOO)
+        best: tuple[float, int, Any] | None = None
+        for degree in range(1, _pce_degree(d, n_fit) + 1):
+            size = enumerate_fn.getBasisSizeFromTotalDegree(degree)
+            algo = ot.FunctionalChaosAlgorithm(Xf, yf, dist, ot.FixedStrategy(basis, size), ot.LeastSquaresStrategy())
+            algo.run()
+            fitted = algo.getResult()
+            score = float(ot.FunctionalChaosValidation(fitted).computeR2Score()[0])
+            if best is None or score > best[0]:
+                best = (score, degree, fitted)
+        assert best is not None
+        q2, degree, result = best
         meta = result.getMetaModel()
         Xh = X[n_fit:]
         yh_model = y[n_fit:]
@@ -1397,7 +1416,7 @@ def _run_pce(
     Xs = model.transform(_uniforms(model.seed, _SURROGATE_KEY, m, d))
     with _OT_LOCK:
         ys = np.asarray(meta(ot.Sample(Xs))).ravel()
-    thr = model.performance_threshold() if model.spec.quantity == "unstable" else model.threshold
+    thr = _SURROGATE_UNSTABLE if model.spec.quantity == "unstable" else model.threshold
     hits_s = int((ys > thr).sum())
     event = model.event(out)
     hits = int(event.sum())
@@ -1419,14 +1438,16 @@ def _run_pce(
             "surrogate_probability": hits_s / m,
             "surrogate_interval": list(wilson_interval(hits_s, m)),
             "surrogate_samples": m,
-            "target": "margin" if model.spec.quantity == "unstable" else model.spec.quantity,
+            "target": "max_growth_rate" if model.spec.quantity == "unstable" else model.spec.quantity,
+            "surrogate_threshold": thr,
         },
         X=X,
         Y=model.quantity(out),
         held_out=(yh_model, yh_sur),
         notes=[
             "probability and interval: the model runs themselves (Monte-Carlo); surrogate_probability: "
-            f"the polynomial chaos (total degree {degree}, least squares, fitted on {n_fit} runs) on {m} points, "
+            f"the polynomial chaos of the largest growth rate (total degree {degree}, the best leave-one-out Q2 "
+            f"of the degrees tried, least squares on {n_fit} runs) above {thr:g} on {m} points, "
             "its interval the sampling error of those points only (not the surrogate's error)"
         ],
     )

@@ -136,8 +136,14 @@ def write_report(out: Path, result: UQResult, spec: Mapping[str, Any]) -> Path:
             )
         lines.append("")
     if result.subset is not None:
-        lines += [f"Subset simulation: coefficient of variation {d['cov']:.3g}; levels:", ""]
-        lines += [f"- threshold {lv['threshold']:.6g}, cov {lv['cov']:.3g}" for lv in d["levels"]]
+        lines += [
+            f"Subset simulation: coefficient of variation {d['cov']:.3g} (of the mean of "
+            f"{len(d['replicates'])} independent runs); levels of the first run:",
+            "",
+        ]
+        lines += [f"- margin above {lv['threshold']:.6g}: probability {lv['probability']:.4g}" for lv in d["levels"]]
+        lines += ["", "| run | probability | its own cov |", "|---|---|---|"]
+        lines += [f"| {i} | {r['probability']:.4g} | {r['cov']:.3g} |" for i, r in enumerate(d["replicates"])]
         lines.append("")
     if result.pce is not None:
         lines += [

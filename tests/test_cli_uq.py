@@ -108,12 +108,25 @@ def test_pce_and_subset_keys(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert (out_dir / "uq_surrogate.png").exists() and (out_dir / "uq_surrogate.pdf").exists()
     spec = write(tmp_path, {"inputs": {"mu": {"dist": "normal", "mean": 0.25, "std": 0.02}}}, "rare.json")
     code, out, err = run(
-        capsys, "uq", "--spec", str(spec), "--method", "subset", "--samples", "200", "--seed", "1", "--json"
+        capsys,
+        "uq",
+        "--spec",
+        str(spec),
+        "--method",
+        "subset",
+        "--samples",
+        "200",
+        "--seed",
+        "1",
+        "--json",
+        "--out",
+        str(tmp_path / "subset"),
     )
     assert code == 0, err
     d = json.loads(out)
     assert {"cov", "levels"} <= set(d) and d["levels"]
     assert d["interval"][0] <= d["probability"] <= d["interval"][1]
+    assert "Subset simulation" in (tmp_path / "subset" / "report.md").read_text()
 
 
 def test_text_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

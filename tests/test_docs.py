@@ -48,7 +48,7 @@ def model_sections() -> set[int]:
 
 
 def test_model_page_numbers_sections_1_to_14() -> None:
-    assert model_sections() == set(range(1, 15))
+    assert model_sections() == {*range(1, 15), 16}  # 15 (the transient) comes with its own branch
 
 
 def test_every_spec_section_reference_resolves_in_docs_model() -> None:

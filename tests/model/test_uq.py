@@ -196,19 +196,26 @@ def test_sobol_with_a_field_counts_it_as_one_group() -> None:
 
 
 def test_pce_reports_q2_and_the_surrogate_probability() -> None:
+    # inside the window the growth rate is smooth: the chaos must fit it and agree with the runs
     spec = {
         "inputs": {
-            "mu": MU_UNIFORM,
+            "mu": {"dist": "uniform", "low": 0.289, "high": 0.298},
             "support_stiffness_1_n_per_m": {"dist": "uniform", "low": 230e3, "high": 282e3},
-        }
+        },
+        "quantity": "max_growth_rate",
+        "threshold": 380.0,
     }
     result = run_uq(spec, method="pce", samples=300, seed=2)
     d = result.to_dict()
     assert d["model_evaluations"] == 300
-    assert 0.0 < d["q2"] <= 1.0
-    assert 0.0 <= d["surrogate_probability"] <= 1.0
+    assert 0.9 < d["q2"] <= 1.0 and d["held_out_r2"] > 0.9
+    assert 0.05 < d["probability"] < 0.95
     assert d["surrogate_interval"][0] <= d["surrogate_probability"] <= d["surrogate_interval"][1]
+    assert abs(d["surrogate_probability"] - d["probability"]) < 3 * math.sqrt(0.25 / 300) + 0.02
     assert result.held_out is not None and result.held_out[0].size == 60
+    # across the window's edges a polynomial cannot follow the growth rate: the low Q2 says so
+    edges = run_uq({"inputs": {"mu": MU_UNIFORM}}, method="pce", samples=300, seed=2).to_dict()
+    assert edges["q2"] < 0.9 and edges["target"] == "max_growth_rate"
 
 
 @pytest.mark.parametrize(
