@@ -5,11 +5,12 @@ Run: .venv/bin/python scripts/uq_tolerances.py --out docs/figures/uq [--samples 
 1. ``mc``: P(unstable) with every tolerance and a patch field (sigma 300 MPa, 1.5 mm patches), Monte-Carlo.
 2. ``sobol``: first-order and total Sobol' indices of the largest growth rate over the same inputs (the
    field one group), bootstrap 95 % intervals.
-3. ``subset``: P(unstable) of a design tuned to be stable (friction material mu ~ N(0.20, 0.02), the same
-   stiffness and chamfer tolerances, undamped, homogeneous pad), subset simulation.
+3. ``subset``: P(unstable) of a design tuned to be stable (friction material mu ~ N(0.20, 0.015), the
+   same stiffness tolerances, no chamfer, undamped, homogeneous pad), subset simulation, and plain
+   Monte-Carlo over 25 times ``--samples`` as a check.
 
-Writes each run's report (PNG 300 dpi + PDF, result.json; not the runs' CSV nor report.md) in a sub-folder of ``--out`` and
-``summary.json``; every number comes from ``squeal_model.uq``.
+Writes each run's figures (PNG 300 dpi + PDF) and result.json (not the runs' CSV nor report.md) in a
+sub-folder of ``--out``, and ``summary.json``; every number comes from ``squeal_model.uq``.
 """
 
 from __future__ import annotations
