@@ -79,6 +79,7 @@ from .results import (
 )
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
 from .transient import TransientResult, TransientState, TransientSystem, advance_transient, transient
+from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
 
 try:
     #: The installed distribution's version, the one version string of the project (pyproject.toml).
@@ -125,6 +126,10 @@ __all__ = [
     "TransientState",
     "TransientStudyResult",
     "TransientSystem",
+    "UQModel",
+    "UQResult",
+    "UQSpec",
+    "UQUnavailableError",
     "advance_transient",
     "analyse",
     "analyse_many",
@@ -139,12 +144,14 @@ __all__ = [
     "make_params",
     "mass_diagonal",
     "mu_grid",
+    "parse_spec",
     "preset_names",
     "propagate",
     "resolve_field",
     "run_studies",
     "run_study",
     "run_transient_study",
+    "run_uq",
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",
