@@ -106,3 +106,32 @@ def test_relative_link_resolves(page: Path, target: str) -> None:
 def test_link_checker_sees_the_links() -> None:
     # the guard against a LINK pattern that silently matches nothing
     assert any(target.startswith("model-notes.md#") for _, target in _relative_links())
+
+
+def _pyproject_markers() -> set[str]:
+    import tomllib
+
+    markers = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["pytest"]["ini_options"]
+    return {entry.split(":", 1)[0].strip() for entry in markers["markers"]}
+
+
+def test_development_page_names_every_pytest_marker() -> None:
+    # docs/index.md once listed slow, fmu, service, docker and left out faults and browser
+    text = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    line = next(line for line in text.split("\n- ") if line.startswith("Markers"))
+    named = set(re.findall(r"`([a-z]+)`", line.split(":", 1)[1].split("Deselect")[0]))
+    assert named == _pyproject_markers()
+
+
+def test_development_page_names_every_debian_package_ci_installs() -> None:
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    packages = {
+        name
+        for m in re.finditer(r"apt-get install -y -qq ([^>|;&]+)", ci)
+        for name in m.group(1).split()
+        if not name.startswith("-")
+    }
+    assert packages >= {"postgresql", "chromium"}, packages  # the pattern sees the installs
+    text = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    missing = sorted(p for p in packages if f"`{p}`" not in text)
+    assert not missing, f"docs/index.md does not say that .ci/run installs {missing}"

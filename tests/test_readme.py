@@ -41,3 +41,26 @@ def test_every_docs_page_is_in_the_site_nav() -> None:
     pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")}
     assert pages <= nav, f"add these pages to `nav` in mkdocs.yml (see docs/index.md): {sorted(pages - nav)}"
     assert nav <= pages, f"mkdocs.yml lists pages that do not exist: {sorted(nav - pages)}"
+
+
+def _bash_blocks(path: Path) -> list[str]:
+    return re.findall(r"```bash\n(.*?)```", path.read_text(encoding="utf-8"), re.S)
+
+
+def test_readme_commands_run_in_the_virtual_environment_the_setup_made() -> None:
+    # the set-up lines install into .venv; a later bare `squeal` or `pip` only works with it activated
+    for block in _bash_blocks(ROOT / "README.md")[1:]:
+        activated = False
+        for line in block.splitlines():
+            command = line.split("#", 1)[0].strip()
+            if command.startswith("source .venv/bin/activate"):
+                activated = True
+            for tool in re.findall(r"(?:^|&&|\|)\s*([\w./-]+)", command):
+                if tool.split("/")[-1] in {"squeal", "pip", "python", "squeal-service", "mkdocs"}:
+                    assert activated or tool.startswith(".venv/bin/"), f"README runs {tool!r} outside .venv: {line!r}"
+
+
+def test_readme_sets_every_shell_variable_it_uses() -> None:
+    for block in _bash_blocks(ROOT / "README.md"):
+        for name in re.findall(r"\$\{?(\w+)", block):
+            assert re.search(rf"^\s*(export\s+)?{name}=", block, re.M), f"README uses ${name} without setting it"
