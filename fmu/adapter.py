@@ -19,6 +19,8 @@ subclasses, which the slaves turn into an FMI status and a log message.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections import OrderedDict
 from typing import Any
@@ -43,9 +45,17 @@ from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 from squeal_model.response import state_matrix, transition_matrix
 
 from ._blas import single_threaded_blas
-from .variables import INPUTS, OUTPUTS
+from .variables import INPUTS, MAX_CELLS, OUTPUTS
 
-__all__ = ["FmuStateError", "ResponseOverflowError", "SquealUnit"]
+__all__ = [
+    "MAX_CELLS",
+    "STATE_FORMAT",
+    "TIME_TOLERANCE",
+    "FmuStateError",
+    "ResponseOverflowError",
+    "SquealUnit",
+    "check_step",
+]
 
 _MODEL_NAMES = ModelParams.names()
 _EXPM_CACHE_SIZE = 256
@@ -72,6 +82,25 @@ class ResponseOverflowError(SquealError, ArithmeticError):
     """One communication step is so long that the growth of the time response overflows a float."""
 
 
+#: How far (relative) a communication point may be from the FMU's time: the master's round-off.
+TIME_TOLERANCE = 1e-9
+
+
+def check_step(time: float, current_time: float, step_size: float) -> None:
+    """Raise :class:`FmuStateError` unless ``step_size`` is finite and > 0 and ``current_time`` is ``time``.
+
+    ``current_time`` may differ from ``time`` by a relative :data:`TIME_TOLERANCE` (the master's
+    round-off of a sum of steps). The native FMUs check the same with the same words.
+    """
+    if not (math.isfinite(step_size) and step_size > 0):
+        raise FmuStateError(f"communication step size must be finite and > 0, got {step_size:g} s")
+    if not abs(current_time - time) <= TIME_TOLERANCE * max(abs(time), abs(current_time)):
+        raise FmuStateError(
+            f"currentCommunicationPoint {current_time:.17g} s is not the FMU's current time {time:g} s "
+            "(the end of the last successful step; a discarded or failed step does not advance it)"
+        )
+
+
 class SquealUnit:
     """State and behaviour of one FMU instance.
 
@@ -95,6 +124,7 @@ class SquealUnit:
         self._field_array: np.ndarray | None = None  # FMI 3.0 cell_young_modulus_pa, flat, when set
         self._outputs: dict[str, float | bool] = dict(_ZERO_OUTPUTS)
         self.time = 0.0
+        self._time_known = False  # set by start_at; else the first doStep's communication point is the start
         self._x = np.zeros(6)
         self._initialised = False
         self.failure: str | None = None
@@ -144,6 +174,11 @@ class SquealUnit:
         self._values[name] = value
         self._explicit.add(name)
 
+    def start_at(self, start_time: float) -> None:
+        """The start time of the simulation (FMI ``setupExperiment`` / ``enterInitializationMode``), s."""
+        self.time = float(start_time)
+        self._time_known = True
+
     def field_shape(self) -> tuple[int, int]:
         """``(nz, nx)`` of the current parameter values."""
         return int(self.get("nz")), int(self.get("nx"))
@@ -191,6 +226,12 @@ class SquealUnit:
         overrides = {n: self._values[n] for n in self._explicit if n in _MODEL_NAMES}
         overrides.pop("support_displacement_m", None)  # an input, applied at each step
         params = make_params(preset, overrides)
+        if params.nx * params.nz > MAX_CELLS:
+            raise InvalidParameterError(
+                "nx",
+                f"nx * nz = {params.nx} * {params.nz} = {params.nx * params.nz} cells exceed the FMUs' maximum of "
+                f"{MAX_CELLS} (each cell field must fit in memory); choose a coarser grid",
+            )
         tolerance = validate_tolerance(self._values["instability_tolerance"])
         d0 = real("initial_disc_displacement_m", self._values["initial_disc_displacement_m"])
         limit = real("response_limit_m", self._values["response_limit_m"], positive=True)
@@ -215,8 +256,8 @@ class SquealUnit:
         sources = [name for name, used in (("field_file", bool(path)), ("field_sigma_pa", sigma != 0.0)) if used]
         if array is not None:
             sources.append("cell_young_modulus_pa")
-            if "young_modulus_pa" in self._explicit:
-                sources.append("young_modulus_pa")
+        if (path or array is not None) and "young_modulus_pa" in self._explicit:
+            sources.append("young_modulus_pa")  # a field from a file or an array has its own E0: its mean
         if len(sources) > 1:
             raise InvalidParameterError(
                 sources[0], f"cannot be combined with {' and '.join(sources[1:])}; give the field one way only"
@@ -314,7 +355,8 @@ class SquealUnit:
         Raises
         ------
         FmuStateError
-            Not initialised, or a negative or non-finite step.
+            Not initialised, a step size that is not finite and > 0, or a ``current_time`` that is
+            not the unit's time (:func:`check_step`).
         InvalidParameterError, EquilibriumError
             The current inputs have no analysis (e.g. ``mu < 0``, total lift-off).
         ResponseOverflowError
@@ -326,8 +368,9 @@ class SquealUnit:
             raise FmuStateError(f"the instance did not initialise: {self.failure}")
         if not self._initialised:
             raise FmuStateError("doStep before initialisation ended (call exitInitializationMode first)")
-        if not math.isfinite(step_size) or step_size < 0:
-            raise FmuStateError(f"communication step size must be finite and >= 0, got {step_size} s")
+        if not self._time_known and math.isfinite(current_time):
+            self.time, self._time_known = float(current_time), True  # no start time given: the first point is it
+        check_step(self.time, current_time, step_size)
         outputs = dict(self._outputs)
         with single_threaded_blas():
             self._relinearise()
@@ -360,9 +403,12 @@ class SquealUnit:
         self._write_response()
 
     # -- FMU state ----------------------------------------------------------------------
-    def snapshot(self) -> dict[str, Any]:
-        """Everything needed to resume this instance, as a JSON-ready mapping."""
-        return {
+    def snapshot(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Everything needed to resume this instance, as a JSON-ready mapping with a format, version and checksum.
+
+        ``extra`` (JSON-ready) travels with it under the same checksum; :meth:`restore` returns it.
+        """
+        payload = {
             "values": dict(self._values),
             "explicit": sorted(self._explicit),
             "field_array": None if self._field_array is None else self._field_array.tolist(),
@@ -371,19 +417,61 @@ class SquealUnit:
             "x": self._x.tolist(),
             "initialised": self._initialised,
             "failure": self.failure,
+            "fmi3": self.fmi3,
+            "extra": extra or {},
         }
+        return {"format": STATE_FORMAT, "version": STATE_VERSION, "checksum": _checksum(payload), "payload": payload}
 
-    def restore(self, state: dict[str, Any]) -> None:
-        """Resume the state of :meth:`snapshot` (rebuilds the core objects only if parameters differ)."""
-        self._values = dict(state["values"])
-        self._explicit = set(state["explicit"])
-        array = state["field_array"]
-        self._field_array = None if array is None else np.asarray(array, dtype=float)
-        self._outputs = dict(state["outputs"])
-        self.time = float(state["time"])
-        self._x = np.asarray(state["x"], dtype=float)
-        self._initialised = bool(state["initialised"])
-        self.failure = state["failure"]
+    def restore(self, state: Any) -> dict[str, Any]:
+        """Resume the state of :meth:`snapshot` (rebuilds the core objects only if parameters differ).
+
+        Returns the ``extra`` mapping given to :meth:`snapshot`.
+
+        Raises
+        ------
+        FmuStateError
+            Not a state of this FMU (format, version, FMI version), or corrupted (checksum); the
+            instance is unchanged.
+        """
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            raise FmuStateError("not a state of this FMU (unknown format)")
+        if state.get("version") != STATE_VERSION:
+            raise FmuStateError(
+                f"the state has format version {state.get('version')!r}; this FMU reads version {STATE_VERSION}"
+            )
+        payload = state.get("payload")
+        if not isinstance(payload, dict) or state.get("checksum") != _checksum(payload):
+            raise FmuStateError("the state is corrupted (its checksum does not match its contents)")
+        if payload.get("fmi3") is not self.fmi3:
+            raise FmuStateError("the state is one of the other FMI version's FMU")
+        try:
+            values, explicit = dict(payload["values"]), set(payload["explicit"])
+            array = payload["field_array"]
+            field_array = None if array is None else np.asarray(array, dtype=float)
+            outputs, time = dict(payload["outputs"]), float(payload["time"])
+            x = np.asarray(payload["x"], dtype=float)
+            initialised, failure = bool(payload["initialised"]), payload["failure"]
+            extra = dict(payload["extra"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FmuStateError(f"the state is incomplete ({type(exc).__name__}: {exc})") from exc
+        if x.shape != (6,) or set(outputs) != set(self._outputs):
+            raise FmuStateError("the state is incomplete (response or outputs missing)")
+        self._values, self._explicit, self._field_array = values, explicit, field_array
+        self._outputs, self.time, self._x = outputs, time, x
+        self._time_known = True
+        self._initialised, self.failure = initialised, failure
         if self._initialised and self._configuration() != self._config:
             self._build()
         self._key = None  # re-linearise at the next step
+        return extra
+
+
+#: ``format`` and ``version`` of the states of :meth:`SquealUnit.snapshot`.
+STATE_FORMAT = "squeal-fmu-state"
+STATE_VERSION = 1
+
+
+def _checksum(payload: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of a state's payload (a JSON round trip keeps it: floats print exactly)."""
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()

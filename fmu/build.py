@@ -18,18 +18,20 @@ After pythonfmu/pythonfmu3 have written an FMU, the build
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
 import tempfile
 import warnings
 import zipfile
+from datetime import UTC, datetime
 from pathlib import Path
 from xml.etree import ElementTree
 
 import squeal_model
 from squeal_model import SquealError
 
-from .slave_support import VERSION_FILE, WRAPPER_MARKER, model_version
+from .slave_support import STOCK_WINDOWS_REASON, TOKEN_FILE, VERSION_FILE, WRAPPER_MARKER, model_version
 
 __all__ = [
     "FMI2_NAME",
@@ -58,6 +60,22 @@ class FmuWrapperWarning(UserWarning):
     """The FMU keeps pythonfmu's stock wrapper binary (see :mod:`fmu.wrapper` for what that means)."""
 
 
+def generation_date_and_time() -> str:
+    """The model descriptions' ``generationDateAndTime``: now (UTC), or ``SOURCE_DATE_EPOCH`` when set."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    moment = datetime.fromtimestamp(int(epoch), UTC) if epoch else datetime.now(UTC)
+    return moment.replace(microsecond=0).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def wrapper_marker(rebuilt: bool, reason: str) -> str:
+    """``resources/squeal_wrapper.txt``: per platform, ``squeal`` or ``stock: <reason>`` (see ``has_squeal_wrapper``).
+
+    Only the Linux binary is ever rebuilt; the Windows DLL is always pythonfmu's stock one.
+    """
+    linux = "squeal" if rebuilt else f"stock: {reason}"
+    return f"linux: {linux}\nwindows: stock: {STOCK_WINDOWS_REASON}\n"
+
+
 def _limit(value: float) -> str:
     return str(int(value)) if float(value).is_integer() else repr(float(value))
 
@@ -68,6 +86,9 @@ def _complete_model_description(xml: bytes, version: int) -> bytes:
 
     specs = {v.name: v for v in (*VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
     root = ElementTree.fromstring(xml)
+    builder = root.attrib.get("generationTool", "PythonFMU")
+    root.set("generationTool", f"squeal {model_version()} ({builder})")
+    root.set("generationDateAndTime", generation_date_and_time())
     for old in (*root.findall("UnitDefinitions"), *root.findall("DefaultExperiment")):
         root.remove(old)
     used: set[str] = set()
@@ -130,19 +151,23 @@ def _finish(fmu: Path, version: int, work: Path) -> None:
             FmuWrapperWarning,
             stacklevel=3,
         )
-    marker = "squeal" if wrapper.library is not None else f"stock: {wrapper.reason}"
+    marker = wrapper_marker(wrapper.library is not None, wrapper.reason)
     rebuilt = work / f"rebuilt-{version}.fmu"
     with zipfile.ZipFile(fmu) as old, zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED) as new:
         identifier = None
+        token = ""
         for info in old.infolist():
             data = old.read(info)
             if info.filename == "modelDescription.xml":
                 data = _complete_model_description(data, version)
+                root = ElementTree.fromstring(data)
+                token = root.attrib["guid" if version == 2 else "instantiationToken"]
             elif info.filename.startswith(f"binaries/{_PLATFORM[version]}/") and wrapper.library is not None:
                 identifier = info.filename
                 data = wrapper.library.read_bytes()
             new.writestr(info, data)
-        new.writestr(f"resources/{WRAPPER_MARKER}", marker + "\n")
+        new.writestr(f"resources/{WRAPPER_MARKER}", marker)
+        new.writestr(f"resources/{TOKEN_FILE}", token + "\n")  # squeal's wrapper checks the importer's token
         new.writestr(f"resources/{VERSION_FILE}", model_version() + "\n")  # the importer's Python lacks the metadata
     if wrapper.library is not None and identifier is None:
         raise FmuBuildError(f"{fmu.name} has no binaries/{_PLATFORM[version]}/ library to replace")

@@ -11,22 +11,35 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 __all__ = [
+    "STOCK_WINDOWS_REASON",
+    "TOKEN_FILE",
     "VERSION_FILE",
     "WRAPPER_MARKER",
     "FmuCallError",
+    "Lifecycle",
     "StepFailure",
     "classify",
     "describe",
     "has_squeal_wrapper",
     "load_unit",
     "model_version",
+    "running_platform",
+    "state_from_bytes",
 ]
 
-#: File in the FMU's resources naming the wrapper binary inside: ``squeal`` or ``stock: <reason>``.
+#: File in the FMU's resources naming the wrapper binary inside, one line per platform:
+#: ``linux: squeal`` (or ``linux: stock: <reason>``) and ``windows: stock: <reason>``.
 WRAPPER_MARKER = "squeal_wrapper.txt"
+#: File in the FMU's resources holding the model description's GUID / instantiation token (squeal's wrapper checks it).
+TOKEN_FILE = "squeal_token.txt"
+#: Why the Windows DLL of a pythonfmu FMU is pythonfmu's stock one.
+STOCK_WINDOWS_REASON = (
+    "the win64 DLL is pythonfmu's own build (squeal rebuilds only the Linux wrapper); the slaves never raise "
+    "into it and report errors in the log only"
+)
 #: File in the FMU's resources holding the squeal version the FMU was built from.
 VERSION_FILE = "squeal_version.txt"
 
@@ -40,6 +53,65 @@ class StepFailure:
 
     DISCARD = "discard"
     ERROR = "error"
+
+
+class Lifecycle:
+    """The FMI state of one slave instance, as far as the slave sees the calls (FMI 2.0 section 4.2.4, FMI 3.0 4.2).
+
+    ``phase`` is ``instantiated``, ``initialisation``, ``step`` or ``terminated``; :meth:`check`
+    says why a call is not allowed in the current phase (``None`` when it is). A reset creates a
+    new slave object (pythonfmu's wrapper), which starts ``instantiated`` again. FMI 3.0's
+    Configuration Mode is kept by squeal's wrapper (:mod:`fmu.wrapper`, change ``config``).
+    """
+
+    #: The phases in which each call is allowed.
+    ALLOWED: ClassVar[dict[str, tuple[str, ...]]] = {
+        "setupExperiment": ("instantiated",),
+        "enterInitializationMode": ("instantiated",),
+        "exitInitializationMode": ("initialisation",),
+        "doStep": ("step",),
+        "terminate": ("step",),
+        "set": ("instantiated", "initialisation", "step"),
+        "setFMUState": ("instantiated", "initialisation", "step", "terminated"),
+    }
+    _NEXT: ClassVar[dict[str, str]] = {
+        "enterInitializationMode": "initialisation",
+        "exitInitializationMode": "step",
+        "terminate": "terminated",
+    }
+    _HINT: ClassVar[dict[str, str]] = {
+        "instantiated": "call enterInitializationMode first",
+        "initialisation": "call exitInitializationMode first",
+        "step": "initialisation has ended",
+        "terminated": "the instance is terminated; reset it to start again",
+    }
+
+    def __init__(self) -> None:
+        self.phase = "instantiated"
+
+    def check(self, call: str) -> str | None:
+        """Why ``call`` is not allowed now, or ``None``."""
+        if self.phase in self.ALLOWED[call]:
+            return None
+        return f"{call} is not allowed in the {self.phase} state ({self._HINT[self.phase]})"
+
+    def advance(self, call: str) -> None:
+        """Move to the phase after a successful ``call``."""
+        self.phase = self._NEXT.get(call, self.phase)
+
+
+def state_from_bytes(data: bytes) -> dict[str, Any]:
+    """A serialised FMU state's mapping, or one that the slave's ``_set_fmu_state`` rejects with the reason.
+
+    Never raises: pythonfmu's stock wrapper turns an exception here into Fatal.
+    """
+    import json
+
+    try:
+        state = json.loads(bytes(data).decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        return {"squeal_unreadable": f"not a serialised state of this FMU ({type(exc).__name__}: {exc})"}
+    return state if isinstance(state, dict) else {"squeal_unreadable": "not a serialised state of this FMU"}
 
 
 def missing_module_message(exc: ImportError) -> str:
@@ -88,14 +160,28 @@ def load_unit(*, fmi3: bool) -> Any:
     return SquealUnit(fmi3=fmi3)
 
 
-def has_squeal_wrapper(resources: str | None) -> bool:
-    """Whether the FMU carries squeal's wrapper build, which turns a raised exception into status Error."""
+def running_platform() -> str:
+    """The key of :data:`WRAPPER_MARKER` for the platform this process runs on."""
+    if sys.platform == "win32":
+        return "windows"
+    return "linux" if sys.platform.startswith("linux") else sys.platform
+
+
+def has_squeal_wrapper(resources: str | None, platform: str | None = None) -> bool:
+    """Whether the FMU's binary for ``platform`` (default: this one) is squeal's wrapper build.
+
+    Only squeal's wrapper turns a raised exception into status Error; the stock wrapper makes it
+    Fatal and crashes in ``freeInstance``, so without a ``squeal`` line for the platform the
+    slaves never raise into the wrapper.
+    """
     if not resources:
         return False
     try:
-        return (Path(resources) / WRAPPER_MARKER).read_text(encoding="utf-8").startswith("squeal")
+        text = (Path(resources) / WRAPPER_MARKER).read_text(encoding="utf-8")
     except OSError:
         return False
+    key = f"{platform or running_platform()}: "
+    return any(line.startswith(key) and line[len(key) :].startswith("squeal") for line in text.splitlines())
 
 
 def classify(exc: Exception) -> tuple[str, str]:

@@ -28,12 +28,14 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from fmu.slave_support import (
     FmuCallError,
+    Lifecycle,
     StepFailure,
     classify,
     describe,
     has_squeal_wrapper,
     load_unit,
     model_version,
+    state_from_bytes,
 )
 from fmu.variables import VARIABLES, VariableSpec
 
@@ -55,6 +57,7 @@ class SquealPinOnDisc(Fmi2Slave):
         self.version = model_version(kwargs.get("resources"))  # the build's version, also in an importer's Python
         self.unit = load_unit(fmi3=False)  # ImportError (fatal: no instance) naming what is missing
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
+        self.lifecycle = Lifecycle()
         for spec in VARIABLES:
             self.register_variable(self._variable(spec), nested=False)
 
@@ -63,6 +66,14 @@ class SquealPinOnDisc(Fmi2Slave):
         if self.raises_errors:
             raise FmuCallError(f"{self.instance_name}: {message}")
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+
+    def _allowed(self, call: str) -> bool:
+        """Whether ``call`` is allowed in the instance's FMI state; fmi2Error with the reason when not."""
+        problem = self.lifecycle.check(call)
+        if problem is not None:
+            self._fail(f"fmi2{call[0].upper()}{call[1:]}: {problem}")
+            return False
+        return True
 
     def _variable(self, spec: VariableSpec) -> Any:
         unit = self.unit
@@ -116,8 +127,21 @@ class SquealPinOnDisc(Fmi2Slave):
                 SubElement(unknowns, "Unknown", attrib={"index": str(index)})
         return root
 
+    def setup_experiment(self, start_time: float) -> None:
+        """The start time: the time of the first doStep."""
+        if self._allowed("setupExperiment"):
+            self.unit.start_at(start_time)
+
+    def enter_initialization_mode(self) -> None:
+        """Only once, after instantiation (or reset)."""
+        if self._allowed("enterInitializationMode"):
+            self.lifecycle.advance("enterInitializationMode")
+
     def exit_initialization_mode(self) -> None:
         """Build the model from the parameters and analyse the initial inputs; fmi2Error for a bad parameter."""
+        if not self._allowed("exitInitializationMode"):
+            return
+        self.lifecycle.advance("exitInitializationMode")  # a failed initialisation leaves every doStep an Error
         try:
             self.unit.initialise()
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
@@ -125,6 +149,8 @@ class SquealPinOnDisc(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard, reason logged) or fmi2Error when it fails."""
+        if not self._allowed("doStep"):
+            return False  # stock wrapper: logged as an error, reported as Discard
         try:
             self.unit.step(current_time, step_size)
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
@@ -136,9 +162,45 @@ class SquealPinOnDisc(Fmi2Slave):
             return False
         return True
 
+    def terminate(self) -> None:
+        """End of the simulation: only from step mode; nothing may be set or stepped afterwards."""
+        if self._allowed("terminate"):
+            self.lifecycle.advance("terminate")
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """Store values, unless the instance is terminated (pythonfmu)."""
+        if self._allowed("set"):
+            super().set_real(vrs, values)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        """Store values, unless the instance is terminated (pythonfmu)."""
+        if self._allowed("set"):
+            super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """Store values, unless the instance is terminated (pythonfmu)."""
+        if self._allowed("set"):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """Store values, unless the instance is terminated (pythonfmu)."""
+        if self._allowed("set"):
+            super().set_string(vrs, values)
+
     def _get_fmu_state(self) -> dict[str, Any]:
-        state: dict[str, Any] = self.unit.snapshot()
+        state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self.unit.restore(state)
+        """Restore a state of :meth:`_get_fmu_state`; fmi2Error (instance unchanged) for a corrupted or foreign one."""
+        if "squeal_unreadable" in state:
+            self._fail(f"fmi2SetFMUstate: {state['squeal_unreadable']}")
+            return
+        try:
+            extra = self.unit.restore(state)
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"fmi2SetFMUstate: {describe(exc)}")
+            return
+        self.lifecycle.phase = str(extra.get("phase", "step"))
+
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)

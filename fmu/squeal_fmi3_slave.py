@@ -20,7 +20,7 @@ returns ``fmi3Error``, and a step whose inputs have no analysis returns ``fmi3Di
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from pythonfmu3 import (
     Boolean,
@@ -30,7 +30,6 @@ from pythonfmu3 import (
     Fmi3Initial,
     Fmi3Slave,
     Fmi3Status,
-    Fmi3StepResult,
     Fmi3Variability,
     Int32,
     String,
@@ -39,16 +38,28 @@ from pythonfmu3 import (
 
 from fmu.slave_support import (
     FmuCallError,
+    Lifecycle,
     StepFailure,
     classify,
     describe,
     has_squeal_wrapper,
     load_unit,
     model_version,
+    state_from_bytes,
 )
 from fmu.variables import FMI3_ARRAYS, VARIABLES, VariableSpec
 
 _STRUCTURAL = ("nx", "nz")
+
+
+class StepResult(NamedTuple):
+    """pythonfmu3's ``Fmi3StepResult`` and the FMU's time, which squeal's wrapper reports as ``lastSuccessfulTime``."""
+
+    status: int = Fmi3Status.ok
+    eventHandlingNeeded: bool = False  # noqa: N815 (pythonfmu3's attribute names)
+    terminateSimulation: bool = False  # noqa: N815 (pythonfmu3's attribute names)
+    earlyReturn: bool = False  # noqa: N815 (pythonfmu3's attribute names)
+    lastSuccessfulTime: float = 0.0  # noqa: N815 (read by squeal's wrapper)
 
 
 class _WholeStartFloat64(Float64):
@@ -73,6 +84,7 @@ class SquealPinOnDisc(Fmi3Slave):
         self.version = model_version(kwargs.get("resources"))  # the build's version, also in an importer's Python
         self.unit = load_unit(fmi3=True)  # ImportError (fatal: no instance) naming what is missing
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
+        self.lifecycle = Lifecycle()
         self.time = 0.0
         self.register_variable(
             Float64(
@@ -121,6 +133,14 @@ class SquealPinOnDisc(Fmi3Slave):
         if self.raises_errors:
             raise FmuCallError(f"{self.instance_name}: {message}")
         self.log(f"{self.instance_name}: {message}", Fmi3Status.error)
+
+    def _allowed(self, call: str) -> bool:
+        """Whether ``call`` is allowed in the instance's FMI state; fmi3Error with the reason when not."""
+        problem = self.lifecycle.check(call)
+        if problem is not None:
+            self._fail(f"fmi3{call[0].upper()}{call[1:]}: {problem}")
+            return False
+        return True
 
     def _setter(self, name: str, store: Any) -> Any:
         def setter(value: Any) -> None:
@@ -188,7 +208,9 @@ class SquealPinOnDisc(Fmi3Slave):
         )
 
     def _count_matches(self, vrs: Sequence[int], values: Sequence[Any]) -> bool:
-        """Whether ``values`` has one value per element of the variables ``vrs`` (fmi3Error otherwise)."""
+        """Whether values may be set now, one per element of the variables ``vrs`` (fmi3Error otherwise)."""
+        if not self._allowed("set"):
+            return False
         expected = sum(getattr(self.vars[vr], "size", lambda _: 1)(self.vars) for vr in vrs)
         if len(values) != expected:
             self._fail(f"the variables {list(vrs)} hold {expected} values, but nValues = {len(values)}")
@@ -220,30 +242,68 @@ class SquealPinOnDisc(Fmi3Slave):
         if self._count_matches(vrs, values):
             super().set_string(vrs, values)
 
+    def setup_experiment(self, start_time: float) -> None:
+        """The start time (squeal's wrapper passes ``fmi3EnterInitializationMode``'s ``startTime`` just before it).
+
+        Out of order, ``enter_initialization_mode`` reports the error that follows.
+        """
+        if self.lifecycle.check("setupExperiment") is None:
+            self.unit.start_at(start_time)
+
+    def enter_initialization_mode(self) -> None:
+        """Only once, after instantiation (or reset)."""
+        if self._allowed("enterInitializationMode"):
+            self.lifecycle.advance("enterInitializationMode")
+
     def exit_initialization_mode(self) -> None:
         """Build the model from the parameters and analyse the initial inputs; fmi3Error for a bad parameter."""
+        if not self._allowed("exitInitializationMode"):
+            return
+        self.lifecycle.advance("exitInitializationMode")  # a failed initialisation leaves every doStep an Error
         try:
             self.unit.initialise()
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
             self._fail(f"initialisation failed: {describe(exc)}")
 
-    def do_step(self, current_time: float, step_size: float) -> Fmi3StepResult:
-        """One communication step; fmi3Discard (reason logged) or fmi3Error when it fails."""
+    def _step_failed(self, status: int, message: str) -> StepResult:
+        self.log(f"{self.instance_name}: {message}", status)
+        return StepResult(status=status, lastSuccessfulTime=self.unit.time)
+
+    def do_step(self, current_time: float, step_size: float) -> StepResult:
+        """One communication step; fmi3Discard or fmi3Error (reason logged) when it fails.
+
+        Never raises: a raised error would leave ``lastSuccessfulTime`` unset in the wrapper.
+        """
+        problem = self.lifecycle.check("doStep")
+        if problem is not None:
+            return self._step_failed(Fmi3Status.error, f"fmi3DoStep: {problem}")
         try:
             self.unit.step(current_time, step_size)
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
             kind, message = classify(exc)
-            message = f"doStep at t = {current_time:g} s failed: {message}"
-            if kind == StepFailure.ERROR:
-                self._fail(message)
-                return Fmi3StepResult(status=Fmi3Status.error)
-            self.log(f"{self.instance_name}: {message}", Fmi3Status.discard)
-            return Fmi3StepResult(status=Fmi3Status.discard)
-        return Fmi3StepResult()
+            status = Fmi3Status.error if kind == StepFailure.ERROR else Fmi3Status.discard
+            return self._step_failed(status, f"doStep at t = {current_time:g} s failed: {message}")
+        return StepResult(lastSuccessfulTime=self.unit.time)
+
+    def terminate(self) -> None:
+        """End of the simulation: only from step mode; nothing may be set or stepped afterwards."""
+        if self._allowed("terminate"):
+            self.lifecycle.advance("terminate")
 
     def _get_fmu_state(self) -> dict[str, Any]:
-        state: dict[str, Any] = self.unit.snapshot()
+        state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self.unit.restore(state)
+        """Restore a state of :meth:`_get_fmu_state`; fmi3Error (instance unchanged) for a corrupted or foreign one."""
+        if "squeal_unreadable" in state:
+            self._fail(f"fmi3SetFMUState: {state['squeal_unreadable']}")
+            return
+        try:
+            extra = self.unit.restore(state)
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"fmi3SetFMUState: {describe(exc)}")
+            return
+        self.lifecycle.phase = str(extra.get("phase", "step"))
+
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)

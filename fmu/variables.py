@@ -9,20 +9,26 @@ limits and the :data:`DEFAULT_EXPERIMENT` into both model descriptions, the nati
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
 __all__ = [
+    "BELOW_ONE",
     "DEFAULT_EXPERIMENT",
     "FMI3_ARRAYS",
     "INPUTS",
+    "MAX_CELLS",
     "MODEL_PARAMETERS",
     "OUTPUTS",
     "PARAMETERS",
+    "POSITIVE_MINIMUM",
     "UNIT_DEFINITIONS",
     "VARIABLES",
     "VariableSpec",
+    "c_host_script",
     "markdown_table",
+    "value_references",
 ]
 
 Causality = Literal["parameter", "structuralParameter", "calculatedParameter", "input", "output"]
@@ -48,7 +54,8 @@ class VariableSpec:
         What the variable is, with its unit.
     minimum, maximum
         Inclusive limits written as the FMI ``min``/``max`` attributes, ``None`` for none. A
-        quantity that must be strictly positive has ``minimum = 0``; initialisation rejects 0.
+        quantity that must be strictly positive has ``minimum =`` :data:`POSITIVE_MINIMUM`, a
+        damping ratio ``maximum =`` :data:`BELOW_ONE`: the inclusive forms of ``> 0`` and ``< 1``.
     """
 
     name: str
@@ -61,8 +68,17 @@ class VariableSpec:
 
 
 #: Descriptions and units of the model parameters (spec section 7), in declaration order.
-_POSITIVE = 0.0  # minimum of a quantity that must be > 0 (the value 0 itself fails initialisation)
+#: FMI's ``min``/``max`` are inclusive, so a quantity that must be > 0 declares the smallest positive
+#: double (5e-324) as its minimum, and a damping ratio that must be < 1 the largest double below 1:
+#: exactly the doubles that initialisation accepts.
+POSITIVE_MINIMUM = math.ulp(0.0)
+BELOW_ONE = 1.0 - 2.0**-53
+_POSITIVE = POSITIVE_MINIMUM
 _MAX_SPRINGS = 100_000
+#: Largest ``nx * nz`` the FMUs initialise (each cell field of ``nz x nx`` doubles must fit in memory: 80 MB
+#: here). The core alone allows 100000 springs along each axis; beyond this product the FMUs' exit of
+#: initialisation returns Error with a message.
+MAX_CELLS = 10_000_000
 
 MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
     VariableSpec(name, "parameter", kind, unit, description, minimum, maximum)  # type: ignore[arg-type]
@@ -98,9 +114,31 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
         ),
         ("pad_width_m", "Real", "m", "width B of the friction surface, > 0 (m)", _POSITIVE, None),
         ("pad_thickness_m", "Real", "m", "height t of the contact springs, > 0 (m)", _POSITIVE, None),
-        ("young_modulus_pa", "Real", "Pa", "mean Young modulus E0 of the pad material, > 0 (Pa)", _POSITIVE, None),
-        ("nx", "Integer", "", "number of contact springs along x (sliding direction), 2..100000", 2, _MAX_SPRINGS),
-        ("nz", "Integer", "", "number of contact springs along z (across the pad), 2..100000", 2, _MAX_SPRINGS),
+        (
+            "young_modulus_pa",
+            "Real",
+            "Pa",
+            "mean Young modulus E0 of the pad material, > 0 (Pa); not together with field_file or "
+            "cell_young_modulus_pa",
+            _POSITIVE,
+            None,
+        ),
+        (
+            "nx",
+            "Integer",
+            "",
+            "number of contact springs along x (sliding direction), 2..100000, nx * nz <= 10000000",
+            2,
+            _MAX_SPRINGS,
+        ),
+        (
+            "nz",
+            "Integer",
+            "",
+            "number of contact springs along z (across the pad), 2..100000, nx * nz <= 10000000",
+            2,
+            _MAX_SPRINGS,
+        ),
         (
             "friction_arm_m",
             "Real",
@@ -117,7 +155,7 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
             "",
             "viscous damping ratio zeta_d of the disc, in [0, 1) (dimensionless)",
             0.0,
-            1.0,
+            BELOW_ONE,
         ),
         (
             "pad_damping_ratio",
@@ -125,7 +163,7 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
             "",
             "viscous damping ratio zeta_p of pad translation, in [0, 1) (dimensionless)",
             0.0,
-            1.0,
+            BELOW_ONE,
         ),
         (
             "tilt_damping_ratio",
@@ -133,7 +171,7 @@ MODEL_PARAMETERS: tuple[VariableSpec, ...] = tuple(
             "",
             "viscous damping ratio zeta_phi of the pad tilt, in [0, 1) (dimensionless)",
             0.0,
-            1.0,
+            BELOW_ONE,
         ),
         # -- pad geometry (spec section 12) --
         ("chamfer_leading_m", "Real", "m", "chamfer length at the leading edge, no springs there, >= 0 (m)", 0.0, None),
@@ -300,9 +338,10 @@ FMI3_ARRAYS: tuple[VariableSpec, ...] = (
         "parameter",
         "Real",
         "Pa",
-        "cell Young moduli E_ij of the pad, array (nz, nx), row i along z, column 0 at the leading edge, > 0 (Pa); "
-        "when set it is the field and young_modulus_pa (E0) reads as its mean",
-        _POSITIVE,
+        "cell Young moduli E_ij of the pad, array (nz, nx), row i along z, column 0 at the leading edge, >= 0 and "
+        "not all 0 (Pa); when set it is the field and young_modulus_pa (E0) reads as its mean (setting E0 too is "
+        "an error)",
+        0.0,
     ),
     VariableSpec(
         "column_stiffness_n_per_m",
@@ -338,6 +377,10 @@ def markdown_table() -> str:
     lines = ["| name | causality | type | unit | min | max | description |", "|---|---|---|---|---|---|---|"]
 
     def limit(value: float | None) -> str:
+        if value == POSITIVE_MINIMUM:
+            return "5e-324 (> 0)"
+        if value == BELOW_ONE:
+            return "1 - 2^-53 (< 1)"
         return "-" if value is None else f"{value:g}"
 
     for v in VARIABLES:
@@ -351,3 +394,40 @@ def markdown_table() -> str:
             f"| {limit(v.maximum)} | {v.description} |"
         )
     return "\n".join(lines)
+
+
+def value_references(version: int) -> dict[str, int]:
+    """Value reference of every variable of the FMUs of FMI ``version`` (2 or 3), pythonfmu's and native alike.
+
+    FMI 2.0 numbers :data:`VARIABLES` from 0; FMI 3.0 gives 0 to the independent variable ``time``,
+    then numbers :data:`VARIABLES` and :data:`FMI3_ARRAYS` from 1.
+    """
+    if version == 2:
+        return {v.name: k for k, v in enumerate(VARIABLES)}
+    if version != 3:
+        raise ValueError(f"FMI version must be 2 or 3, got {version}")
+    return {"time": 0, **{v.name: k for k, v in enumerate((*VARIABLES, *FMI3_ARRAYS), start=1)}}
+
+
+def c_host_script() -> str:
+    """The FMI call script of the FMI 3.0 C-host example in ``docs/fmu.md``, with its value references."""
+    vr = value_references(3)
+    lines = [
+        ("instantiate", ""),
+        (f"set_uint64 {vr['nx']} 30", "nx"),
+        (f"set_uint64 {vr['nz']} 20", "nz"),
+        ("enter_init", ""),
+        ("exit_init", ""),
+        (
+            f"get_float64 {vr['mode1_frequency_hz']} {vr['mode1_damping_ratio']}",
+            "mode1_frequency_hz, mode1_damping_ratio",
+        ),
+        (f"set_float64 {vr['mu']} -1", "mu < 0: no equilibrium"),
+        ("do_step 0 1e-4 => discard", "Discard, outputs kept, terminateSimulation false"),
+        (f"set_float64 {vr['mu']} 0.3", ""),
+        ("do_step 0 1e-4", "the same step again"),
+        (f"set_float64 {vr['pad_mass_kg']} 0.5 => error", "pad_mass_kg after initialisation"),
+        ("terminate", ""),
+        ("free", ""),
+    ]
+    return "\n".join(f"{call:<27} # {note}".rstrip(" #") if note else call for call, note in lines) + "\n"

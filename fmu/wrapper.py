@@ -29,10 +29,25 @@ the wrapper itself from the sources in the installed packages (``pythonfmu/pytho
 ``discard`` (FMI 2.0)
     ``fmi2DoStep`` returning ``fmi2Discard`` no longer sets ``fmi2Terminated``: the instance may
     repeat the step (upstream, a discarded step ends the simulation for a conforming master).
+``time`` (FMI 3.0)
+    When ``do_step`` returns an object with ``lastSuccessfulTime`` (the slave's step result),
+    ``fmi3DoStep`` reports that as ``lastSuccessfulTime`` of a step that is not OK (upstream: the
+    ``currentCommunicationPoint`` passed in, right only when that was the FMU's time).
 ``counts`` (FMI 3.0)
     ``fmi3Get*`` checks that ``nValues`` equals the number of values of the requested variables
     and returns Error otherwise (upstream it read past the list, left a Python exception pending
     and returned OK).
+
+``token``
+    ``fmi2Instantiate`` / ``fmi3InstantiateCoSimulation`` compare the GUID / instantiation token
+    with the model description's, which the build writes to ``resources/squeal_token.txt``, and
+    return ``NULL`` with an Error message when they differ (upstream any token is accepted).
+``config`` (FMI 3.0)
+    The wrapper keeps the instance's state: ``fmi3EnterConfigurationMode`` is allowed only in the
+    Instantiated state and ``fmi3ExitConfigurationMode`` only in Configuration Mode (Error with a
+    message otherwise; upstream both return OK whatever the state), and
+    ``fmi3EnterInitializationMode`` passes its ``startTime`` to the slave's ``setup_experiment``
+    (upstream the slave never learns the start time).
 
 Each change is an exact text substitution that must match the shipped source exactly once;
 when a source is missing, a substitution does not match (another pythonfmu version), or no
@@ -87,6 +102,25 @@ _MESSAGE = r"""\1PyErr_Fetch(&pExcType, &pExcValue, &pExcTraceback);
 _KEEP_OBJECTS = (r"cleanPyObject\(\);\s*\n(\s*)PyObject \*pExcType", r"\1PyObject *pExcType")
 _FETCH = r"( *)PyErr_Fetch\(&pExcType, &pExcValue, &pExcTraceback\);\n"
 
+_TOKEN_CHECK = r"""
+// squeal: the GUID / instantiation token passed by the importer must be this FMU's; the build writes the
+// model description's to resources/squeal_token.txt. Empty when it matches, else the reason.
+#include <fstream>
+static std::string squealTokenProblem(const std::string& resources, const char* token)
+{
+    std::ifstream file(resources + "/squeal_token.txt");
+    std::string expected;
+    if (!file || !std::getline(file, expected)) {
+        return "cannot read " + resources + "/squeal_token.txt (the FMU's resources are incomplete)";
+    }
+    if (token == nullptr || expected != token) {
+        return std::string("the ") + SQUEAL_TOKEN_NAME + " '" + (token ? token : "(null)") +
+               "' does not match this FMU's '" + expected + "' (modelDescription.xml)";
+    }
+    return "";
+}
+"""
+
 _NO_FINALIZE = Patch(
     "finalize",
     "pythonfmu/PyState.hpp",
@@ -124,6 +158,28 @@ PATCHES: dict[int, tuple[Patch, ...]] = {
             ),
         ),
         Patch(
+            "token",
+            "pythonfmu/fmi2.cpp",
+            r'(#include "fmu_except\.hpp"\n)',
+            r'\1#define SQUEAL_TOKEN_NAME "GUID"\n' + _TOKEN_CHECK.replace("\\", "\\\\"),
+        ),
+        Patch(
+            "token",
+            "pythonfmu/fmi2.cpp",
+            r"(    auto logger = std::make_unique<Fmi2Logger>\(instanceName, functions\);\n)",
+            r"""    {
+        const std::string squealProblem = squealTokenProblem(resources, fmuGUID);
+        if (!squealProblem.empty()) {  // squeal: a wrong GUID: no instance, an Error message
+            if (functions != nullptr && functions->logger != nullptr) {
+                functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                    "fmi2Instantiate: %s", squealProblem.c_str());
+            }
+            return nullptr;
+        }
+    }
+\1""",
+        ),
+        Patch(
             "discard",
             "pythonfmu/fmi2.cpp",
             r"\n *component->wantsToTerminate = true;\n",
@@ -142,6 +198,107 @@ PATCHES: dict[int, tuple[Patch, ...]] = {
                 "if (pInstance_ == nullptr) throw cppfmu::FatalError(msg.c_str());  // squeal: no instance: fatal\n"
                 "        throw std::runtime_error(squealMessage);  // squeal: a live instance: error",
             ),
+        ),
+        Patch(
+            "token",
+            "cppfmu/fmi_functions.cpp",
+            r"(#include <limits>\n)",
+            r'\1#include <string>\n#define SQUEAL_TOKEN_NAME "instantiation token"\n'
+            + _TOKEN_CHECK.replace("\\", "\\\\"),
+        ),
+        Patch(
+            "token",
+            "cppfmu/fmi_functions.cpp",
+            r"(fmi3IntermediateUpdateCallback intermediateUpdate \)\n\{\n)",
+            r"""\1    {
+        const std::string squealProblem = squealTokenProblem(fmuResourceLocation ? fmuResourceLocation : "",
+            instantiationToken);
+        if (!squealProblem.empty()) {  // squeal: a wrong token: no instance, an Error message
+            if (logMessage) {
+                logMessage(environment, fmi3Error, "logStatusError",
+                    ("fmi3InstantiateCoSimulation: " + squealProblem).c_str());
+            }
+            return nullptr;
+        }
+    }
+""",
+        ),
+        Patch(
+            "config",
+            "cppfmu/fmi_functions.cpp",
+            r"    State state;\n",
+            "    State state{State::Instantiated};\n"
+            "    bool squealInitialized{false};  // squeal: enterInitializationMode succeeded since instantiation\n",
+        ),
+        Patch(
+            "config",
+            "cppfmu/fmi_functions.cpp",
+            r"fmi3Status fmi3EnterInitializationMode\(fmi3Instance c, fmi3Boolean, fmi3Float64, fmi3Float64, "
+            r"fmi3Boolean, fmi3Float64\)\n\{\n    const auto component = reinterpret_cast<Component\*>\(c\);\n"
+            r"    try \{\n        component->slave->EnterInitializationMode\(\);\n",
+            """fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined,
+    fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
+    const auto component = reinterpret_cast<Component*>(c);
+    try {
+        // squeal: the slave learns the start time (setup_experiment), then enters initialisation
+        component->slave->SetupExperiment(toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
+        component->slave->EnterInitializationMode();
+        component->squealInitialized = true;
+""",
+        ),
+        Patch(
+            "config",
+            "cppfmu/fmi_functions.cpp",
+            r"(fmi3Status fmi3EnterConfigurationMode\(fmi3Instance c\)\n\{\n\s*\n"
+            r"    const auto component = reinterpret_cast<Component\*>\(c\);\n)",
+            r"""\1    // squeal: only from the Instantiated state (FMI 3.0 section 3.3)
+    if (component->squealInitialized || component->state != Component::State::Instantiated) {
+        component->logger.Log(fmi3Error, "logStatusError",
+            "fmi3EnterConfigurationMode: only allowed in the Instantiated state, before fmi3EnterInitializationMode");
+        return fmi3Error;
+    }
+""",
+        ),
+        Patch(
+            "config",
+            "cppfmu/fmi_functions.cpp",
+            r"(fmi3Status fmi3ExitConfigurationMode\(fmi3Instance c\)\n\{\n"
+            r"    const auto component = reinterpret_cast<Component\*>\(c\);\n)",
+            r"""\1    if (component->state != Component::State::ConfigurationMode) {  // squeal: only after enter
+        component->logger.Log(fmi3Error, "logStatusError",
+            "fmi3ExitConfigurationMode: the instance is not in Configuration Mode (call fmi3EnterConfigurationMode)");
+        return fmi3Error;
+    }
+""",
+        ),
+        Patch(
+            "config",
+            "cppfmu/fmi_functions.cpp",
+            r"(        component->slave->Reset\(\);\n)",
+            r"\1        component->state = Component::State::Instantiated;  // squeal: back to the start\n"
+            r"        component->squealInitialized = false;\n",
+        ),
+        Patch(
+            "time",
+            "pythonfmu/PySlaveInstance.cpp",
+            r"py_safe_run\(\[this, &fmuStatus, currentTime, stepSize, terminateSimulation\]",
+            "py_safe_run([this, &fmuStatus, currentTime, stepSize, terminateSimulation, &endOfStep]",
+        ),
+        Patch(
+            "time",
+            "pythonfmu/PySlaveInstance.cpp",
+            r"(fmuStatus = cppfmu::FMIDiscard;\n\s*\}\n\s*\}\n)(\n(\s*)if \(PyObject_HasAttrString\(f, "
+            r"\"terminateSimulation\"\)\) \{\n)",
+            r"""\1
+\3// squeal: a step that is not OK reports the FMU's time (lastSuccessfulTime) itself
+\3if (PyObject_HasAttrString(f, "lastSuccessfulTime")) {
+\3    PyObject* squealTime = PyObject_GetAttrString(f, "lastSuccessfulTime");
+\3    if (squealTime) {
+\3        endOfStep = PyFloat_AsDouble(squealTime);
+\3        Py_DECREF(squealTime);
+\3    }
+\3}\2""",
         ),
         Patch(
             "counts",

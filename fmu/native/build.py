@@ -28,7 +28,8 @@ from xml.sax.saxutils import quoteattr
 
 from squeal_model import PRESETS, ModelParams, SquealError
 
-from ..variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, UNIT_DEFINITIONS, VARIABLES, VariableSpec
+from ..slave_support import model_version
+from ..variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, MAX_CELLS, UNIT_DEFINITIONS, VARIABLES, VariableSpec
 
 __all__ = [
     "FMI2_NATIVE_NAME",
@@ -197,6 +198,7 @@ def generate_header(version: int) -> tuple[str, str]:
     body = "\n".join(
         [
             f"#define SQ_FMI_VERSION {version}",
+            f"#define SQ_MAX_CELLS {MAX_CELLS}LL",
             "enum { SQ_KIND_REAL, SQ_KIND_INT, SQ_KIND_BOOL, SQ_KIND_STRING, SQ_KIND_UINT64 };",
             "enum { SQ_CAUS_PARAMETER, SQ_CAUS_STRUCTURAL, SQ_CAUS_INPUT, SQ_CAUS_OUTPUT, SQ_CAUS_INDEPENDENT,"
             " SQ_CAUS_CALCULATED };",
@@ -269,6 +271,14 @@ def _limits(spec: VariableSpec) -> str:
     return out
 
 
+def _generation() -> str:
+    """``generationTool`` (with the package version) and ``generationDateAndTime`` attributes."""
+    from ..build import generation_date_and_time
+
+    tool = f"squeal {model_version()} (fmu/native/build.py)"
+    return f'generationTool={quoteattr(tool)} generationDateAndTime="{generation_date_and_time()}"'
+
+
 def _default_experiment() -> str:
     attrs = " ".join(f'{k}="{_xml_number(v)}"' for k, v in DEFAULT_EXPERIMENT.items())
     return f"  <DefaultExperiment {attrs}/>"
@@ -279,10 +289,10 @@ def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         '<fmiModelDescription fmiVersion="2.0" modelName="SquealPinOnDisc" '
-        f'guid="{token}" generationTool="squeal fmu/native/build.py" variableNamingConvention="structured" '
+        f'guid="{token}" {_generation()} variableNamingConvention="structured" '
         'description="Pin-on-disc friction-induced vibration model with heterogeneous contact stiffness '
         "(Magnier, Brunel &amp; Dufrénoy 2014), compiled C (no Python): complex modes, mode lock-in and the "
-        'linearised time response for mu and u inputs" author="squeal project" version="0.1.0" '
+        f'linearised time response for mu and u inputs" author="squeal project" version="{model_version()}" '
         'numberOfEventIndicators="0">',
         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" needsExecutionTool="false" '
         'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
@@ -342,15 +352,15 @@ def _fmi3_description(variables: list[NativeVariable], token: str) -> str:
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         '<fmiModelDescription fmiVersion="3.0" modelName="SquealPinOnDisc" '
-        f'instantiationToken="{token}" generationTool="squeal fmu/native/build.py" '
+        f'instantiationToken="{token}" {_generation()} '
         'variableNamingConvention="structured" description="Pin-on-disc friction-induced vibration model with '
         "heterogeneous contact stiffness (Magnier, Brunel &amp; Dufrénoy 2014), compiled C (no Python): complex "
         'modes, mode lock-in and the linearised time response for mu and u inputs" author="squeal project" '
-        'version="0.1.0">',
+        f'version="{model_version()}">',
         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" needsExecutionTool="false" '
         'canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" '
         'canHandleVariableCommunicationStepSize="true" providesIntermediateUpdate="false" '
-        'canReturnEarlyAfterIntermediateUpdate="false" fixedInternalStep="false" hasEventMode="false" '
+        'canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" '
         'providesDirectionalDerivatives="false" providesAdjointDerivatives="false"/>',
         *_units(variables),
         "  <LogCategories>",

@@ -9,6 +9,8 @@
  *
  * Build (Linux): gcc -std=c99 -O2 -shared -fPIC -fvisibility=hidden -ffp-contract=off -I. squeal_fmu.c -lm
  */
+#include <ctype.h>
+#include <errno.h>
 #include <stdarg.h>
 #include <float.h>
 #include <math.h>
@@ -16,14 +18,25 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #define SQ_MSG 512
 #define SQ_MAX_ITERATIONS 60
 #define SQ_SINGULAR_RCOND 1e-13
 #define SQ_PI 3.141592653589793
+#define SQ_TIME_TOLERANCE 1e-9 /* adapter.TIME_TOLERANCE */
 
 /* Error codes of the physics; the FMI layer maps them to statuses. */
-enum { SQ_OK = 0, SQ_EPARAM = 1, SQ_EFIELD = 2, SQ_ENOCONTACT = 3, SQ_ESINGULAR = 4, SQ_ENOMEM = 5, SQ_EOVERFLOW = 6 };
+enum {
+    SQ_OK = 0,
+    SQ_EPARAM = 1,
+    SQ_EFIELD = 2,
+    SQ_ENOCONTACT = 3,
+    SQ_ESINGULAR = 4,
+    SQ_ENOMEM = 5,
+    SQ_EOVERFLOW = 6,
+    SQ_ECALL = 7 /* a call the FMU cannot serve in its state (FMI Error, never Discard) */
+};
 
 /* Model parameters, SI units (spec section 7). */
 typedef struct {
@@ -221,10 +234,10 @@ static int sq_check_field(const double *E, long long nz, long long nx, char *msg
     for (i = 0; i < nz; i++)
         for (j = 0; j < nx; j++) {
             double e = E[i * nx + j];
-            if (!isfinite(e)) {
+            if (!isfinite(e)) { /* as numpy prints them: nan, inf, -inf */
                 if (msg)
-                    snprintf(msg, SQ_MSG, "field value at row %lld, column %lld is %g; moduli must be finite (Pa)", i,
-                             j, e);
+                    snprintf(msg, SQ_MSG, "field value at row %lld, column %lld is %s; moduli must be finite (Pa)", i,
+                             j, isnan(e) ? "nan" : e > 0 ? "inf" : "-inf");
                 return SQ_EFIELD;
             }
             if (e < 0) {
@@ -978,7 +991,7 @@ static int sq_transition(const sq_model *m, const double K[9], double dt, double
 #error "compile with -DSQ_FMI_VERSION=2 or -DSQ_FMI_VERSION=3"
 #endif
 
-enum { SQ_PHASE_INSTANTIATED, SQ_PHASE_INIT, SQ_PHASE_STEP, SQ_PHASE_TERMINATED };
+enum { SQ_PHASE_INSTANTIATED, SQ_PHASE_INIT, SQ_PHASE_STEP, SQ_PHASE_TERMINATED, SQ_PHASE_CONFIGURATION };
 enum { SQ_LOG_OK, SQ_LOG_WARNING, SQ_LOG_DISCARD, SQ_LOG_ERROR };
 
 typedef void (*sq_log_fn)(void *inst, int status, const char *message);
@@ -1159,8 +1172,14 @@ static int sq_settable(sq_instance *in, unsigned int vr, int kind, const char *f
                var->causality == SQ_CAUS_INDEPENDENT ? "the independent variable" : "an output");
         return -1;
     }
+    if (in->phase == SQ_PHASE_CONFIGURATION && var->causality != SQ_CAUS_STRUCTURAL) {
+        sq_log(in, SQ_LOG_ERROR,
+               "%s: %s: only structural parameters can be set in Configuration Mode (%s is not one)", in->name, fn,
+               var->name);
+        return -1;
+    }
     if ((var->causality == SQ_CAUS_PARAMETER || var->causality == SQ_CAUS_STRUCTURAL) &&
-        in->phase != SQ_PHASE_INSTANTIATED && in->phase != SQ_PHASE_INIT) {
+        in->phase != SQ_PHASE_INSTANTIATED && in->phase != SQ_PHASE_INIT && in->phase != SQ_PHASE_CONFIGURATION) {
         sq_log(in, SQ_LOG_ERROR,
                "%s: %s: %s is a fixed parameter; it can be set only before initialisation ends (the value is unchanged)",
                in->name, fn, var->name);
@@ -1261,6 +1280,7 @@ static int sq_build(sq_instance *in, char *msg) {
     sq_params p;
     double values[SQ_N_MODEL], sigma, d0, tol, limit;
     const char *path = in->s[SQ_SLOT_field_file];
+    char stripped[4096];
     const char *sources[4];
     int nsources = 0;
     double *E = NULL;
@@ -1297,6 +1317,13 @@ static int sq_build(sq_instance *in, char *msg) {
     p.slot_position_m = values[SQ_M_slot_position_m];
     rc = sq_check_params(&p, msg);
     if (rc != SQ_OK) return rc;
+    if (p.nx * p.nz > SQ_MAX_CELLS) { /* adapter._build: each cell field must fit in memory */
+        snprintf(msg, SQ_MSG,
+                 "nx: nx * nz = %lld * %lld = %lld cells exceed the FMUs' maximum of %lld (each cell field must fit in "
+                 "memory); choose a coarser grid",
+                 p.nx, p.nz, p.nx * p.nz, (long long)SQ_MAX_CELLS);
+        return SQ_EPARAM;
+    }
     tol = in->r[SQ_SLOT_instability_tolerance];
     if (!isfinite(tol) || tol < 0) {
         snprintf(msg, SQ_MSG, "instability_tolerance: must be finite and >= 0, got %g", tol);
@@ -1318,14 +1345,25 @@ static int sq_build(sq_instance *in, char *msg) {
         return SQ_EPARAM;
     }
     sigma = in->r[SQ_SLOT_field_sigma_pa];
-    while (*path == ' ' || *path == '\t' || *path == '\n' || *path == '\r') path++;
+    while (*path == ' ' || (*path >= '\t' && *path <= '\r')) path++; /* str.strip() of the adapter */
+    {
+        size_t len = strlen(path);
+        while (len > 0 && (path[len - 1] == ' ' || (path[len - 1] >= '\t' && path[len - 1] <= '\r'))) len--;
+        if (len >= sizeof stripped) {
+            snprintf(msg, SQ_MSG, "field_file: the path is longer than %u characters", (unsigned)sizeof stripped - 1);
+            return SQ_EPARAM;
+        }
+        memcpy(stripped, path, len);
+        stripped[len] = '\0';
+        path = stripped;
+    }
     if (*path) sources[nsources++] = "field_file";
     if (sigma != 0.0) sources[nsources++] = "field_sigma_pa";
-    if (in->field != NULL) {
-        sources[nsources++] = "cell_young_modulus_pa";
-        if (SQ_MODEL_VAR[SQ_M_young_modulus_pa] >= 0 && in->set[SQ_MODEL_VAR[SQ_M_young_modulus_pa]])
-            sources[nsources++] = "young_modulus_pa";
-    }
+    if (in->field != NULL) sources[nsources++] = "cell_young_modulus_pa";
+    /* a field from a file or an array has its own E0 (its mean): E0 set too is a second source (adapter) */
+    if ((*path || in->field != NULL) && SQ_MODEL_VAR[SQ_M_young_modulus_pa] >= 0 &&
+        in->set[SQ_MODEL_VAR[SQ_M_young_modulus_pa]])
+        sources[nsources++] = "young_modulus_pa";
     if (nsources > 1) {
         size_t used = (size_t)snprintf(msg, SQ_MSG, "%s: cannot be combined with %s", sources[0], sources[1]);
         for (m = 2; m < nsources && used < SQ_MSG; m++)
@@ -1402,19 +1440,33 @@ static int sq_step(sq_instance *in, double current_time, double step_size) {
     }
     if (!in->initialised) {
         snprintf(in->msg, SQ_MSG, "doStep before initialisation ended (call exitInitializationMode first)");
-        return SQ_EPARAM;
+        return SQ_ECALL;
     }
-    if (!isfinite(step_size) || step_size < 0) {
-        snprintf(in->msg, SQ_MSG, "communication step size must be finite and >= 0, got %g s", step_size);
-        return SQ_EPARAM;
+    /* adapter.check_step: a step size that is finite and > 0, from the FMU's own time (relative 1e-9) */
+    if (!(isfinite(step_size) && step_size > 0)) {
+        snprintf(in->msg, SQ_MSG, "communication step size must be finite and > 0, got %g s", step_size);
+        return SQ_ECALL;
+    }
+    if (!(fabs(current_time - in->time) <= SQ_TIME_TOLERANCE * fmax(fabs(in->time), fabs(current_time)))) {
+        snprintf(in->msg, SQ_MSG,
+                 "currentCommunicationPoint %.17g s is not the FMU's current time %g s (the end of the last successful "
+                 "step; a discarded or failed step does not advance it)",
+                 current_time, in->time);
+        return SQ_ECALL;
     }
     rc = sq_relinearise(in, in->msg);
     if (rc != SQ_OK) return rc;
     if (!in->have_phi || in->phi_dt != step_size) {
-        if (sq_transition(&in->model, in->K, step_size, in->Phi)) {
-            snprintf(in->msg, SQ_MSG, "the transition matrix over %g s is not finite", step_size);
+        /* into a scratch matrix: a failed exponential must leave the cached one (and its flags) intact */
+        double Phi[36];
+        if (sq_transition(&in->model, in->K, step_size, Phi)) {
+            snprintf(in->msg, SQ_MSG,
+                     "the time response overflows within one step of %g s (growth rate %g 1/s): the transition "
+                     "matrix is not finite; use shorter communication steps",
+                     step_size, in->r[SQ_SLOT_max_growth_rate_per_s]);
             return SQ_EOVERFLOW;
         }
+        memcpy(in->Phi, Phi, sizeof Phi);
         in->have_phi = 1;
         in->phi_dt = step_size;
     }
@@ -1446,61 +1498,256 @@ static int sq_step(sq_instance *in, double current_time, double step_size) {
     return SQ_OK;
 }
 
-/* -- field files (squeal_model.io.parse_field: .npy float64/int arrays, or CSV) --------- */
-static int sq_parse_csv(const char *text, size_t n, const sq_params *p, double **out, const char *name, char *msg) {
-    size_t pos = 0, cap = 1024, count = 0;
+/* -- field files: exactly what squeal_model.io.parse_field reads ---------------------------
+ * A .npy file (numpy.load with allow_pickle=False: format versions 1.0, 2.0 and 3.0, a header that is a
+ * Python dict literal of exactly 'descr', 'fortran_order' and 'shape', numeric dtypes of either byte
+ * order, C or Fortran order, trailing bytes ignored) or UTF-8 CSV text (rows split as str.splitlines,
+ * blank and '#' rows skipped, cells split at ',' and ';', each cell a Python float literal), then the
+ * checks of squeal_model.fields.validate_field, with the core's messages. */
+
+/* The length of the Unicode whitespace character (str.isspace) at p, or 0. */
+static size_t sq_uspace(const unsigned char *p, size_t n) {
+    if (n == 0) return 0;
+    if (p[0] == ' ' || (p[0] >= 0x09 && p[0] <= 0x0d) || (p[0] >= 0x1c && p[0] <= 0x1f)) return 1;
+    if (n >= 2 && p[0] == 0xc2 && (p[1] == 0x85 || p[1] == 0xa0)) return 2;
+    if (n >= 3 && p[0] == 0xe1 && p[1] == 0x9a && p[2] == 0x80) return 3; /* U+1680 */
+    if (n >= 3 && p[0] == 0xe2 && p[1] == 0x80 && ((p[2] >= 0x80 && p[2] <= 0x8a) || p[2] == 0xa8 || p[2] == 0xa9 ||
+                                                   p[2] == 0xaf))
+        return 3; /* U+2000..200A, U+2028, U+2029, U+202F */
+    if (n >= 3 && p[0] == 0xe2 && p[1] == 0x81 && p[2] == 0x9f) return 3; /* U+205F */
+    if (n >= 3 && p[0] == 0xe3 && p[1] == 0x80 && p[2] == 0x80) return 3; /* U+3000 */
+    return 0;
+}
+
+/* The length of the line break (str.splitlines) at p, or 0. */
+static size_t sq_linebreak(const unsigned char *p, size_t n) {
+    if (n == 0) return 0;
+    if (p[0] == '\r') return (n >= 2 && p[1] == '\n') ? 2 : 1;
+    if (p[0] == '\n' || p[0] == 0x0b || p[0] == 0x0c || (p[0] >= 0x1c && p[0] <= 0x1e)) return 1;
+    if (n >= 2 && p[0] == 0xc2 && p[1] == 0x85) return 2;
+    if (n >= 3 && p[0] == 0xe2 && p[1] == 0x80 && (p[2] == 0xa8 || p[2] == 0xa9)) return 3;
+    return 0;
+}
+
+/* Whether text is valid UTF-8 (Python's strict decoder: no overlong forms, surrogates or > U+10FFFF). */
+static int sq_utf8_valid(const unsigned char *p, size_t n) {
+    size_t k = 0;
+    while (k < n) {
+        unsigned char c = p[k];
+        size_t len, j;
+        unsigned long cp;
+        if (c < 0x80) {
+            k++;
+            continue;
+        }
+        if (c >= 0xc2 && c <= 0xdf) len = 2, cp = c & 0x1f;
+        else if (c >= 0xe0 && c <= 0xef) len = 3, cp = c & 0x0f;
+        else if (c >= 0xf0 && c <= 0xf4) len = 4, cp = c & 0x07;
+        else return 0;
+        if (k + len > n) return 0;
+        for (j = 1; j < len; j++) {
+            if ((p[k + j] & 0xc0) != 0x80) return 0;
+            cp = (cp << 6) | (p[k + j] & 0x3f);
+        }
+        if ((len == 3 && (cp < 0x800 || (cp >= 0xd800 && cp <= 0xdfff))) || (len == 4 && (cp < 0x10000 || cp > 0x10ffff)))
+            return 0;
+        k += len;
+    }
+    return 1;
+}
+
+/* Python's repr of the UTF-8 text p[0..n) (ASCII exactly; other characters as they are, C1 controls escaped). */
+static void sq_repr(const unsigned char *p, size_t n, char *out, size_t cap) {
+    size_t k, used = 0;
+    int has_single = memchr(p, '\'', n) != NULL, has_double = memchr(p, '"', n) != NULL;
+    char quote = (has_single && !has_double) ? '"' : '\'';
+    if (cap < 8) return;
+    out[used++] = quote;
+    for (k = 0; k < n && used + 8 < cap; k++) {
+        unsigned char c = p[k];
+        if (c == '\\' || c == (unsigned char)quote) {
+            out[used++] = '\\';
+            out[used++] = (char)c;
+        } else if (c == '\t' || c == '\n' || c == '\r') {
+            out[used++] = '\\';
+            out[used++] = c == '\t' ? 't' : c == '\n' ? 'n' : 'r';
+        } else if (c < 0x20 || c == 0x7f) {
+            used += (size_t)snprintf(out + used, cap - used, "\\x%02x", c);
+        } else if (c == 0xc2 && k + 1 < n && p[k + 1] >= 0x80 && p[k + 1] <= 0xa0) {
+            used += (size_t)snprintf(out + used, cap - used, "\\x%02x", p[k + 1]);
+            k++;
+        } else {
+            out[used++] = (char)c;
+        }
+    }
+    if (k < n && used + 4 < cap) out[used++] = '.', out[used++] = '.', out[used++] = '.';
+    out[used++] = quote;
+    out[used] = '\0';
+}
+
+static int sq_lower_eq(const unsigned char *p, size_t n, const char *word) {
+    size_t k;
+    if (strlen(word) != n) return 0;
+    for (k = 0; k < n; k++) {
+        unsigned char c = p[k];
+        if (c >= 'A' && c <= 'Z') c = (unsigned char)(c - 'A' + 'a');
+        if (c != (unsigned char)word[k]) return 0;
+    }
+    return 1;
+}
+
+/* Digits with single underscores between them, from p (Python's float grammar); the count of chars. */
+static size_t sq_digits(const unsigned char *p, size_t n, char *copy, size_t *used) {
+    size_t k = 0;
+    if (n == 0 || p[0] < '0' || p[0] > '9') return 0;
+    while (k < n) {
+        if (p[k] >= '0' && p[k] <= '9') {
+            copy[(*used)++] = (char)p[k++];
+        } else if (p[k] == '_' && k + 1 < n && p[k + 1] >= '0' && p[k + 1] <= '9') {
+            k++;
+        } else {
+            break;
+        }
+    }
+    return k;
+}
+
+/* float(cell) of Python for one CSV cell: 1 and *value, or 0 when Python raises ValueError. */
+static int sq_parse_float(const unsigned char *p, size_t n, double *value) {
+    size_t a = 0, z = n, k, used = 0, d;
+    char stack[256], *copy = stack;
+    int ok = 0;
+    for (;;) { /* strip Unicode whitespace on both sides */
+        size_t w = sq_uspace(p + a, z - a);
+        if (w == 0) break;
+        a += w;
+    }
+    while (z > a) {
+        size_t w = 0, back;
+        for (back = 1; back <= 3 && back <= z - a; back++)
+            if (sq_uspace(p + z - back, back) == back) w = back;
+        if (w == 0) break;
+        z -= w;
+    }
+    p += a;
+    n = z - a;
+    if (n == 0) return 0;
+    if (n + 2 > sizeof stack) {
+        copy = (char *)malloc(n + 2);
+        if (copy == NULL) return 0;
+    }
+    k = 0;
+    if (p[0] == '+' || p[0] == '-') copy[used++] = (char)p[k++];
+    if (sq_lower_eq(p + k, n - k, "inf") || sq_lower_eq(p + k, n - k, "infinity")) {
+        *value = (used && copy[0] == '-') ? -HUGE_VAL : HUGE_VAL;
+        ok = 1;
+    } else if (sq_lower_eq(p + k, n - k, "nan")) {
+        *value = NAN;
+        ok = 1;
+    } else {
+        size_t whole = sq_digits(p + k, n - k, copy, &used), frac = 0;
+        k += whole;
+        if (k < n && p[k] == '.') {
+            copy[used++] = '.';
+            k++;
+            frac = sq_digits(p + k, n - k, copy, &used);
+            k += frac;
+        }
+        if (whole + frac > 0) {
+            ok = 1;
+            if (k < n && (p[k] == 'e' || p[k] == 'E')) {
+                copy[used++] = 'e';
+                k++;
+                if (k < n && (p[k] == '+' || p[k] == '-')) copy[used++] = (char)p[k++];
+                d = sq_digits(p + k, n - k, copy, &used);
+                if (d == 0) ok = 0;
+                k += d;
+            }
+            if (k != n) ok = 0;
+        }
+        if (ok) {
+            copy[used] = '\0';
+            *value = strtod(copy, NULL); /* a plain decimal literal now: strtod rounds it as Python does */
+        }
+    }
+    if (copy != stack) free(copy);
+    return ok;
+}
+
+static int sq_compare_ll(const void *a, const void *b) {
+    long long x = *(const long long *)a, y = *(const long long *)b;
+    return (x > y) - (x < y);
+}
+
+/* The shape check of validate_field for a 2-D field of rows x width. */
+static int sq_check_shape(const long long *shape, int ndim, const sq_params *p, char *msg) {
+    char text[SQ_MSG / 2];
+    size_t used = 0;
+    int k;
+    if (ndim == 2 && shape[0] == p->nz && shape[1] == p->nx) return SQ_OK;
+    used += (size_t)snprintf(text + used, sizeof text - used, "(");
+    for (k = 0; k < ndim && used < sizeof text; k++)
+        used += (size_t)snprintf(text + used, sizeof text - used, "%s%lld", k ? ", " : "", shape[k]);
+    if (used < sizeof text) snprintf(text + used, sizeof text - used, ndim == 1 ? ",)" : ")");
+    snprintf(msg, SQ_MSG,
+             "field has shape %s, expected (nz, nx) = (%lld, %lld): nz rows along z, nx columns along x with column 0 "
+             "at the leading edge",
+             text, p->nz, p->nx);
+    return SQ_EFIELD;
+}
+
+static int sq_parse_csv(const unsigned char *text, size_t n, const sq_params *p, double **out, const char *name,
+                        char *msg) {
+    size_t pos = 0, cap = 1024, count = 0, nwidths = 0, wcap = 16;
     long long rows = 0, width = -1;
-    double *v = (double *)malloc(cap * sizeof(double));
-    if (v == NULL) {
+    double *v;
+    long long *widths;
+    if (!sq_utf8_valid(text, n)) {
+        snprintf(msg, SQ_MSG, "%s: neither a .npy file nor UTF-8 CSV text", name);
+        return SQ_EFIELD;
+    }
+    if (n >= 3 && text[0] == 0xEF && text[1] == 0xBB && text[2] == 0xBF) pos = 3; /* utf-8-sig */
+    v = (double *)malloc(cap * sizeof(double));
+    widths = (long long *)malloc(wcap * sizeof(long long));
+    if (v == NULL || widths == NULL) {
+        free(v);
+        free(widths);
         snprintf(msg, SQ_MSG, "out of memory reading %s", name);
         return SQ_ENOMEM;
     }
-    if (n >= 3 && (unsigned char)text[0] == 0xEF && (unsigned char)text[1] == 0xBB && (unsigned char)text[2] == 0xBF)
-        pos = 3;
     while (pos < n) {
-        size_t end = pos, k;
+        size_t end = pos, next, k, known;
         long long cells = 0;
-        int blank = 1;
-        while (end < n && text[end] != '\n' && text[end] != '\r') end++;
-        for (k = pos; k < end; k++)
-            if (text[k] != ' ' && text[k] != '\t') {
-                blank = text[k] == '#';
-                if (!blank) break;
-                break;
-            }
-        if (k == end) blank = 1;
-        if (!blank) {
+        while (end < n && sq_linebreak(text + end, n - end) == 0) end++;
+        next = end < n ? end + sq_linebreak(text + end, n - end) : n;
+        k = pos;
+        for (;;) {
+            size_t w = sq_uspace(text + k, end - k);
+            if (w == 0) break;
+            k += w;
+        }
+        if (k < end && text[k] != '#') { /* a row: not blank, not a comment */
             size_t c = pos;
             rows++;
             for (;;) {
-                char cell[128];
-                size_t e = c, len, a, z;
-                char *stop;
+                size_t e = c;
                 double d;
                 while (e < end && text[e] != ',' && text[e] != ';') e++;
-                a = c;
-                z = e;
-                while (a < z && (text[a] == ' ' || text[a] == '\t')) a++;
-                while (z > a && (text[z - 1] == ' ' || text[z - 1] == '\t')) z--;
-                len = z - a;
-                if (len == 0 || len >= sizeof cell) {
-                    snprintf(msg, SQ_MSG, "%s: CSV row %lld has a value that is not a number", name, rows);
+                if (!sq_parse_float(text + c, e - c, &d)) {
+                    char cell[SQ_MSG / 3];
+                    sq_repr(text + c, e - c, cell, sizeof cell);
+                    snprintf(msg, SQ_MSG,
+                             "%.200s: CSV row %lld has a value that is not a number (could not convert string to float: %.160s)",
+                             name, rows, cell);
                     free(v);
-                    return SQ_EFIELD;
-                }
-                memcpy(cell, text + a, len);
-                cell[len] = '\0';
-                d = strtod(cell, &stop);
-                if (*stop != '\0') {
-                    snprintf(msg, SQ_MSG, "%s: CSV row %lld has a value that is not a number ('%s')", name, rows,
-                             cell);
-                    free(v);
+                    free(widths);
                     return SQ_EFIELD;
                 }
                 if (count == cap) {
                     double *w = (double *)realloc(v, 2 * cap * sizeof(double));
                     if (w == NULL) {
                         free(v);
+                        free(widths);
                         snprintf(msg, SQ_MSG, "out of memory reading %s", name);
                         return SQ_ENOMEM;
                     }
@@ -1512,162 +1759,359 @@ static int sq_parse_csv(const char *text, size_t n, const sq_params *p, double *
                 if (e >= end) break;
                 c = e + 1;
             }
-            if (width >= 0 && cells != width) {
-                snprintf(msg, SQ_MSG, "%s: CSV rows have different numbers of values (%lld and %lld); expected %lld each",
-                         name, width, cells, p->nx);
-                free(v);
-                return SQ_EFIELD;
+            for (known = 0; known < nwidths && widths[known] != cells; known++) {
+            }
+            if (known == nwidths) {
+                if (nwidths == wcap) {
+                    long long *w = (long long *)realloc(widths, 2 * wcap * sizeof(long long));
+                    if (w == NULL) {
+                        free(v);
+                        free(widths);
+                        snprintf(msg, SQ_MSG, "out of memory reading %s", name);
+                        return SQ_ENOMEM;
+                    }
+                    widths = w;
+                    wcap *= 2;
+                }
+                widths[nwidths++] = cells;
             }
             width = cells;
         }
-        pos = end + 1;
+        pos = next;
     }
     if (rows == 0) {
         snprintf(msg, SQ_MSG, "%s: the CSV file is empty; expected %lld rows of %lld values (Pa)", name, p->nz, p->nx);
         free(v);
+        free(widths);
         return SQ_EFIELD;
     }
-    if (rows != p->nz || width != p->nx) {
-        snprintf(msg, SQ_MSG,
-                 "field has shape (%lld, %lld), expected (nz, nx) = (%lld, %lld): nz rows along z, nx columns along x "
-                 "with column 0 at the leading edge",
-                 rows, width, p->nz, p->nx);
+    if (nwidths > 1) {
+        char list[SQ_MSG / 2];
+        size_t used = 0, k;
+        qsort(widths, nwidths, sizeof widths[0], sq_compare_ll);
+        for (k = 0; k < nwidths && used < sizeof list; k++)
+            used += (size_t)snprintf(list + used, sizeof list - used, "%s%lld", k ? ", " : "", widths[k]);
+        snprintf(msg, SQ_MSG, "%.200s: CSV rows have different numbers of values ([%.200s]); expected %lld each", name, list,
+                 p->nx);
         free(v);
+        free(widths);
         return SQ_EFIELD;
+    }
+    free(widths);
+    {
+        long long shape[2];
+        shape[0] = rows;
+        shape[1] = width;
+        if (sq_check_shape(shape, 2, p, msg) != SQ_OK) {
+            free(v);
+            return SQ_EFIELD;
+        }
     }
     *out = v;
     return SQ_OK;
 }
 
-/* A little-endian .npy file of a 2-D C-order array of float64, float32, int64 or int32. */
+/* -- the .npy header: a Python dict literal (ast.literal_eval), as numpy.lib.format reads it */
+typedef struct {
+    const unsigned char *p;
+    size_t n, k;
+} sq_lex;
+
+static void sq_lex_space(sq_lex *x) {
+    while (x->k < x->n && (x->p[x->k] == ' ' || x->p[x->k] == '\t' || x->p[x->k] == '\n' || x->p[x->k] == '\r' ||
+                           x->p[x->k] == '\f' || x->p[x->k] == '\v'))
+        x->k++;
+}
+
+static int sq_lex_char(sq_lex *x, char c) {
+    sq_lex_space(x);
+    if (x->k < x->n && x->p[x->k] == (unsigned char)c) {
+        x->k++;
+        return 1;
+    }
+    return 0;
+}
+
+/* A string literal without escapes into buf; 0 when there is none. */
+static int sq_lex_string(sq_lex *x, char *buf, size_t cap) {
+    unsigned char q;
+    size_t start, len;
+    sq_lex_space(x);
+    if (x->k >= x->n || (x->p[x->k] != '\'' && x->p[x->k] != '"')) return 0;
+    q = x->p[x->k++];
+    start = x->k;
+    while (x->k < x->n && x->p[x->k] != q) {
+        if (x->p[x->k] == '\\' || x->p[x->k] == '\n' || x->p[x->k] == '\r' || x->p[x->k] >= 0x80) return 0;
+        x->k++;
+    }
+    if (x->k >= x->n) return 0;
+    len = x->k - start;
+    x->k++;
+    if (len >= cap) return 0;
+    memcpy(buf, x->p + start, len);
+    buf[len] = '\0';
+    return 1;
+}
+
+/* A Python int literal (decimal, optional sign, single underscores; no leading zeros but 0...0). */
+static int sq_lex_int(sq_lex *x, long long *value) {
+    int neg = 0, zero_lead;
+    size_t start;
+    unsigned long long v = 0;
+    sq_lex_space(x);
+    while (x->k < x->n && (x->p[x->k] == '-' || x->p[x->k] == '+')) {
+        neg ^= x->p[x->k] == '-';
+        x->k++;
+        sq_lex_space(x);
+    }
+    if (x->k >= x->n || x->p[x->k] < '0' || x->p[x->k] > '9') return 0;
+    start = x->k;
+    zero_lead = x->p[x->k] == '0';
+    while (x->k < x->n) {
+        unsigned char c = x->p[x->k];
+        if (c >= '0' && c <= '9') {
+            if (zero_lead && c != '0') return 0;
+            if (v > (9223372036854775807ull - (unsigned)(c - '0')) / 10) return 0; /* beyond int64: not ours */
+            v = v * 10 + (unsigned)(c - '0');
+            x->k++;
+        } else if (c == '_' && x->k + 1 < x->n && x->p[x->k + 1] >= '0' && x->p[x->k + 1] <= '9') {
+            x->k++;
+        } else {
+            break;
+        }
+    }
+    if (x->k < x->n && (isalpha(x->p[x->k]) || x->p[x->k] == '.' || x->p[x->k] == '_')) return 0;
+    (void)start;
+    *value = neg ? -(long long)v : (long long)v;
+    return 1;
+}
+
+static int sq_lex_word(sq_lex *x, const char *word) {
+    size_t len = strlen(word);
+    sq_lex_space(x);
+    if (x->k + len <= x->n && memcmp(x->p + x->k, word, len) == 0 &&
+        (x->k + len == x->n || !(isalnum(x->p[x->k + len]) || x->p[x->k + len] == '_'))) {
+        x->k += len;
+        return 1;
+    }
+    return 0;
+}
+
+#define SQ_MAX_DIMS 32
+
+/* dtype of a descr string: kind ('f', 'i', 'u', 'b', 'c', or 'x' for another numpy dtype), size, big-endian. */
+static int sq_descr(const char *d, char *kind, int *size, int *big) {
+    static const char codes[] = "dfebBhHiIlLqQ?g";
+    static const char kinds[] = "fffiuiuiuiuiubf";
+    static const int sizes[] = {8, 4, 2, 1, 1, 2, 2, 4, 4, 8, 8, 8, 8, 1, 16};
+    const char *c;
+    char *end;
+    long s;
+    *big = 0;
+    if (*d == '<' || *d == '>' || *d == '|' || *d == '=') *big = *d++ == '>';
+    if (d[0] != '\0' && d[1] == '\0' && (c = strchr(codes, d[0])) != NULL) {
+        *kind = kinds[c - codes];
+        *size = sizes[c - codes];
+        return 1;
+    }
+    if (d[0] == '\0' || strchr("fiubc", d[0]) == NULL || d[1] < '0' || d[1] > '9') {
+        *kind = 'x';
+        return d[0] == 'O' && d[1] == '\0' ? 2 : 0; /* 2: an object array */
+    }
+    s = strtol(d + 1, &end, 10);
+    if (*end != '\0') return 0;
+    *kind = d[0];
+    *size = (int)s;
+    if (*kind == 'f') return s == 2 || s == 4 || s == 8 || s == 16;
+    if (*kind == 'i' || *kind == 'u') return s == 1 || s == 2 || s == 4 || s == 8;
+    if (*kind == 'b') return s == 1;
+    return s == 8 || s == 16; /* complex */
+}
+
+/* IEEE half precision to double. */
+static double sq_half(unsigned int h) {
+    int e = (int)((h >> 10) & 0x1f);
+    double m = (double)(h & 0x3ff), v;
+    if (e == 0) v = ldexp(m, -24);
+    else if (e == 31) v = m == 0 ? HUGE_VAL : NAN;
+    else v = ldexp(m + 1024.0, e - 25);
+    return (h & 0x8000) ? -v : v;
+}
+
 static int sq_parse_npy(const unsigned char *data, size_t n, const sq_params *p, double **out, const char *name,
                         char *msg) {
-    size_t hlen, off, count, k;
-    char header[4096];
-    const char *descr, *shape;
-    long long d0 = -1, d1 = -1;
-    int size = 0, is_int = 0;
+    size_t hlen, off, count = 1, k, need;
+    sq_lex x;
+    char key[64], descr[64];
+    int have_descr = 0, have_order = 0, have_shape = 0, fortran = 0, size = 0, big = 0, ndim = 0, kinds, i;
+    long long shape[SQ_MAX_DIMS];
+    char kind = 'x';
     double *v;
-    if (n < 10) goto bad;
+    const char *why = "the header is not a Python dict of 'descr', 'fortran_order' and 'shape'";
+    if (n < 8) {
+        why = "EOF: reading magic string";
+        goto bad;
+    }
+    if (!((data[6] == 1 || data[6] == 2 || data[6] == 3) && data[7] == 0)) {
+        why = "we only support format version (1,0), (2,0), and (3,0)";
+        goto bad;
+    }
     if (data[6] == 1) {
+        if (n < 10) goto eof_header;
         hlen = (size_t)data[8] | ((size_t)data[9] << 8);
         off = 10;
     } else {
-        if (n < 12) goto bad;
+        if (n < 12) goto eof_header;
         hlen = (size_t)data[8] | ((size_t)data[9] << 8) | ((size_t)data[10] << 16) | ((size_t)data[11] << 24);
         off = 12;
     }
-    if (off + hlen > n || hlen >= sizeof header) goto bad;
-    memcpy(header, data + off, hlen);
-    header[hlen] = '\0';
+    if (hlen > n - off) goto eof_header;
+    if (data[6] == 3 && !sq_utf8_valid(data + off, hlen)) {
+        why = "the header is not UTF-8";
+        goto bad;
+    }
+    if (hlen > 10000) {
+        why = "Header info length is large and may not be safe to load securely";
+        goto bad;
+    }
+    x.p = data + off;
+    x.n = hlen;
+    x.k = 0;
+    if (!sq_lex_char(&x, '{')) goto bad;
+    while (!sq_lex_char(&x, '}')) {
+        if (!sq_lex_string(&x, key, sizeof key) || !sq_lex_char(&x, ':')) goto bad;
+        if (strcmp(key, "descr") == 0) {
+            if (!sq_lex_string(&x, descr, sizeof descr)) goto bad;
+            have_descr = 1;
+        } else if (strcmp(key, "fortran_order") == 0) {
+            if (sq_lex_word(&x, "True")) fortran = 1;
+            else if (sq_lex_word(&x, "False")) fortran = 0;
+            else goto bad;
+            have_order = 1;
+        } else if (strcmp(key, "shape") == 0) {
+            if (!sq_lex_char(&x, '(')) goto bad;
+            ndim = 0;
+            if (!sq_lex_char(&x, ')')) {
+                int comma = 0;
+                for (;;) {
+                    if (ndim == SQ_MAX_DIMS || !sq_lex_int(&x, &shape[ndim])) goto bad;
+                    ndim++;
+                    comma = sq_lex_char(&x, ',');
+                    if (sq_lex_char(&x, ')')) break;
+                    if (!comma) goto bad;
+                }
+                if (ndim == 1 && !comma) goto bad; /* (5) is an int, not a tuple */
+            }
+            have_shape = 1;
+        } else {
+            goto bad;
+        }
+        if (!sq_lex_char(&x, ',')) {
+            if (!sq_lex_char(&x, '}')) goto bad;
+            break;
+        }
+    }
+    sq_lex_space(&x);
+    if (x.k != x.n || !have_descr || !have_order || !have_shape) goto bad;
+    kinds = sq_descr(descr, &kind, &size, &big);
+    if (kinds == 2) {
+        why = "Object arrays cannot be loaded when allow_pickle=False";
+        goto bad;
+    }
+    if (kinds == 0) {
+        why = "descr is not a valid dtype descriptor";
+        goto bad;
+    }
     off += hlen;
-    descr = strstr(header, "'descr':");
-    shape = strstr(header, "'shape':");
-    if (descr == NULL || shape == NULL || strstr(header, "'fortran_order': False") == NULL) {
-        snprintf(msg, SQ_MSG, "%s: the native FMU reads only C-order .npy arrays of numbers", name);
+    for (i = 0; i < ndim; i++) {
+        if (shape[i] < 0) {
+            why = "negative dimensions are not allowed";
+            goto bad;
+        }
+        if (shape[i] != 0 && count > (size_t)-1 / (size_t)shape[i]) {
+            why = "the array is larger than memory";
+            goto bad;
+        }
+        count *= (size_t)shape[i];
+    }
+    if (count > (size_t)-1 / (size_t)size) {
+        why = "the array is larger than memory";
+        goto bad;
+    }
+    need = count * (size_t)size;
+    if (need > n - off) {
+        snprintf(msg, SQ_MSG, "%s: not a readable .npy array (EOF: reading array data, expected %zu bytes got %zu)",
+                 name, need, n - off);
         return SQ_EFIELD;
     }
-    descr += 8;
-    while (*descr == ' ') descr++;
-    if (strncmp(descr, "'<f8'", 5) == 0) size = 8;
-    else if (strncmp(descr, "'<f4'", 5) == 0) size = 4;
-    else if (strncmp(descr, "'<i8'", 5) == 0) size = 8, is_int = 1;
-    else if (strncmp(descr, "'<i4'", 5) == 0) size = 4, is_int = 1;
-    else {
-        snprintf(msg, SQ_MSG, "%s: the native FMU reads .npy arrays of little-endian float64, float32, int64 or int32",
-                 name);
+    if (kind == 'b' || kind == 'c') { /* validate_field: numbers only */
+        snprintf(msg, SQ_MSG, "field values must be numbers (Pa), got dtype %s",
+                 kind == 'b' ? "bool" : size == 8 ? "complex64" : "complex128");
         return SQ_EFIELD;
     }
-    shape += 8;
-    if (sscanf(shape, " (%lld, %lld)", &d0, &d1) != 2) {
-        snprintf(msg, SQ_MSG,
-                 "field is not 2-D, expected (nz, nx) = (%lld, %lld): nz rows along z, nx columns along x with column 0 "
-                 "at the leading edge",
-                 p->nz, p->nx);
-        return SQ_EFIELD;
+    if (kind == 'f' && size == 16 && !(sizeof(long double) == 16 && LDBL_MANT_DIG == 64)) {
+        why = "float128 is not an x87 extended double on this platform";
+        goto bad;
     }
-    if (d0 != p->nz || d1 != p->nx) {
-        snprintf(msg, SQ_MSG,
-                 "field has shape (%lld, %lld), expected (nz, nx) = (%lld, %lld): nz rows along z, nx columns along x "
-                 "with column 0 at the leading edge",
-                 d0, d1, p->nz, p->nx);
-        return SQ_EFIELD;
-    }
-    count = (size_t)(d0 * d1);
-    if (off + count * (size_t)size > n) goto bad;
-    v = (double *)malloc(count * sizeof(double));
+    if (sq_check_shape(shape, ndim, p, msg) != SQ_OK) return SQ_EFIELD;
+    v = (double *)malloc((count ? count : 1) * sizeof(double));
     if (v == NULL) {
         snprintf(msg, SQ_MSG, "out of memory reading %s", name);
         return SQ_ENOMEM;
     }
     for (k = 0; k < count; k++) {
         const unsigned char *b = data + off + k * (size_t)size;
-        unsigned long long bits = 0;
+        unsigned char le[16];
         int byte;
-        for (byte = size - 1; byte >= 0; byte--) bits = (bits << 8) | b[byte];
-        if (size == 8 && !is_int) {
-            double d;
-            memcpy(&d, &bits, 8);
-            v[k] = d;
-        } else if (size == 4 && !is_int) {
-            unsigned int w = (unsigned int)bits;
+        double value;
+        size_t dest = fortran ? (k % (size_t)p->nz) * (size_t)p->nx + k / (size_t)p->nz : k;
+        for (byte = 0; byte < size; byte++) le[byte] = big ? b[size - 1 - byte] : b[byte];
+        if (kind == 'f' && size == 8) {
+            memcpy(&value, le, 8);
+        } else if (kind == 'f' && size == 4) {
             float f;
-            memcpy(&f, &w, 4);
-            v[k] = f;
-        } else if (size == 8) {
-            long long q;
-            memcpy(&q, &bits, 8);
-            v[k] = (double)q;
+            memcpy(&f, le, 4);
+            value = f;
+        } else if (kind == 'f' && size == 2) {
+            value = sq_half((unsigned int)le[0] | ((unsigned int)le[1] << 8));
+        } else if (kind == 'f') {
+            long double q;
+            memset(&q, 0, sizeof q);
+            memcpy(&q, le, 10); /* x87 extended: 64-bit mantissa, 15-bit exponent, then padding */
+            value = (double)q;
         } else {
-            int q;
-            unsigned int w = (unsigned int)bits;
-            memcpy(&q, &w, 4);
-            v[k] = q;
+            unsigned long long bits = 0;
+            for (byte = size - 1; byte >= 0; byte--) bits = (bits << 8) | le[byte];
+            if (kind == 'u') {
+                value = (double)bits;
+            } else {
+                long long q = size == 8   ? (long long)bits
+                              : size == 4 ? (long long)(int)(unsigned int)bits
+                              : size == 2 ? (long long)(short)(unsigned short)bits
+                                          : (long long)(signed char)(unsigned char)bits;
+                value = (double)q;
+            }
         }
+        v[dest] = value;
     }
     *out = v;
     return SQ_OK;
+eof_header:
+    why = "EOF: reading array header";
 bad:
-    snprintf(msg, SQ_MSG, "%s: not a readable .npy array", name);
+    snprintf(msg, SQ_MSG, "%s: not a readable .npy array (%s)", name, why);
     return SQ_EFIELD;
 }
 
-static int sq_read_field_file(const char *path, const sq_params *p, double **out, char *msg) {
-    char name[SQ_MSG / 2];
-    FILE *f;
-    long size;
-    unsigned char *data;
+/* parse_field of the core: the bytes of a .npy file or a CSV text, then validate_field's value checks. */
+static int sq_parse_field(const unsigned char *data, size_t size, const sq_params *p, double **out, const char *name,
+                          char *msg) {
     int rc;
-    snprintf(name, sizeof name, "field file '%s'", path);
-    f = fopen(path, "rb");
-    if (f == NULL) {
-        snprintf(msg, SQ_MSG, "field file '%s' does not exist or is not a file", path);
-        return SQ_EFIELD;
-    }
-    if (fseek(f, 0, SEEK_END) != 0 || (size = ftell(f)) < 0 || fseek(f, 0, SEEK_SET) != 0) {
-        fclose(f);
-        snprintf(msg, SQ_MSG, "field file '%s' does not exist or is not a file", path);
-        return SQ_EFIELD;
-    }
-    data = (unsigned char *)malloc((size_t)size + 1);
-    if (data == NULL) {
-        fclose(f);
-        snprintf(msg, SQ_MSG, "out of memory reading %s", name);
-        return SQ_ENOMEM;
-    }
-    if (fread(data, 1, (size_t)size, f) != (size_t)size) {
-        fclose(f);
-        free(data);
-        snprintf(msg, SQ_MSG, "field file '%s' cannot be read", path);
-        return SQ_EFIELD;
-    }
-    fclose(f);
-    data[size] = '\0';
+    *out = NULL;
     if (size >= 6 && memcmp(data, "\x93NUMPY", 6) == 0)
-        rc = sq_parse_npy(data, (size_t)size, p, out, name, msg);
+        rc = sq_parse_npy(data, size, p, out, name, msg);
     else
-        rc = sq_parse_csv((const char *)data, (size_t)size, p, out, name, msg);
-    free(data);
+        rc = sq_parse_csv(data, size, p, out, name, msg);
     if (rc == SQ_OK) {
         rc = sq_check_field(*out, p->nz, p->nx, msg);
         if (rc != SQ_OK) {
@@ -1678,8 +2122,76 @@ static int sq_read_field_file(const char *path, const sq_params *p, double **out
     return rc;
 }
 
+static int sq_read_field_file(const char *path, const sq_params *p, double **out, char *msg) {
+    char name[SQ_MSG / 2];
+    FILE *f;
+    struct stat info;
+    unsigned char *data;
+    size_t size;
+    int rc;
+    snprintf(name, sizeof name, "field file '%.200s'", path);
+    if (stat(path, &info) != 0 || !S_ISREG(info.st_mode)) { /* a directory opens on Linux: not a file */
+        snprintf(msg, SQ_MSG, "field file '%.400s' does not exist or is not a file", path);
+        return SQ_EFIELD;
+    }
+    f = fopen(path, "rb");
+    if (f == NULL) {
+        snprintf(msg, SQ_MSG, "field file '%.400s' cannot be read: %s", path, strerror(errno));
+        return SQ_EFIELD;
+    }
+    size = (size_t)info.st_size;
+    data = (unsigned char *)malloc(size + 1);
+    if (data == NULL) {
+        fclose(f);
+        snprintf(msg, SQ_MSG, "out of memory reading %s", name);
+        return SQ_ENOMEM;
+    }
+    if (fread(data, 1, size, f) != size) {
+        snprintf(msg, SQ_MSG, "field file '%.400s' cannot be read: %s", path,
+                 ferror(f) ? strerror(errno) : "shorter than its size");
+        fclose(f);
+        free(data);
+        return SQ_EFIELD;
+    }
+    fclose(f);
+    data[size] = '\0';
+    rc = sq_parse_field(data, size, p, out, name, msg);
+    free(data);
+    return rc;
+}
+
 /* -- FMU state: one byte format for get/set and serialisation -------------------------- */
+/* Layout: magic, format version, FMI version, number of variables, the fields below, and last a 64-bit
+ * FNV-1a checksum of every byte before it: a corrupted, truncated or foreign state is refused. */
 #define SQ_STATE_MAGIC 0x53514e31u /* "SQN1" */
+#define SQ_STATE_VERSION 2u
+#define SQ_CHECKSUM_SIZE 8
+
+static unsigned long long sq_fnv1a(const unsigned char *p, size_t n) {
+    unsigned long long h = 1469598103934665603ull;
+    size_t k;
+    for (k = 0; k < n; k++) {
+        h ^= p[k];
+        h *= 1099511628211ull;
+    }
+    return h;
+}
+
+/* The reason a serialised state is not one this FMU can restore, or NULL. */
+static const char *sq_state_problem(const unsigned char *src, size_t size) {
+    unsigned int head[4];
+    unsigned long long sum;
+    if (src == NULL || size < sizeof head + SQ_CHECKSUM_SIZE) return "not a state of this FMU (too short)";
+    memcpy(head, src, sizeof head);
+    if (head[0] != SQ_STATE_MAGIC) return "not a state of this FMU (wrong header)";
+    if (head[1] != SQ_STATE_VERSION) return "the state has another format version than this FMU reads";
+    if (head[2] != (unsigned int)SQ_FMI_VERSION || head[3] != (unsigned int)SQ_NVARS)
+        return "the state is one of another FMU (FMI version or variables differ)";
+    memcpy(&sum, src + size - SQ_CHECKSUM_SIZE, SQ_CHECKSUM_SIZE);
+    if (sum != sq_fnv1a(src, size - SQ_CHECKSUM_SIZE))
+        return "the state is corrupted (its checksum does not match its contents)";
+    return NULL;
+}
 
 typedef struct {
     unsigned char *p;
@@ -1714,10 +2226,10 @@ static int sq_get(const unsigned char *src, size_t size, size_t *pos, void *dst,
 
 static unsigned char *sq_serialize(const sq_instance *in, size_t *size) {
     sq_buf b = {NULL, 0, 0, 0};
-    unsigned int magic = SQ_STATE_MAGIC, nvars = SQ_NVARS;
+    unsigned int head[4] = {SQ_STATE_MAGIC, SQ_STATE_VERSION, (unsigned int)SQ_FMI_VERSION, (unsigned int)SQ_NVARS};
+    unsigned long long sum;
     int k;
-    sq_put(&b, &magic, sizeof magic);
-    sq_put(&b, &nvars, sizeof nvars);
+    sq_put(&b, head, sizeof head);
     sq_put(&b, in->r, sizeof in->r);
     sq_put(&b, in->i, sizeof in->i);
     sq_put(&b, in->b, sizeof in->b);
@@ -1734,6 +2246,10 @@ static unsigned char *sq_serialize(const sq_instance *in, size_t *size) {
     sq_put(&b, &in->phase, sizeof in->phase);
     sq_put(&b, &in->initialised, sizeof in->initialised);
     sq_put(&b, in->failure, sizeof in->failure);
+    if (!b.fail) {
+        sum = sq_fnv1a(b.p, b.n);
+        sq_put(&b, &sum, sizeof sum);
+    }
     if (b.fail) {
         free(b.p);
         return NULL;
@@ -1744,19 +2260,18 @@ static unsigned char *sq_serialize(const sq_instance *in, size_t *size) {
 
 /* Restore a serialised state; the model is rebuilt from the parameters (deterministic). */
 static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size, char *msg) {
-    size_t pos = 0, field_n = 0;
-    unsigned int magic = 0, nvars = 0;
+    size_t pos = 4 * sizeof(unsigned int), field_n = 0;
     sq_instance tmp;
     char *strings[SQ_N_STRING];
     double *field = NULL;
     int k, bad = 0;
+    const char *problem = sq_state_problem(src, size);
     memset(strings, 0, sizeof strings);
-    bad |= sq_get(src, size, &pos, &magic, sizeof magic);
-    bad |= sq_get(src, size, &pos, &nvars, sizeof nvars);
-    if (bad || magic != SQ_STATE_MAGIC || nvars != SQ_NVARS) {
-        snprintf(msg, SQ_MSG, "not a state of this FMU (wrong header)");
+    if (problem != NULL) {
+        snprintf(msg, SQ_MSG, "%s", problem);
         return SQ_EPARAM;
     }
+    size -= SQ_CHECKSUM_SIZE;
     memset(&tmp, 0, sizeof tmp);
     bad |= sq_get(src, size, &pos, tmp.r, sizeof tmp.r);
     bad |= sq_get(src, size, &pos, tmp.i, sizeof tmp.i);
@@ -1791,7 +2306,8 @@ static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size
     bad |= sq_get(src, size, &pos, &tmp.phase, sizeof tmp.phase);
     bad |= sq_get(src, size, &pos, &tmp.initialised, sizeof tmp.initialised);
     bad |= sq_get(src, size, &pos, tmp.failure, sizeof tmp.failure);
-    if (bad || pos != size) {
+    if (bad || pos != size || tmp.phase < SQ_PHASE_INSTANTIATED || tmp.phase > SQ_PHASE_CONFIGURATION ||
+        (tmp.initialised != 0 && tmp.initialised != 1)) {
         for (k = 0; k < SQ_N_STRING; k++) free(strings[k]);
         free(field);
         snprintf(msg, SQ_MSG, "the state is truncated or corrupt");
@@ -1887,10 +2403,9 @@ static int sq_state_copy_out(sq_instance *in, const void *state, unsigned char *
 /* A state object holding a copy of serialised bytes (checked to be this FMU's). */
 static int sq_state_from_bytes(sq_instance *in, const unsigned char *src, size_t size, void **state, const char *fn) {
     sq_state *st;
-    size_t pos = 0;
-    unsigned int magic = 0;
-    if (sq_get(src, size, &pos, &magic, sizeof magic) || magic != SQ_STATE_MAGIC) {
-        sq_log(in, SQ_LOG_ERROR, "%s: %s: not a state of this FMU", in->name, fn);
+    const char *problem = sq_state_problem(src, size);
+    if (problem != NULL) {
+        sq_log(in, SQ_LOG_ERROR, "%s: %s: %s", in->name, fn, problem);
         return SQ_EPARAM;
     }
     st = (sq_state *)calloc(1, sizeof(sq_state));
@@ -1952,8 +2467,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, SQ_TOKEN) != 0) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: GUID %s does not match this FMU's %s", fmuGUID ? fmuGUID : "(null)",
-                          SQ_TOKEN);
+                          "fmi2Instantiate: the GUID '%s' does not match this FMU's '%s' (modelDescription.xml)",
+                          fmuGUID ? fmuGUID : "(null)", SQ_TOKEN);
         return NULL;
     }
     in = sq_new_instance(instanceName);
@@ -1978,6 +2493,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     (void)stopTimeDefined;
     (void)stopTime;
     if (in == NULL) return fmi2Error;
+    if (in->phase != SQ_PHASE_INSTANTIATED) {
+        sq_log(in, SQ_LOG_ERROR,
+               "%s: fmi2SetupExperiment: only allowed in the instantiated state, before fmi2EnterInitializationMode",
+               in->name);
+        return fmi2Error;
+    }
     in->time = startTime;
     return fmi2OK;
 }
@@ -2211,8 +2732,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     rc = sq_step(in, currentCommunicationPoint, communicationStepSize);
     if (rc == SQ_OK) return fmi2OK;
-    if (in->failure[0] || !in->initialised || rc == SQ_ENOMEM || !(communicationStepSize >= 0) ||
-        !isfinite(communicationStepSize)) {
+    if (in->failure[0] || !in->initialised || rc == SQ_ENOMEM || rc == SQ_ECALL) {
         sq_log(in, SQ_LOG_ERROR, "%s: doStep at t = %g s failed: %s", in->name, currentCommunicationPoint, in->msg);
         return fmi2Error;
     }
@@ -2318,9 +2838,14 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)resourcePath, (void)visible, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
     if (instantiationToken == NULL || strcmp(instantiationToken, SQ_TOKEN) != 0) {
-        if (logMessage != NULL)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                       "fmi3InstantiateCoSimulation: the instantiation token does not match this FMU's " SQ_TOKEN);
+        if (logMessage != NULL) {
+            char text[SQ_MSG];
+            snprintf(text, sizeof text,
+                     "fmi3InstantiateCoSimulation: the instantiation token '%.200s' does not match this FMU's '%s' "
+                     "(modelDescription.xml)",
+                     instantiationToken ? instantiationToken : "(null)", SQ_TOKEN);
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", text);
+        }
         return NULL;
     }
     if (eventModeUsed) {
@@ -2716,15 +3241,27 @@ fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
     SQ_I3;
     SQ_NULL_CHECK;
     if (in->phase != SQ_PHASE_INSTANTIATED) {
-        sq_log(in, SQ_LOG_ERROR, "%s: fmi3EnterConfigurationMode: only before initialisation", in->name);
+        sq_log(in, SQ_LOG_ERROR,
+               "%s: fmi3EnterConfigurationMode: only allowed in the Instantiated state, before "
+               "fmi3EnterInitializationMode",
+               in->name);
         return fmi3Error;
     }
-    return fmi3OK; /* structural parameters may be set in the instantiated state too */
+    in->phase = SQ_PHASE_CONFIGURATION; /* structural parameters may be set in the instantiated state too */
+    return fmi3OK;
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
     SQ_I3;
     SQ_NULL_CHECK;
+    if (in->phase != SQ_PHASE_CONFIGURATION) {
+        sq_log(in, SQ_LOG_ERROR,
+               "%s: fmi3ExitConfigurationMode: the instance is not in Configuration Mode (call "
+               "fmi3EnterConfigurationMode)",
+               in->name);
+        return fmi3Error;
+    }
+    in->phase = SQ_PHASE_INSTANTIATED;
     return fmi3OK;
 }
 
@@ -2877,8 +3414,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     rc = sq_step(in, currentCommunicationPoint, communicationStepSize);
     if (lastSuccessfulTime != NULL) *lastSuccessfulTime = in->time;
     if (rc == SQ_OK) return fmi3OK;
-    if (in->failure[0] || !in->initialised || rc == SQ_ENOMEM || !(communicationStepSize >= 0) ||
-        !isfinite(communicationStepSize)) {
+    if (in->failure[0] || !in->initialised || rc == SQ_ENOMEM || rc == SQ_ECALL) {
         sq_log(in, SQ_LOG_ERROR, "%s: doStep at t = %g s failed: %s", in->name, currentCommunicationPoint, in->msg);
         return fmi3Error;
     }
@@ -2971,6 +3507,22 @@ SQ_TEST_EXPORT int squeal_native_transition(const double *K, const double *mass,
     memcpy(m.mass, mass, sizeof m.mass);
     memcpy(m.damping, damping, sizeof m.damping);
     return sq_transition(&m, K, dt, phi);
+}
+
+/* The field reader on the bytes of a file (parse_field of the core, named "field"): the SQ_ code, the
+ * nz * nx values (row-major) into out when it succeeds, the message into msg[SQ_MSG] when not. */
+SQ_TEST_EXPORT int squeal_native_parse_field(const unsigned char *data, size_t size, const double *param_values,
+                                             double *out, char *msg) {
+    sq_params p;
+    double *E = NULL;
+    int rc;
+    sq_test_params(param_values, &p);
+    rc = sq_parse_field(data, size, &p, &E, "field", msg);
+    if (rc == SQ_OK) {
+        memcpy(out, E, (size_t)(p.nz * p.nx) * sizeof(double));
+        free(E);
+    }
+    return rc;
 }
 
 /* diag(C) of the damping ratios (spec section 10) into damping[3]. */

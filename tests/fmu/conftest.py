@@ -39,6 +39,20 @@ def fmu_paths(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
 
 
 @pytest.fixture(scope="session")
+def native_dirs(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
+    """``{2: native FMI 2.0 FMU, 3: FMI 3.0}``, extracted, from ``build_native_fmus`` (Linux, with mingw Windows)."""
+    from fmu.native.build import build_native_fmus, linux_compiler
+
+    from .native_support import missing
+
+    if missing(linux_compiler() is None):
+        pytest.skip("no C compiler (gcc/cc) to build the native FMUs")
+    out = tmp_path_factory.mktemp("native_dirs")
+    paths = build_native_fmus(out)
+    return {v: Path(extract(str(p), str(out / f"x{v}"))) for v, p in zip((2, 3), paths, strict=True)}
+
+
+@pytest.fixture(scope="session")
 def c_harness(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The C importer of ``tests/fmu/c_harness`` compiled with gcc (required in CI)."""
     try:
@@ -66,13 +80,15 @@ class Driver:
     unzipdir: Path
     name: str = "instance"
     messages: list[tuple[int, str]] = field(default_factory=list)
+    guid: str | None = None  # the GUID / instantiation token to pass (default: the model description's)
 
     def __post_init__(self) -> None:
         md = read_model_description(str(self.unzipdir))
         self.variables = {v.name: v for v in md.modelVariables}
         common = {"unzipDirectory": str(self.unzipdir), "modelIdentifier": md.coSimulation.modelIdentifier}
+        guid = md.guid if self.guid is None else self.guid
         if self.version == 2:
-            self.fmu: Any = FMU2Slave(guid=md.guid, instanceName=self.name, **common)
+            self.fmu: Any = FMU2Slave(guid=guid, instanceName=self.name, **common)
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = fmi2CallbackLoggerTYPE(self._log2)
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmi2_calloc)
@@ -81,7 +97,7 @@ class Driver:
             self._callbacks = callbacks
             self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
         else:
-            self.fmu = FMU3Slave(guid=md.guid, instanceName=self.name, **common)
+            self.fmu = FMU3Slave(guid=guid, instanceName=self.name, **common)
             self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
 
     def _log2(self, env: Any, instance: Any, status: int, category: Any, message: bytes) -> None:

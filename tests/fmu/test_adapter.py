@@ -83,7 +83,7 @@ def test_conflicting_and_invalid_field_settings_name_the_parameter() -> None:
     with pytest.raises(FmuStateError, match="doStep before initialisation ended"):
         unit.step(0.0, 1e-4)
     unit = _unit()
-    with pytest.raises(FmuStateError, match="step size must be finite and >= 0"):
+    with pytest.raises(FmuStateError, match="step size must be finite and > 0"):
         unit.step(0.0, -1.0)
 
 

@@ -479,7 +479,7 @@ def test_limits_are_declared(unzipped: dict[int, Path], version: int) -> None:
         if spec.minimum is not None:
             assert float(attrib["min"]) == spec.minimum, spec.name
     assert elements["mu"].attrib["min"] == "0"
-    assert elements["disc_mass_kg"].attrib["min"] == "0"
+    assert elements["disc_mass_kg"].attrib["min"] == "5e-324"  # > 0, as an inclusive FMI minimum
     assert (elements["nx"].attrib["min"], elements["nz"].attrib["max"]) == ("2", "100000")
 
 

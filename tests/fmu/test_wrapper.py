@@ -10,7 +10,7 @@ import pytest
 
 import fmu.wrapper
 from fmu.build import FmuWrapperWarning, build_fmus
-from fmu.slave_support import WRAPPER_MARKER
+from fmu.slave_support import STOCK_WINDOWS_REASON, WRAPPER_MARKER, has_squeal_wrapper
 from fmu.wrapper import PATCHES, WrapperBuild, _apply, _package_sources, build_wrapper
 
 pytestmark = pytest.mark.fmu
@@ -50,7 +50,18 @@ def test_build_warns_and_marks_an_fmu_with_the_stock_wrapper(tmp_path: Path, mon
         fmi2, fmi3 = build_fmus(tmp_path)[:2]
     for path, package, platform in ((fmi2, "pythonfmu", "linux64"), (fmi3, "pythonfmu3", "x86_64-linux")):
         with zipfile.ZipFile(path) as z:
-            assert z.read(f"resources/{WRAPPER_MARKER}").decode() == "stock: no C++ compiler\n"
+            marker = z.read(f"resources/{WRAPPER_MARKER}").decode()
+            assert marker == f"linux: stock: no C++ compiler\nwindows: stock: {STOCK_WINDOWS_REASON}\n"
             binary = z.read(f"binaries/{platform}/SquealPinOnDisc.so")
         stock = Path(__import__(package).__file__).parent / "resources" / "binaries" / platform
         assert binary == next(stock.glob("*.so")).read_bytes()
+
+
+def test_the_marker_names_the_wrapper_of_each_platform(tmp_path: Path) -> None:
+    """The Windows DLL is always the stock one: a slave there must never raise into it."""
+    (tmp_path / WRAPPER_MARKER).write_text(f"linux: squeal\nwindows: stock: {STOCK_WINDOWS_REASON}\n")
+    assert has_squeal_wrapper(str(tmp_path), "linux")
+    assert not has_squeal_wrapper(str(tmp_path), "windows")
+    assert not has_squeal_wrapper(str(tmp_path), "darwin")
+    (tmp_path / WRAPPER_MARKER).write_text("squeal\n")  # the old one-line marker claimed every platform
+    assert not has_squeal_wrapper(str(tmp_path), "windows")

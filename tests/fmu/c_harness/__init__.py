@@ -36,9 +36,11 @@ __all__ = [
     "HarnessError",
     "HarnessResult",
     "compile_harness",
+    "compile_windows_harness",
     "embedded_python_env",
     "python_preload",
     "run_harness",
+    "windows_path",
 ]
 
 SOURCE = Path(__file__).resolve().parent / "fmi_harness.c"
@@ -77,11 +79,39 @@ def compile_harness(out_dir: Path, compiler: str = "gcc") -> Path:
     return exe
 
 
+def compile_windows_harness(out_dir: Path, compiler: str = "x86_64-w64-mingw32-gcc") -> Path:
+    """Cross-compile ``fmi_harness.c`` with mingw-w64 into ``out_dir/fmi_harness.exe`` (run it under wine).
+
+    Raises
+    ------
+    HarnessError
+        No cross compiler, or the source does not compile.
+    """
+    cc = shutil.which(compiler)
+    if cc is None:
+        raise HarnessError(f"{compiler} not found on PATH (Debian: apt-get install gcc-mingw-w64-x86-64)")
+    exe = Path(out_dir) / "fmi_harness.exe"
+    cmd = [cc, "-std=c11", "-O1", "-Wall", "-Wextra", "-Werror", "-D__USE_MINGW_ANSI_STDIO=1"]
+    out = subprocess.run([*cmd, f"-I{_fmi_headers()}", str(SOURCE), "-o", str(exe)], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise HarnessError(f"cross-compiling {SOURCE.name} failed:\n{out.stderr}")
+    return exe
+
+
+def windows_path(path: Path) -> str:
+    """The path as wine's Z: drive (the Linux root) names it."""
+    return "Z:" + str(Path(path).resolve()).replace("/", "\\")
+
+
 @dataclass(frozen=True)
 class ExtractedFmu:
-    """An extracted FMU: its FMI version, binary, resource location, token and value references."""
+    """An extracted FMU: its FMI version, binary, resource location, token and value references.
+
+    ``windows`` selects the ``.dll`` of ``binaries/win64`` (``x86_64-windows``), named as wine sees it.
+    """
 
     unzipdir: Path
+    windows: bool = False
 
     @property
     def _root(self) -> ElementTree.Element:
@@ -101,6 +131,9 @@ class ExtractedFmu:
         cs = self._root.find("CoSimulation")
         if cs is None:
             raise HarnessError(f"{self.unzipdir} is not a co-simulation FMU")
+        if self.windows:
+            platform = "win64" if self.version == 2 else "x86_64-windows"
+            return self.unzipdir / "binaries" / platform / f"{cs.attrib['modelIdentifier']}.dll"
         platform = "linux64" if self.version == 2 else "x86_64-linux"
         return self.unzipdir / "binaries" / platform / f"{cs.attrib['modelIdentifier']}.so"
 
@@ -222,7 +255,8 @@ def run_harness(
     if keep_loaded:
         options.append("--keep-loaded")
     full_env.update(env or {})
-    cmd = [*wrapper, str(harness), *options, str(fmu.version), str(fmu.binary), fmu.resources, fmu.token]
+    binary = windows_path(fmu.binary) if fmu.windows else str(fmu.binary)
+    cmd = [*wrapper, str(harness), *options, str(fmu.version), binary, fmu.resources, fmu.token]
     out = subprocess.run(
         cmd, input="\n".join(script) + "\n", capture_output=True, text=True, env=full_env, timeout=timeout
     )

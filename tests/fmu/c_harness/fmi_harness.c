@@ -27,7 +27,23 @@
  * {"error": "..."} and exits with 2. After the script the instance is freed if the script did not.
  */
 #define _GNU_SOURCE
+#ifdef _WIN32
+/* the same harness cross-compiled with mingw-w64 and run under wine: LoadLibrary for dlopen */
+#include <windows.h>
+#define RTLD_NOW 0
+#define RTLD_LOCAL 0
+#define RTLD_GLOBAL 0
+static void *dlopen(const char *path, int flags)
+{
+    (void)flags;
+    return (void *)LoadLibraryA(path);
+}
+static void *dlsym(void *lib, const char *name) { return (void *)GetProcAddress((HMODULE)lib, name); }
+static int dlclose(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : 1; }
+static const char *dlerror(void) { return "LoadLibrary failed"; }
+#else
 #include <dlfcn.h>
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdbool.h>
