@@ -56,6 +56,7 @@ nav:
   - Model notes: model-notes.md
   - Damping & sensitivity: damping-and-sensitivity.md
   - Correlated fields & pad geometry: fields-and-geometry.md
+  - Nonlinear transient: transient.md
   - FMU: fmu.md
   - Native FMU: fmu-native.md
   - Service: service.md

@@ -47,8 +47,8 @@ def model_sections() -> set[int]:
     return {int(m.group(1)) for m in re.finditer(r"^## (\d+)\. ", MODEL.read_text(encoding="utf-8"), re.M)}
 
 
-def test_model_page_numbers_sections_1_to_14() -> None:
-    assert model_sections() == set(range(1, 15))
+def test_model_page_numbers_sections_1_to_15() -> None:
+    assert model_sections() == set(range(1, 16))
 
 
 def test_every_spec_section_reference_resolves_in_docs_model() -> None:
