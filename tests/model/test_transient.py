@@ -194,3 +194,26 @@ def test_bad_mu_is_a_clear_error() -> None:
 def test_no_contact_at_t0_is_a_clear_error() -> None:
     with pytest.raises(NoContactError):
         transient(PAPER.with_displacement(-1e-4), mu=0.3, duration_s=0.01, name_branch=False)
+
+
+@pytest.mark.slow
+def test_without_numba_the_same_loop_runs_as_plain_python() -> None:
+    """The kernel's fallback (numba missing): the same functions uncompiled give the same run."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import squeal_model as sm\n"
+        "from squeal_model import _transient_kernel as k\n"
+        "assert not k.COMPILED\n"
+        "r = sm.transient(sm.make_params('paper', {'nx': 30, 'nz': 20}), mu=0.3, duration_s=0.002,"
+        " perturbation_m=1e-8, name_branch=False)\n"
+        "print(repr(float(r.q[-1, 0])), r.min_contact_columns)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    r = transient(
+        make_params("paper", {"nx": 30, "nz": 20}), mu=0.3, duration_s=0.002, perturbation_m=1e-8, name_branch=False
+    )
+    assert float(out[0]) == pytest.approx(float(r.q[-1, 0]), rel=1e-12)
+    assert int(out[1]) == r.min_contact_columns
