@@ -47,8 +47,8 @@ def model_sections() -> set[int]:
     return {int(m.group(1)) for m in re.finditer(r"^## (\d+)\. ", MODEL.read_text(encoding="utf-8"), re.M)}
 
 
-def test_model_page_numbers_sections_1_to_14() -> None:
-    assert model_sections() == {*range(1, 15), 16}  # 15 (the transient) comes with its own branch
+def test_model_page_numbers_sections_1_to_16() -> None:
+    assert model_sections() == set(range(1, 17))
 
 
 def test_every_spec_section_reference_resolves_in_docs_model() -> None:
