@@ -12,6 +12,7 @@ analysis for mode lock-in; Monte-Carlo studies over random stiffness fields.
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
 
 from .analysis import analyse, analyse_many, locate_lock_in, mu_grid, sweep
 from .contact import EquilibriumBatch, assemble_stiffness, load_vector, solve_equilibrium_batch
@@ -61,7 +62,21 @@ from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
 from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
-from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
+
+if TYPE_CHECKING:  # imported on first use (below): uncertainty propagation needs pydantic, the FMUs do not
+    from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
+
+_LAZY = {"UQModel", "UQResult", "UQSpec", "UQUnavailableError", "parse_spec", "run_uq"}
+
+
+def __getattr__(name: str) -> Any:
+    """The uncertainty-propagation names, imported from :mod:`squeal_model.uq` when first used."""
+    if name in _LAZY:
+        from . import uq
+
+        return getattr(uq, name)
+    raise AttributeError(f"module 'squeal_model' has no attribute {name!r}")
+
 
 try:
     #: The installed distribution's version, the one version string of the project (pyproject.toml).

@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from ._streams import RNG_BLOCK, block_generator
 from ._threads import Threads, run_split, study_threads
 from .contact import _active_runs, _consistent, _mean_field_run, _RunSums, _solve, solve_equilibrium_batch
-from .correlated import CorrelatedSampler
+from .correlated import CorrelatedSampler, validate_correlated
 from .errors import CancelledError, EquilibriumError, InvalidParameterError, SquealError
 from .fields import TRUNCATION, PatchSampler, validate_random_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
@@ -98,7 +98,7 @@ def _ranges() -> dict[str, tuple[float, bool, float, bool]]:
     out["mu"] = _NON_NEGATIVE
     out["sigma_mpa"] = _NON_NEGATIVE
     out["patch_mm"] = _POSITIVE
-    out["correlation_mm"] = _POSITIVE
+    out["correlation_mm"] = (1e-6, True, 1e6, True)  # the correlated sampler's 1 nm .. 1 km
     return out
 
 
@@ -607,11 +607,15 @@ class UQModel:
                 raise InvalidParameterError(
                     "sigma_mpa", f"sample {i}: E0 - 3 sigma is negative (sigma {v['sigma_mpa'][i]:g} MPa)"
                 )
+        f = self.spec.field
         for name in ("patch_mm", "correlation_mm"):
             if name in self.names:
                 for value in np.unique(v[name]).tolist():
                     if name == "patch_mm":
                         validate_random_field(self.base, 0.0, value * 1e-3)
+                    else:
+                        assert f.kernel is not None
+                        validate_correlated(self.base, 0.0, f.kernel, value * 1e-3, f.marginal)
 
     def valid_rows(self, X: np.ndarray) -> np.ndarray:
         """``(n,)`` whether each row's inputs lie in their parameters' valid ranges (see :meth:`check_draws`)."""
@@ -1047,6 +1051,12 @@ def run_uq(
             "method",
             f"{method} needs a deterministic model: a random field (sigma > 0) is not an input it can follow; "
             "use mc, qmc or sobol, or a homogeneous pad",
+        )
+    if method == "subset" and model.spec.quantity != "unstable" and not model.threshold > 0:
+        raise InvalidParameterError(
+            "threshold",
+            f"subset simulation of {model.spec.quantity} needs a threshold > 0 (the event is 'unstable and above "
+            "it'; stable samples follow the negative instability margin)",
         )
     runner = {"mc": _run_mc, "qmc": _run_qmc, "sobol": _run_sobol, "subset": _run_subset, "pce": _run_pce}[method]
     result = runner(model, int(samples), workers, bootstrap, progress, cancelled)

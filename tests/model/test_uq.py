@@ -268,6 +268,15 @@ def test_methods_and_quantities_that_cannot_run_say_so() -> None:
         run_uq(field, method="subset", samples=100)
     with pytest.raises(InvalidParameterError, match="method"):
         run_uq({"inputs": {"mu": MU_UNIFORM}}, method="lhs", samples=10)
+    growth = {"inputs": {"mu": MU_UNIFORM}, "quantity": "max_growth_rate", "threshold": -5.0}
+    with pytest.raises(InvalidParameterError, match="threshold > 0"):
+        run_uq(growth, method="subset", samples=100)
+    corr = {
+        "inputs": {"correlation_mm": {"dist": "uniform", "low": 1e-8, "high": 1e-7}},
+        "field": {"sigma_mpa": 300.0, "kernel": "exponential"},
+    }
+    with pytest.raises(InvalidParameterError, match="correlation_mm: the uniform distribution reaches 1e-08"):
+        run_uq(corr, method="mc", samples=10)
     with pytest.raises(InvalidParameterError, match="at least one"):
         run_uq({"inputs": {}}, samples=10)
 
