@@ -304,3 +304,56 @@ def test_make_params_of_a_sample_is_valid(paper: ModelParams) -> None:
     model = UQModel({"inputs": {"mu": MU_UNIFORM}})
     assert model.params_of(np.array([[0.3]]), 0) == paper
     assert make_params("paper") == paper
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "study"),
+    [
+        ("sigma_mpa", 200.0, {"sigma_pa": 200e6}),
+        ("young_modulus_pa", 2.8e9, {"params": {"young_modulus_pa": 2.8e9}}),
+        ("pad_thickness_m", 0.011, {"params": {"pad_thickness_m": 0.011}}),
+    ],
+)
+def test_uncertain_field_scalars_scale_the_study_field(name: str, value: float, study: dict[str, object]) -> None:
+    # a sample whose sigma, E0 or t is drawn has the field the study with that value draws (the
+    # truncated-normal field E0 + sigma Z is linear in E0 and sigma, its stiffness in 1/t)
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {name: {"dist": "uniform", "low": 0.9 * value, "high": 1.1 * value}},
+        "field": {"sigma_mpa": 300.0, "patch_mm": 1.5},
+    }
+    model = UQModel(spec, seed=21)
+    n = 300
+    out = model.evaluate(np.full((n, 1), value))
+    overrides = study.get("params", {})
+    assert isinstance(overrides, dict)
+    params = make_params("paper", overrides)
+    sigma = study.get("sigma_pa", 300e6)
+    assert isinstance(sigma, float)
+    ref = sample_range(params, StudyPoint(mu=0.3, sigma_pa=sigma, patch_m=1.5e-3, n_samples=n, seed=21), 0, n)
+    np.testing.assert_allclose(out.max_growth_rate, ref.growth_rate_per_s.max(axis=1), rtol=1e-8, atol=1e-6)
+    assert (out.unstable == ref.unstable).mean() > 0.99
+
+
+def test_a_correlated_sample_field_is_the_study_sample(paper: ModelParams) -> None:
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {"support_displacement_m": {"dist": "uniform", "low": 0.4e-3, "high": 0.6e-3}},
+        "field": {"sigma_mpa": 300.0, "kernel": "squared-exponential", "correlation_mm": 3.0},
+    }
+    model = UQModel(spec, seed=5)
+    n = 70
+    out = model.evaluate(np.full((n, 1), 0.5e-3))
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, kernel="squared-exponential", correlation_m=3e-3, n_samples=n, seed=5)
+    ref = sample_range(paper, point, 0, n)
+    assert np.array_equal(out.unstable, ref.unstable)
+    assert np.array_equal(out.max_growth_rate, ref.growth_rate_per_s.max(axis=1))
+
+
+def test_lognormal_fields_keep_e0_and_sigma_fixed() -> None:
+    spec = {
+        "inputs": {"young_modulus_pa": {"dist": "uniform", "low": 2.7e9, "high": 3.3e9}},
+        "field": {"sigma_mpa": 300.0, "kernel": "exponential", "correlation_mm": 2.0, "marginal": "lognormal"},
+    }
+    with pytest.raises(InvalidParameterError, match="lognormal"):
+        UQModel(spec)
