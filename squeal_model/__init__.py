@@ -57,11 +57,29 @@ from .modes import (
     mass_diagonal,
     state_matrices,
 )
-from .montecarlo import StudyPoint, run_studies, run_study, sample_range, summarise, wilson_interval
+from .montecarlo import (
+    StudyPoint,
+    run_studies,
+    run_study,
+    run_transient_study,
+    sample_range,
+    summarise,
+    wilson_interval,
+)
 from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
-from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
+from .results import (
+    Analysis,
+    Equilibrium,
+    FrequencyStats,
+    LockInWindow,
+    Mode,
+    StudyResult,
+    Sweep,
+    TransientStudyResult,
+)
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
+from .transient import TransientResult, TransientState, TransientSystem, advance_transient, transient
 
 if TYPE_CHECKING:  # imported on first use (below): uncertainty propagation needs pydantic, the FMUs do not
     from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
@@ -119,10 +137,15 @@ __all__ = [
     "StudyPoint",
     "StudyResult",
     "Sweep",
+    "TransientResult",
+    "TransientState",
+    "TransientStudyResult",
+    "TransientSystem",
     "UQModel",
     "UQResult",
     "UQSpec",
     "UQUnavailableError",
+    "advance_transient",
     "analyse",
     "analyse_many",
     "assemble_stiffness",
@@ -142,6 +165,7 @@ __all__ = [
     "resolve_field",
     "run_studies",
     "run_study",
+    "run_transient_study",
     "run_uq",
     "sample_cell_modulus",
     "sample_column_stiffness",
@@ -152,6 +176,7 @@ __all__ = [
     "state_matrix",
     "summarise",
     "sweep",
+    "transient",
     "transition_matrix",
     "truncated_normal_pdf",
     "validate_field",
