@@ -192,7 +192,8 @@ class UQSpec(BaseModel):
     whose probability is estimated (``unstable``: the probability of instability, no
     threshold; ``max_growth_rate``: largest growth rate above ``threshold`` 1/s;
     ``peak_disc_velocity``: saturated peak disc velocity above ``threshold`` m/s,
-    default 1e-3).
+    default 1e-3, each sample's transient run to its first peak or ``transient_max_ms``
+    from its equilibrium plus ``perturbation_m``).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -204,6 +205,10 @@ class UQSpec(BaseModel):
     quantity: Literal["unstable", "max_growth_rate", "peak_disc_velocity"] = "unstable"
     threshold: float | None = None
     tolerance: float = DEFAULT_INSTABILITY_TOLERANCE
+    #: ``peak_disc_velocity``: each sample's transient runs to its first peak or this long (ms).
+    transient_max_ms: float = 200.0
+    #: ``peak_disc_velocity``: the disc displacement added to the equilibrium at ``t = 0`` (m).
+    perturbation_m: float = 1e-9
 
 
 def parse_spec(data: Mapping[str, Any] | UQSpec) -> UQSpec:
@@ -341,6 +346,7 @@ class UQOutput:
     max_growth_rate: np.ndarray
     margin: np.ndarray
     peak_disc_velocity: np.ndarray | None = None
+    saturated: np.ndarray | None = None
 
 
 class UQModel:
@@ -401,7 +407,15 @@ class UQModel:
             else (_DEFAULT_AUDIBLE if spec.quantity == "peak_disc_velocity" else 0.5)
         )
         if spec.quantity == "peak_disc_velocity":
-            _transient()  # a clear error now, before any work
+            _transient_parts()  # a clear error now, before any work
+            if not (math.isfinite(spec.transient_max_ms) and 0 < spec.transient_max_ms <= 10_000):
+                raise InvalidParameterError(
+                    "transient_max_ms", f"must be in (0, 10000] ms, got {spec.transient_max_ms}"
+                )
+            if not (math.isfinite(spec.perturbation_m) and spec.perturbation_m > 0):
+                raise InvalidParameterError(
+                    "perturbation_m", f"must be a positive length (m), got {spec.perturbation_m}"
+                )
         # draws of the nominal field (the reference of the linear scalings of E0, sigma, t)
         self._samplers: dict[tuple[float, float], PatchSampler | CorrelatedSampler] = {}
 
@@ -672,13 +686,7 @@ class UQModel:
                 parts.append(self._batch(X[a:b], ids[a:b], threads, want_peak))
                 if progress is not None:
                     progress(b, n)
-        peak = None if not want_peak else np.concatenate([p.peak_disc_velocity for p in parts])
-        return UQOutput(
-            unstable=np.concatenate([p.unstable for p in parts]),
-            max_growth_rate=np.concatenate([p.max_growth_rate for p in parts]),
-            margin=np.concatenate([p.margin for p in parts]),
-            peak_disc_velocity=peak,
-        )
+        return _joined(parts)
 
     def _batch(self, X: np.ndarray, ids: np.ndarray, threads: Threads | None, want_peak: bool) -> UQOutput:
         v = self.values(X)
@@ -689,8 +697,12 @@ class UQModel:
             k = np.asfortranarray(k * self.base.spring_columns)
         K, q = _equilibria(self, v, k)
         growth, margin, unstable = _modes(v, K, self.base.nx, self.tolerance, threads)
-        peak = _transient()(self, v, k, q) if want_peak else None
-        return UQOutput(unstable=unstable, max_growth_rate=growth, margin=margin, peak_disc_velocity=peak)
+        peak = saturated = None
+        if want_peak:
+            peak, saturated = _peak_velocities(self, v, k, q, threads)
+        return UQOutput(
+            unstable=unstable, max_growth_rate=growth, margin=margin, peak_disc_velocity=peak, saturated=saturated
+        )
 
     def _geometry_varies(self, names: tuple[str, ...]) -> bool:
         return bool(set(names) & set(self.names)) or ("pad_length_m" in self.names and self.base.has_removed_columns)
@@ -742,11 +754,67 @@ class UQModel:
         return out.max_growth_rate if self.spec.quantity == "unstable" else self.quantity(out)
 
 
-def _transient() -> Callable[[UQModel, dict[str, np.ndarray], np.ndarray, np.ndarray], np.ndarray]:
-    """The hook of the saturated peak disc velocity (the nonlinear transient, squeal_model.transient)."""
-    raise UQUnavailableError(
-        "peak_disc_velocity needs the nonlinear transient (squeal_model.transient), "
-        "which this version does not have yet; use 'unstable' or 'max_growth_rate'"
+def _transient_parts() -> tuple[Any, Any]:
+    """``TransientSystem`` and ``saturation`` of :mod:`squeal_model.transient` (the nonlinear transient)."""
+    try:
+        from .transient import TransientSystem, saturation
+    except ImportError as exc:  # pragma: no cover - numba missing from the installation
+        raise UQUnavailableError(
+            f"peak_disc_velocity needs the nonlinear transient (squeal_model.transient): {exc}"
+        ) from None
+    return TransientSystem, saturation
+
+
+def _peak_velocities(
+    model: UQModel, v: dict[str, np.ndarray], k: np.ndarray, q: np.ndarray, threads: Threads | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's saturated peak disc velocity (m/s) and whether it saturated within the duration.
+
+    The transient of each sample starts from the equilibrium the batch solved (``q``) plus the
+    spec's disc perturbation and runs to its first peak or ``transient_max_ms``, as a transient
+    study's samples do; the samples share the threads (the compiled loop releases the GIL).
+    """
+    system_of, saturation = _transient_parts()
+    n = k.shape[0]
+    peak = np.empty(n)
+    saturated = np.empty(n, dtype=bool)
+    kk = np.ascontiguousarray(k)
+    duration = model.spec.transient_max_ms * 1e-3
+
+    def run(a: int, b: int) -> None:
+        for i in range(a, b):
+            r = saturation(
+                system_of(_params_from_values(model.base, v, i), kk[i]),
+                mu=float(v["mu"][i]),
+                max_duration_s=duration,
+                perturbation_m=model.spec.perturbation_m,
+                q_eq=q[i],
+            )
+            peak[i] = r.peak_disc_velocity_m_per_s
+            saturated[i] = r.saturated
+
+    if threads is None:
+        run(0, n)
+    else:
+        threads.map(run, n, minimum=1)
+    return peak, saturated
+
+
+def _joined(parts: list[UQOutput]) -> UQOutput:
+    """One output of consecutive batches."""
+
+    def cat(name: str) -> np.ndarray | None:
+        arrays = [getattr(p, name) for p in parts]
+        return None if arrays[0] is None else np.concatenate(arrays)
+
+    unstable, growth, margin = cat("unstable"), cat("max_growth_rate"), cat("margin")
+    assert unstable is not None and growth is not None and margin is not None
+    return UQOutput(
+        unstable=unstable,
+        max_growth_rate=growth,
+        margin=margin,
+        peak_disc_velocity=cat("peak_disc_velocity"),
+        saturated=cat("saturated"),
     )
 
 
@@ -940,6 +1008,7 @@ class UQResult:
     Y: np.ndarray | None = None
     held_out: tuple[np.ndarray, np.ndarray] | None = None
     notes: list[str] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping of the result.
@@ -970,6 +1039,7 @@ class UQResult:
             out.update(self.subset)
         if self.pce is not None:
             out.update(self.pce)
+        out.update(self.extra)
         return out
 
 
@@ -1098,13 +1168,7 @@ def _evaluate(
             done += b - a
             if progress is not None:
                 progress(done, n)
-    peak = parts[0].peak_disc_velocity
-    return UQOutput(
-        unstable=np.concatenate([p.unstable for p in parts]),
-        max_growth_rate=np.concatenate([p.max_growth_rate for p in parts]),
-        margin=np.concatenate([p.margin for p in parts]),
-        peak_disc_velocity=None if peak is None else np.concatenate([p.peak_disc_velocity for p in parts]),
-    )
+    return _joined(parts)
 
 
 def _evaluate_part(spec: UQSpec, seed: int, threads: int, X: np.ndarray, ids: np.ndarray) -> UQOutput:
@@ -1112,6 +1176,23 @@ def _evaluate_part(spec: UQSpec, seed: int, threads: int, X: np.ndarray, ids: np
 
 
 Runner = Callable[[UQModel, int, int, int, Callable[[int, int], None] | None, Callable[[], bool] | None], UQResult]
+
+
+def _transient_keys(model: UQModel, out: UQOutput) -> dict[str, Any]:
+    """For ``peak_disc_velocity``: the unstable samples whose transient had not saturated, counted apart."""
+    if out.saturated is None:
+        return {}
+    unsaturated = int((out.unstable & ~out.saturated).sum())
+    return {
+        "extra": {
+            "transient_max_ms": model.spec.transient_max_ms,
+            "perturbation_m": model.spec.perturbation_m,
+            "unsaturated_unstable_samples": unsaturated,
+            "unstable_but_quiet_samples": int((out.unstable & (out.peak_disc_velocity <= model.threshold)).sum())
+            if out.peak_disc_velocity is not None
+            else 0,
+        }
+    }
 
 
 def _base_result(model: UQModel, method: str, samples: int, evaluations: int) -> dict[str, Any]:
@@ -1140,6 +1221,7 @@ def _run_mc(
     hits = int(event.sum())
     return UQResult(
         **_base_result(model, "mc", n, n),
+        **_transient_keys(model, out),
         probability=hits / n,
         interval=wilson_interval(hits, n),
         convergence=_mc_convergence(event),
@@ -1182,6 +1264,7 @@ def _run_qmc(
         conv.append((r * 2**m, float(mr.mean()), max(0.0, float(mr.mean()) - h), min(1.0, float(mr.mean()) + h)))
     return UQResult(
         **_base_result(model, "qmc", total, total),
+        **_transient_keys(model, out),
         probability=p,
         interval=(max(0.0, p - half), min(1.0, p + half)),
         convergence=conv,
@@ -1250,6 +1333,7 @@ def _run_sobol(
     hits = int(event.sum())
     return UQResult(
         **_base_result(model, "sobol", n, X.shape[0]),
+        **_transient_keys(model, out),
         probability=hits / (2 * n),
         interval=wilson_interval(hits, 2 * n),
         convergence=_mc_convergence(event),
@@ -1437,6 +1521,7 @@ def _run_pce(
     )
     return UQResult(
         **_base_result(model, "pce", n, n),
+        **_transient_keys(model, out),
         probability=hits / n,
         interval=wilson_interval(hits, n),
         convergence=_mc_convergence(event),

@@ -142,7 +142,7 @@ def test_text_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
         ("[1, 2]", "expected a JSON object"),
         (json.dumps({"inputs": {"mu": {"dist": "uniform", "low": 0.4, "high": 0.2}}}), "low < high"),
         (json.dumps({"inputs": {"frixion": MU}}), "unknown uncertain input"),
-        (json.dumps({"inputs": {"mu": MU}, "quantity": "peak_disc_velocity"}), "transient"),
+        (json.dumps({"inputs": {"mu": MU}, "quantity": "peak_disc_velocity", "perturbation_m": -1}), "perturbation_m"),
     ],
 )
 def test_bad_specs_exit_2_with_a_message(

@@ -22,7 +22,8 @@ from squeal_model import (
     solve_equilibrium_batch,
     sweep,
 )
-from squeal_model.uq import UQModel, UQUnavailableError, parse_spec, run_uq
+from squeal_model.montecarlo import run_transient_study
+from squeal_model.uq import UQModel, parse_spec, run_uq
 
 MU_UNIFORM = {"dist": "uniform", "low": 0.2, "high": 0.4}
 
@@ -261,8 +262,8 @@ def test_draws_outside_the_valid_range_are_rejected() -> None:
 
 
 def test_methods_and_quantities_that_cannot_run_say_so() -> None:
-    with pytest.raises(UQUnavailableError, match="transient"):
-        run_uq({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity"}, samples=10)
+    with pytest.raises(InvalidParameterError, match="transient_max_ms"):
+        run_uq({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity", "transient_max_ms": 0.0}, samples=10)
     field = {"inputs": {"mu": MU_UNIFORM}, "field": {"sigma_mpa": 300.0, "patch_mm": 5.0}}
     with pytest.raises(InvalidParameterError, match="deterministic"):
         run_uq(field, method="subset", samples=100)
@@ -357,3 +358,31 @@ def test_lognormal_fields_keep_e0_and_sigma_fixed() -> None:
     }
     with pytest.raises(InvalidParameterError, match="lognormal"):
         UQModel(spec)
+
+
+@pytest.mark.slow
+def test_peak_disc_velocity_is_the_transient_of_each_sample(paper: ModelParams) -> None:
+    # spec section 15's reference numbers of the homogeneous pad (perturbation 1e-9 m)
+    model = UQModel({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity"})
+    out = model.evaluate(np.array([[0.25], [0.2835], [0.3]]))
+    assert out.peak_disc_velocity is not None and out.saturated is not None
+    assert out.peak_disc_velocity[0] < 1e-4 and not out.unstable[0]
+    assert math.isclose(out.peak_disc_velocity[1], 4.955e-4, rel_tol=0.02)
+    assert math.isclose(out.peak_disc_velocity[2], 5.0e-3, rel_tol=0.05)
+    assert out.saturated[1:].all()
+    # with a patch field: sample i is the transient study's sample i
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {"disc_damping_ratio": {"dist": "uniform", "low": 0.0, "high": 0.01}},
+        "field": {"sigma_mpa": 300.0, "patch_mm": 1.5},
+        "quantity": "peak_disc_velocity",
+        "transient_max_ms": 60.0,
+    }
+    n = 6
+    field = UQModel(spec, seed=3).evaluate(np.zeros((n, 1)))
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=1.5e-3, n_samples=n, seed=3)
+    study = run_transient_study(paper, point, max_duration_s=0.06)
+    assert field.peak_disc_velocity is not None
+    np.testing.assert_allclose(field.peak_disc_velocity, study.peak_velocity_m_per_s, rtol=1e-9)
+    d = run_uq(spec, method="mc", samples=8, seed=3).to_dict()
+    assert {"unsaturated_unstable_samples", "unstable_but_quiet_samples", "transient_max_ms"} <= set(d)
