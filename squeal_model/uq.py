@@ -38,7 +38,7 @@ from .errors import CancelledError, EquilibriumError, InvalidParameterError, Squ
 from .fields import TRUNCATION, PatchSampler, validate_random_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 from .montecarlo import StudyPoint, wilson_interval
-from .params import ModelParams, make_params
+from .params import _ON_BOUNDARY, ModelParams, make_params
 
 __all__ = [
     "FIELD_INPUTS",
@@ -645,13 +645,20 @@ class UQModel:
         return ok
 
     def _springs(self, v: dict[str, np.ndarray]) -> np.ndarray:
-        """``(n, nx)`` whether each column of each sample carries springs (spec section 12)."""
+        """``(n, nx)`` whether each column of each sample carries springs (spec section 12).
+
+        :attr:`ModelParams.spring_columns` of each sample, for all samples at once: in units of
+        the column width, a centre on a chamfer or slot boundary keeps its springs.
+        """
         nx = self.base.nx
-        L = v["pad_length_m"][:, None]
-        s = (np.arange(nx) + 0.5) * (L / nx)
-        removed = s < v["chamfer_leading_m"][:, None]
-        removed |= L - s < v["chamfer_trailing_m"][:, None]
-        removed |= np.abs(s - L / 2 - v["slot_position_m"][:, None]) < v["slot_width_m"][:, None] / 2
+        dx = (v["pad_length_m"] / nx)[:, None]
+        s = np.arange(nx) + 0.5  # column centres from the leading edge (columns)
+        removed = s < v["chamfer_leading_m"][:, None] / dx - _ON_BOUNDARY
+        removed |= nx - s < v["chamfer_trailing_m"][:, None] / dx - _ON_BOUNDARY
+        removed |= (
+            np.abs(s - nx / 2 - v["slot_position_m"][:, None] / dx)
+            < v["slot_width_m"][:, None] / (2 * dx) - _ON_BOUNDARY
+        )
         springs: np.ndarray = ~removed
         return springs
 

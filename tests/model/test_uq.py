@@ -386,3 +386,22 @@ def test_peak_disc_velocity_is_the_transient_of_each_sample(paper: ModelParams) 
     np.testing.assert_allclose(field.peak_disc_velocity, study.peak_velocity_m_per_s, rtol=1e-9)
     d = run_uq(spec, method="mc", samples=8, seed=3).to_dict()
     assert {"unsaturated_unstable_samples", "unstable_but_quiet_samples", "transient_max_ms"} <= set(d)
+
+
+def test_each_sample_removes_the_columns_its_own_parameters_remove() -> None:
+    inputs = {
+        "chamfer_leading_m": {"dist": "uniform", "low": 0.0, "high": 2e-3},
+        "chamfer_trailing_m": {"dist": "uniform", "low": 0.0, "high": 1e-3},
+        "slot_width_m": {"dist": "uniform", "low": 0.0, "high": 2e-3},
+        "slot_position_m": {"dist": "uniform", "low": -3e-3, "high": 3e-3},
+        "pad_length_m": {"dist": "uniform", "low": 0.029, "high": 0.031},
+    }
+    model = UQModel({"inputs": inputs})
+    X = model.transform(np.random.default_rng(8).random((30, 5)))
+    X[:6, 4] = 0.030  # column width 0.1 mm: chamfers and slot edges exactly on column centres
+    X[:6, 0] = [0.05e-3, 0.15e-3, 1.0e-3, 1.05e-3, 0.0, 2e-3]
+    X[:6, 2] = [0.2e-3, 0.3e-3, 1.0e-3, 0.0, 0.1e-3, 2e-3]
+    X[:6, 3] = [0.0, 0.05e-3, 0.1e-3, -1.0e-3, 0.0, 0.0]
+    springs = model._springs(model.values(X))
+    for i in range(X.shape[0]):
+        assert np.array_equal(springs[i], model.params_of(X, i).spring_columns), i
