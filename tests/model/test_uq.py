@@ -22,7 +22,8 @@ from squeal_model import (
     solve_equilibrium_batch,
     sweep,
 )
-from squeal_model.uq import UQModel, UQUnavailableError, parse_spec, run_uq
+from squeal_model.montecarlo import run_transient_study
+from squeal_model.uq import UQModel, parse_spec, run_uq
 
 MU_UNIFORM = {"dist": "uniform", "low": 0.2, "high": 0.4}
 
@@ -261,13 +262,22 @@ def test_draws_outside_the_valid_range_are_rejected() -> None:
 
 
 def test_methods_and_quantities_that_cannot_run_say_so() -> None:
-    with pytest.raises(UQUnavailableError, match="transient"):
-        run_uq({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity"}, samples=10)
+    with pytest.raises(InvalidParameterError, match="transient_max_ms"):
+        run_uq({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity", "transient_max_ms": 0.0}, samples=10)
     field = {"inputs": {"mu": MU_UNIFORM}, "field": {"sigma_mpa": 300.0, "patch_mm": 5.0}}
     with pytest.raises(InvalidParameterError, match="deterministic"):
         run_uq(field, method="subset", samples=100)
     with pytest.raises(InvalidParameterError, match="method"):
         run_uq({"inputs": {"mu": MU_UNIFORM}}, method="lhs", samples=10)
+    growth = {"inputs": {"mu": MU_UNIFORM}, "quantity": "max_growth_rate", "threshold": -5.0}
+    with pytest.raises(InvalidParameterError, match="threshold > 0"):
+        run_uq(growth, method="subset", samples=100)
+    corr = {
+        "inputs": {"correlation_mm": {"dist": "uniform", "low": 1e-8, "high": 1e-7}},
+        "field": {"sigma_mpa": 300.0, "kernel": "exponential"},
+    }
+    with pytest.raises(InvalidParameterError, match="correlation_mm: the uniform distribution reaches 1e-08"):
+        run_uq(corr, method="mc", samples=10)
     with pytest.raises(InvalidParameterError, match="at least one"):
         run_uq({"inputs": {}}, samples=10)
 
@@ -295,3 +305,103 @@ def test_make_params_of_a_sample_is_valid(paper: ModelParams) -> None:
     model = UQModel({"inputs": {"mu": MU_UNIFORM}})
     assert model.params_of(np.array([[0.3]]), 0) == paper
     assert make_params("paper") == paper
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "study"),
+    [
+        ("sigma_mpa", 200.0, {"sigma_pa": 200e6}),
+        ("young_modulus_pa", 2.8e9, {"params": {"young_modulus_pa": 2.8e9}}),
+        ("pad_thickness_m", 0.011, {"params": {"pad_thickness_m": 0.011}}),
+    ],
+)
+def test_uncertain_field_scalars_scale_the_study_field(name: str, value: float, study: dict[str, object]) -> None:
+    # a sample whose sigma, E0 or t is drawn has the field the study with that value draws (the
+    # truncated-normal field E0 + sigma Z is linear in E0 and sigma, its stiffness in 1/t)
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {name: {"dist": "uniform", "low": 0.9 * value, "high": 1.1 * value}},
+        "field": {"sigma_mpa": 300.0, "patch_mm": 1.5},
+    }
+    model = UQModel(spec, seed=21)
+    n = 300
+    out = model.evaluate(np.full((n, 1), value))
+    overrides = study.get("params", {})
+    assert isinstance(overrides, dict)
+    params = make_params("paper", overrides)
+    sigma = study.get("sigma_pa", 300e6)
+    assert isinstance(sigma, float)
+    ref = sample_range(params, StudyPoint(mu=0.3, sigma_pa=sigma, patch_m=1.5e-3, n_samples=n, seed=21), 0, n)
+    np.testing.assert_allclose(out.max_growth_rate, ref.growth_rate_per_s.max(axis=1), rtol=1e-8, atol=1e-6)
+    assert (out.unstable == ref.unstable).mean() > 0.99
+
+
+def test_a_correlated_sample_field_is_the_study_sample(paper: ModelParams) -> None:
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {"support_displacement_m": {"dist": "uniform", "low": 0.4e-3, "high": 0.6e-3}},
+        "field": {"sigma_mpa": 300.0, "kernel": "squared-exponential", "correlation_mm": 3.0},
+    }
+    model = UQModel(spec, seed=5)
+    n = 70
+    out = model.evaluate(np.full((n, 1), 0.5e-3))
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, kernel="squared-exponential", correlation_m=3e-3, n_samples=n, seed=5)
+    ref = sample_range(paper, point, 0, n)
+    assert np.array_equal(out.unstable, ref.unstable)
+    assert np.array_equal(out.max_growth_rate, ref.growth_rate_per_s.max(axis=1))
+
+
+def test_lognormal_fields_keep_e0_and_sigma_fixed() -> None:
+    spec = {
+        "inputs": {"young_modulus_pa": {"dist": "uniform", "low": 2.7e9, "high": 3.3e9}},
+        "field": {"sigma_mpa": 300.0, "kernel": "exponential", "correlation_mm": 2.0, "marginal": "lognormal"},
+    }
+    with pytest.raises(InvalidParameterError, match="lognormal"):
+        UQModel(spec)
+
+
+@pytest.mark.slow
+def test_peak_disc_velocity_is_the_transient_of_each_sample(paper: ModelParams) -> None:
+    # spec section 15's reference numbers of the homogeneous pad (perturbation 1e-9 m)
+    model = UQModel({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity"})
+    out = model.evaluate(np.array([[0.25], [0.2835], [0.3]]))
+    assert out.peak_disc_velocity is not None and out.saturated is not None
+    assert out.peak_disc_velocity[0] < 1e-4 and not out.unstable[0]
+    assert math.isclose(out.peak_disc_velocity[1], 4.955e-4, rel_tol=0.02)
+    assert math.isclose(out.peak_disc_velocity[2], 5.0e-3, rel_tol=0.05)
+    assert out.saturated[1:].all()
+    # with a patch field: sample i is the transient study's sample i
+    spec = {
+        "params": {"mu": 0.3},
+        "inputs": {"disc_damping_ratio": {"dist": "uniform", "low": 0.0, "high": 0.01}},
+        "field": {"sigma_mpa": 300.0, "patch_mm": 1.5},
+        "quantity": "peak_disc_velocity",
+        "transient_max_ms": 60.0,
+    }
+    n = 6
+    field = UQModel(spec, seed=3).evaluate(np.zeros((n, 1)))
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=1.5e-3, n_samples=n, seed=3)
+    study = run_transient_study(paper, point, max_duration_s=0.06)
+    assert field.peak_disc_velocity is not None
+    np.testing.assert_allclose(field.peak_disc_velocity, study.peak_velocity_m_per_s, rtol=1e-9)
+    d = run_uq(spec, method="mc", samples=8, seed=3).to_dict()
+    assert {"unsaturated_unstable_samples", "unstable_but_quiet_samples", "transient_max_ms"} <= set(d)
+
+
+def test_each_sample_removes_the_columns_its_own_parameters_remove() -> None:
+    inputs = {
+        "chamfer_leading_m": {"dist": "uniform", "low": 0.0, "high": 2e-3},
+        "chamfer_trailing_m": {"dist": "uniform", "low": 0.0, "high": 1e-3},
+        "slot_width_m": {"dist": "uniform", "low": 0.0, "high": 2e-3},
+        "slot_position_m": {"dist": "uniform", "low": -3e-3, "high": 3e-3},
+        "pad_length_m": {"dist": "uniform", "low": 0.029, "high": 0.031},
+    }
+    model = UQModel({"inputs": inputs})
+    X = model.transform(np.random.default_rng(8).random((30, 5)))
+    X[:6, 4] = 0.030  # column width 0.1 mm: chamfers and slot edges exactly on column centres
+    X[:6, 0] = [0.05e-3, 0.15e-3, 1.0e-3, 1.05e-3, 0.0, 2e-3]
+    X[:6, 2] = [0.2e-3, 0.3e-3, 1.0e-3, 0.0, 0.1e-3, 2e-3]
+    X[:6, 3] = [0.0, 0.05e-3, 0.1e-3, -1.0e-3, 0.0, 0.0]
+    springs = model._springs(model.values(X))
+    for i in range(X.shape[0]):
+        assert np.array_equal(springs[i], model.params_of(X, i).spring_columns), i
