@@ -1,6 +1,14 @@
 """Benchmark: one 1000-sample study point with correlated fields at 300 x 200 cells, across l.
 
 Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] [--marginal M] [--threads N] [--stages]
+     [--field-tolerance T] [--no-exact]
+
+Two targets (spec section 11, amendment of 2026-12-18): an exact point takes at most twice
+the time of drawing its own normals alone (``floor_s``: the same units' generators and
+normals on the same threads, nothing else; ``ratio`` = ``study_s / floor_s``, target <= 2);
+with ``--field-tolerance`` (default 1e-3) a point takes at most 1 s (``tol_s``), with the
+method, the normals and the covariance bound (``bound``) its sampler reports. Exact and
+tolerant points and the floor of each ``l`` are timed one after the other in the same run.
 
 For each kernel and correlation length: the exact method chosen
 (:class:`squeal_model.correlated.Embedding`), the normals it draws per sample, the
@@ -29,7 +37,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import squeal_model as sm
-from squeal_model.correlated import KERNELS, CorrelatedSampler
+from squeal_model._threads import study_threads
+from squeal_model.correlated import KERNELS, CorrelatedSampler, _redraw_beyond_truncation, unit_generator
 
 LENGTHS_MM = (0.001, 0.01, 0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)
 
@@ -75,6 +84,33 @@ def _stages(params: sm.ModelParams, kernel: str, length_m: float, marginal: str)
     return "seed {:.2f} normals {:.2f} fields {:.2f} transform+sums {:.2f} ms".format(*ms)
 
 
+def _normals_alone(sampler: CorrelatedSampler, samples: int, threads: int) -> None:
+    """Draw the normals of ``samples`` samples as the sampler does (units, generators, redraws), nothing else."""
+    plan = sampler._plan
+    spu, npu = plan.samples_per_unit, plan.numbers_per_unit
+    units = -(-samples // spu)
+    per_draw = max(1, 2_000_000 // npu)
+
+    def work(a: int, b: int) -> None:
+        buffer = np.empty((min(per_draw, b - a), npu))
+        for u0 in range(a, b, buffer.shape[0]):
+            for k in range(min(b, u0 + buffer.shape[0]) - u0):
+                rng = unit_generator(1, u0 + k)
+                rng.standard_normal(out=buffer[k])
+                if sampler._redraws:
+                    _redraw_beyond_truncation(rng, buffer[k])
+
+    # the study's chunks of 64 samples, each split between the threads like the sampler's draw
+    chunk_units = max(1, 64 // spu)
+    with study_threads(threads) as pool:
+        for u in range(0, units, chunk_units):
+            stop = min(units, u + chunk_units)
+            if pool is None:
+                work(u, stop)
+            else:
+                pool.map(lambda a, b, u=u: work(u + a, u + b), stop - u, minimum=1)
+
+
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -86,29 +122,46 @@ def main() -> int:
     parser.add_argument("--marginal", default="truncnormal", choices=("truncnormal", "lognormal"))
     parser.add_argument("--kernel", choices=KERNELS, action="append")
     parser.add_argument("--lengths-mm", type=float, nargs="*", default=LENGTHS_MM)
-    parser.add_argument("--threads", type=int, default=None, help="run_study's threads (default: two)")
+    parser.add_argument("--threads", type=int, default=2, help="run_study's threads (default: two)")
+    parser.add_argument("--field-tolerance", type=float, default=1e-3, help="tolerance of the fast points (1e-3)")
+    parser.add_argument("--no-exact", action="store_true", help="time only the points with the tolerance")
     parser.add_argument("--stages", action="store_true", help="also print each stage's CPU time per sample")
     args = parser.parse_args()
     params = sm.make_params("paper")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
-        f"numpy {np.__version__}; {args.samples} samples, marginal {args.marginal}; "
+        f"numpy {np.__version__}; {args.samples} samples, marginal {args.marginal}, {args.threads} threads; "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, load average {_load()}"
     )
     patch = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
     sm.run_study(params, patch)
-    print(f"patch 1.5 mm (for comparison): {_time(lambda: sm.run_study(params, patch), 5)[0] * 1e3:.0f} ms")
+    print(f"patch 1.5 mm (reference): {_time(lambda: sm.run_study(params, patch), 5)[0] * 1e3:.0f} ms")
+    tol = args.field_tolerance
     print(
-        f"{'kernel':>20} {'l_mm':>8} {'method':>17} {'grid':>11} {'normals':>8} {'plan_s':>7} "
-        f"{'study_s':>8} {'cpu_s':>6} {'target':>6}"
+        f"{'kernel':>19} {'l_mm':>6} | exact: {'method':>16} {'normals':>8} {'study_s':>7} {'floor_s':>7} "
+        f"{'ratio':>5} | T={tol:g}: {'method':>16} {'normals':>7} {'bound':>8} {'tol_s':>6} {'<=1s':>4}"
     )
-    worst = 0.0
+    worst_ratio = worst_tol = 0.0
     for kernel in args.kernel or KERNELS:
         for l_mm in args.lengths_mm:
-            t0 = time.perf_counter()
-            e = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal).embedding
-            plan = time.perf_counter() - t0
-            point = sm.StudyPoint(
+            exact = "" if args.no_exact else "-"
+            if not args.no_exact:
+                sampler = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal)
+                e = sampler.embedding
+                point = sm.StudyPoint(
+                    mu=0.3,
+                    sigma_pa=500e6,
+                    kernel=kernel,
+                    correlation_m=l_mm * 1e-3,
+                    marginal=args.marginal,
+                    n_samples=args.samples,
+                    seed=1,
+                )
+                t, _ = _time(lambda point=point: sm.run_study(params, point, threads=args.threads), args.repeat)
+                floor, _ = _time(lambda s=sampler: _normals_alone(s, args.samples, args.threads), args.repeat)
+                worst_ratio = max(worst_ratio, t / floor)
+                exact = f"{e.method:>16} {e.numbers_per_sample:>8} {t:>7.2f} {floor:>7.2f} {t / floor:>5.2f}"
+            fast = sm.StudyPoint(
                 mu=0.3,
                 sigma_pa=500e6,
                 kernel=kernel,
@@ -116,20 +169,23 @@ def main() -> int:
                 marginal=args.marginal,
                 n_samples=args.samples,
                 seed=1,
+                field_tolerance=tol,
             )
-            t, cpu = _time(lambda point=point: sm.run_study(params, point, threads=args.threads), args.repeat)
-            worst = max(worst, t)
-            grid = f"{e.shape[0]}x{e.shape[1]}"
-            ok = "ok" if t <= 1.0 else "MISS"
+            t_tol, _ = _time(lambda point=fast: sm.run_study(params, point, threads=args.threads), args.repeat)
+            e_tol = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal, field_tolerance=tol).embedding
+            worst_tol = max(worst_tol, t_tol)
             print(
-                f"{kernel:>20} {l_mm:>8g} {e.method:>17} {grid:>11} {e.numbers_per_sample:>8} {plan:>7.2f} "
-                f"{t:>8.2f} {cpu:>6.2f} {ok:>6}",
+                f"{kernel:>19} {l_mm:>6g} | {exact:>54} | {e_tol.method:>16} {e_tol.numbers_per_sample:>7} "
+                f"{e_tol.covariance_error:>8.2e} {t_tol:>6.2f} {'ok' if t_tol <= 1.0 else 'MISS':>4}",
                 flush=True,
             )
             if args.stages:
                 stages = _stages(params, kernel, l_mm * 1e-3, args.marginal)
-                print(f"{'':>20} stages (one thread): {stages}", flush=True)
-    print(f"worst {worst:.2f} s (target <= 1 s per 1000-sample point); load average {_load()}")
+                print(f"{'':>19} stages (one thread, exact): {stages}", flush=True)
+    if not args.no_exact:
+        print(f"worst exact ratio {worst_ratio:.2f} (target <= 2: the point vs drawing its normals alone)")
+    print(f"worst point with T = {tol:g}: {worst_tol:.2f} s (target <= 1 s); load average {_load()}")
+    print(f"patch 1.5 mm (reference, again): {_time(lambda: sm.run_study(params, patch), 5)[0] * 1e3:.0f} ms")
     return 0
 
 

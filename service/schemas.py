@@ -5,7 +5,16 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from squeal_model import preset_names
 
@@ -61,6 +70,16 @@ PatchMm = Annotated[
 CorrelationMm = Annotated[
     float, Field(ge=1e-6, le=1e6, allow_inf_nan=False, description="correlation length l (mm, spec section 11)")
 ]
+FieldTolerance = Annotated[
+    float,
+    Field(
+        ge=0,
+        lt=1,
+        allow_inf_nan=False,
+        description="error allowed on every covariance entry of a correlated field, 0 <= t < 1 (0: exact; "
+        "spec section 11); the results name it and the bound reached",
+    ),
+]
 Kernel = Literal["exponential", "squared-exponential"]
 Marginal = Literal["truncnormal", "lognormal"]
 _PRESET = Field(
@@ -106,6 +125,7 @@ class GridSpec(_Strict):
     )
     kernel: Kernel | None = Field(default=None, description="kernel of a correlated field (with correlation_mm)")
     marginal: Marginal = Field(default="truncnormal", description="law of the modulus (lognormal: correlated only)")
+    field_tolerance: FieldTolerance = 0.0
 
     _distinct = field_validator("mu", "sigma_mpa", "patch_mm", "correlation_mm")(_unique_sorted)
 
@@ -117,6 +137,8 @@ class GridSpec(_Strict):
             raise ValueError("correlation_mm needs a kernel (exponential or squared-exponential)")
         if self.patch_mm is not None and (self.kernel is not None or self.marginal != "truncnormal"):
             raise ValueError("patch fields take no kernel and only the truncnormal marginal")
+        if self.patch_mm is not None and self.field_tolerance != 0:
+            raise ValueError("field_tolerance applies to correlated fields only (patch fields are exact)")
         return self
 
     def sizes(self) -> list[float]:
@@ -127,7 +149,10 @@ class GridSpec(_Strict):
 
     def stored(self) -> dict[str, Any]:
         """The grid as stored with a study (only the keys of its field kind)."""
-        return self.model_dump(exclude_none=True, exclude={"marginal"} if self.patch_mm is not None else set())
+        exclude = {"marginal"} if self.patch_mm is not None else set()
+        if self.field_tolerance == 0:  # exact: stored as before the option existed
+            exclude.add("field_tolerance")
+        return self.model_dump(exclude_none=True, exclude=exclude)
 
 
 class StudyCreate(_Strict):
@@ -242,6 +267,20 @@ class PointPublic(BaseModel):
     correlation_mm: float | None = Field(default=None, description="correlation length (mm); null for patches")
     kernel: str | None = Field(default=None, description="kernel of a correlated field; null for patches")
     marginal: str = Field(default="truncnormal", description="law of the modulus")
+    field_tolerance: float | None = Field(default=None, description="the grid's field_tolerance (absent when exact)")
+    covariance_error_bound: float | None = Field(
+        default=None, description="bound on the error of any covariance entry reached with it (absent when exact)"
+    )
+
+    # no return annotation: pydantic would take it for the schema of the answer instead of the fields'
+    @model_serializer(mode="wrap")
+    def _exact_without_tolerance(self, handler: SerializerFunctionWrapHandler):  # type: ignore[no-untyped-def]
+        # the squeal study --json object: the tolerance keys only when the point used one
+        data: dict[str, Any] = handler(self)
+        if self.field_tolerance is None:
+            data.pop("field_tolerance", None)
+            data.pop("covariance_error_bound", None)
+        return data
 
 
 class StudyResultPublic(BaseModel):
@@ -266,6 +305,7 @@ class RandomField(_Strict):
     kernel: Kernel | None = None
     correlation_mm: CorrelationMm | None = None
     marginal: Marginal = "truncnormal"
+    field_tolerance: FieldTolerance = 0.0
 
     @model_validator(mode="after")
     def _one_field_kind(self) -> RandomField:
@@ -275,6 +315,8 @@ class RandomField(_Strict):
             raise ValueError("give patch_mm, or kernel and correlation_mm (a correlated field)")
         if self.patch_mm is not None and self.marginal != "truncnormal":
             raise ValueError("patch fields have only the truncnormal marginal")
+        if self.patch_mm is not None and self.field_tolerance != 0:
+            raise ValueError("field_tolerance applies to correlated fields only (patch fields are exact)")
         return self
 
 

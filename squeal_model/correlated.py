@@ -559,6 +559,24 @@ def _cost(plan: _Plan) -> float:
     return _NS_NORMAL * plan.numbers_per_unit / 2 + _NS_FFT * fft / 2
 
 
+def _symmetric_plan(
+    rho: Callable[[np.ndarray], np.ndarray], nz: int, nx: int, dz: float, dx: float, mz: int, mx: int
+) -> tuple[np.ndarray, float, float]:
+    """:func:`_circulant_plan` with ``rho`` evaluated on one quadrant of minimum-image lags only (then mirrored)."""
+    qz, qx = mz // 2 + 1, mx // 2 + 1
+    quadrant = rho(np.hypot((np.arange(qz) * dz)[:, None], (np.arange(qx) * dx)[None, :]))
+    iz, ix = np.minimum(np.arange(mz), mz - np.arange(mz)), np.minimum(np.arange(mx), mx - np.arange(mx))
+    # a real even function: a real spectrum with lambda(kz, kx) = lambda(-kz, -kx); half of it by a real FFT
+    half = sfft.rfft2(quadrant[iz[:, None], ix[None, :]], workers=1).real
+    lam = np.empty((mz, mx))
+    lam[:, :qx] = half
+    rest = np.arange(qx, mx)
+    lam[:, qx:] = half[((-np.arange(mz)) % mz)[:, None], (mx - rest)[None, :]]
+    ratio = float(lam.min() / lam.max())
+    error = float(-lam[lam < 0].sum() / lam.size)
+    return lam, ratio, error
+
+
 def _drop_smallest(lam: np.ndarray, shift: float, nz: int, nx: int, budget: float) -> tuple[_Circulant, float]:
     """Circulant plan of the eigenvalues ``lam`` (negatives clipped) without the smallest ones summing to ``<= budget``.
 
@@ -574,10 +592,10 @@ def _drop_smallest(lam: np.ndarray, shift: float, nz: int, nx: int, budget: floa
     partner = ((-rz) % mz) * mx + (-rx) % mx
     orbit = np.flatnonzero(index <= partner)  # one frequency of each pair {k, -k}
     value = flat[orbit] + np.where(partner[orbit] != orbit, flat[partner[orbit]], 0.0)
-    order = np.argsort(value, kind="stable")
-    dropped = int(np.searchsorted(np.cumsum(value[order]), budget, side="right"))
-    dropped = min(dropped, order.size - 1)  # keep at least the largest (a very long correlation's constant)
-    gone = orbit[order[:dropped]]
+    ascending = np.sort(value)
+    # drop every pair below the first value whose running sum passes the budget (at least the largest stays)
+    first_kept = min(int(np.searchsorted(np.cumsum(ascending), budget, side="right")), ascending.size - 1)
+    gone = orbit[value < ascending[first_kept]]
     keep_mask = np.ones(m, dtype=bool)
     keep_mask[gone] = False
     keep_mask[partner[gone]] = False
@@ -674,7 +692,7 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
     reach_z, reach_x = _steps_below(rho, dz, wrap_level), _steps_below(rho, dx, wrap_level)
     mz = sfft.next_fast_len(min(2 * (nz - 1), nz - 1 + reach_z))
     mx = sfft.next_fast_len(min(2 * (nx - 1), nx - 1 + reach_x))
-    lam, ratio, negative = _circulant_plan(rho, nz, nx, dz, dx, mz, mx)
+    lam, ratio, negative = _symmetric_plan(rho, nz, nx, dz, dx, mz, mx)
     wraps = mz < 2 * (nz - 1) or mx < 2 * (nx - 1)
     wrap = float(rho(np.array(min(reach_z * dz, reach_x * dx)))[()]) if wraps else 0.0
     add_circulant(lam, ratio, negative + wrap, 0.0, "circulant")
@@ -708,7 +726,7 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
                 tail = b * (R - r) ** 2 / np.maximum(r, D)
                 return np.where(r <= D, rho(r) - shift, np.where(r < R, tail, 0.0))
 
-            lam, ratio, negative = _circulant_plan(psi, nz, nx, dz, dx, cz, cx)
+            lam, ratio, negative = _symmetric_plan(psi, nz, nx, dz, dx, cz, cx)
             add_circulant(lam, ratio, negative, shift, "cutoff-circulant")
             if candidates:
                 break

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Annotated, Any
 
 import numpy as np
@@ -36,31 +37,44 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 def _prepare(
     body: AnalysisCreate | SweepCreate | SensitivityCreate, settings: Settings, uploaded: np.ndarray | None = None
 ) -> Any:
-    """Parameters and field of a request, validated in the service (before any task is submitted)."""
+    """Parameters, field and field report of a request, validated in the service (before any task is submitted).
+
+    The report names a correlated field's ``field_tolerance`` and covariance bound (``{}`` when exact):
+    the answer adds it (spec section 11 amendment).
+    """
     params = specs.model_params(body.preset, body.params, settings)
     if uploaded is not None:
-        return params, uploaded
+        return params, uploaded, {}
     if body.field is None:
-        return params, None
+        return params, None, {}
     f = body.field
     spec: FieldSpec
     if f.patch_mm is not None:
         spec = PatchField(sigma_pa=f.sigma_mpa * 1e6, patch_m=f.patch_mm * 1e-3, seed=f.seed)
     else:  # correlated (spec section 11); the schema ensures kernel and correlation_mm
         assert f.kernel is not None and f.correlation_mm is not None
-        spec = CorrelatedField(f.sigma_mpa * 1e6, f.kernel, f.correlation_mm * 1e-3, f.marginal, f.seed)
+        spec = CorrelatedField(
+            f.sigma_mpa * 1e6,
+            f.kernel,
+            f.correlation_mm * 1e-3,
+            f.marginal,
+            f.seed,
+            field_tolerance=f.field_tolerance,
+        )
     try:
-        return params, resolve_field(params, spec)
+        if isinstance(spec, CorrelatedField):
+            return (params, *spec.modulus_and_report(params))
+        return params, resolve_field(params, spec), {}
     except SquealError as exc:
         raise from_core(exc, grid_prefix=("body", "field")) from None
 
 
-async def _run(work: SyncWork, fn: Any, *args: Any, **kwargs: Any) -> Response:
+async def _run(work: SyncWork, fn: Any, *args: Any, report: dict[str, Any] | None = None, **kwargs: Any) -> Response:
     """``fn(*args, **kwargs)`` under the synchronous requests' cap and time limit (:mod:`..jobs.sync`).
 
     The worker turns the result into JSON (:func:`..jobs.tasks.as_json`): the service only
     passes the bytes on. Pass ``disconnected=request.is_disconnected`` to drop the work of a
-    client that has gone.
+    client that has gone. ``report``: keys the answer's JSON object gets besides (the field report).
     """
     try:
         body = await work.run(as_json, fn, *args, **kwargs)
@@ -70,17 +84,20 @@ async def _run(work: SyncWork, fn: Any, *args: Any, **kwargs: Any) -> Response:
         raise specs.numerics_error(exc) from None
     except NonFiniteResultError as exc:
         raise RequestInvalidError(("body", "params"), str(exc)) from None
+    if report:
+        body = body[:-1] + b"," + json.dumps(report, separators=(",", ":")).encode()[1:]
     return Response(body, media_type="application/json")
 
 
 async def _analyse(
     body: AnalysisCreate, settings: Settings, manager: JobManager, field: np.ndarray | None, request: Request
 ) -> Response:
-    params, modulus = await run_in_threadpool(_prepare, body, settings, field)
+    params, modulus, report = await run_in_threadpool(_prepare, body, settings, field)
     return await _run(
         manager.sync,
         analyse_task,
         params,
+        report=report,
         mu=body.mu,
         modulus_pa=modulus,
         tolerance=body.tolerance,
@@ -146,7 +163,7 @@ async def create_sweep(
             f"the sweep has {mus.size} friction coefficients; the limit is {settings.max_sweep_points} "
             "(SQUEAL_MAX_SWEEP_POINTS)",
         )
-    params, modulus = await run_in_threadpool(_prepare, body, settings)
+    params, modulus, report = await run_in_threadpool(_prepare, body, settings)
     cost = mus.size * params.nx * params.nz
     if cost > settings.max_sweep_cost:
         raise RequestInvalidError(
@@ -159,6 +176,7 @@ async def create_sweep(
         sweep_task,
         params,
         mus,
+        report=report,
         modulus_pa=modulus,
         tolerance=body.tolerance,
         precision=body.precision,

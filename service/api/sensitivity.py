@@ -34,11 +34,12 @@ async def create_sensitivity(
             f"finding the default pair sweeps {PAIR_SWEEP_MU.size} friction coefficients; the limit is "
             f"{settings.max_sweep_points} (SQUEAL_MAX_SWEEP_POINTS): give the pair",
         )
-    params, modulus = await run_in_threadpool(_prepare, body, settings)
+    params, modulus, report = await run_in_threadpool(_prepare, body, settings)
     return await _run(
         manager.sync,
         sensitivity_task,
         params,
+        report=report,
         mu=body.mu,
         modulus_pa=modulus,
         pair=None if body.pair is None else (body.pair[0], body.pair[1]),

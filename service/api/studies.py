@@ -327,6 +327,8 @@ _STATS = ("min", "max", "mean", "p05", "p50", "p95")
 
 
 _FIELD_COLUMNS = ("correlation_mm", "kernel", "marginal")
+#: Columns of a point drawn with a field_tolerance (empty when exact; spec section 11 amendment).
+_TOLERANCE_COLUMNS = ("field_tolerance", "covariance_error_bound")
 
 
 def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
@@ -334,7 +336,7 @@ def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     header = ["mu", "sigma_mpa", "patch_mm", "samples", "unstable", "unstable_fraction", "ci95_low", "ci95_high"]
     header += [f"mode{m}_frequency_hz_{s}" for m in (1, 2, 3) for s in _STATS]
-    writer.writerow([*header, *_FIELD_COLUMNS])
+    writer.writerow([*header, *_FIELD_COLUMNS, *_TOLERANCE_COLUMNS])
     for p in points:
         r = p.result
         kind = _field_kind(grid, p.patch_mm)
@@ -342,6 +344,7 @@ def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
         row += list(r["ci95"])
         row += [mode["frequency_hz"][s] for mode in r["modes"] for s in _STATS]
         row += [kind[c] for c in _FIELD_COLUMNS]
+        row += [r.get(c) for c in _TOLERANCE_COLUMNS]
         writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
     return buf.getvalue()
 

@@ -378,7 +378,9 @@ class JobManager:
                 if not missing:
                     if not started:
                         started = await self._start(study_id)
-                    group.create_task(self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n))
+                    group.create_task(
+                        self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n, (params, point))
+                    )
                     continue
                 for a in missing:
                     await self._slots.acquire()
@@ -433,10 +435,15 @@ class JobManager:
         self.rate.add(b - a)
         state["remaining"] -= 1
         if state["remaining"] == 0:
-            await self._finish_point(study_id, index, coords, point.n_samples)
+            await self._finish_point(study_id, index, coords, point.n_samples, (params, point))
 
     async def _finish_point(
-        self, study_id: str, index: int, coords: tuple[float, float, float], n_samples: int
+        self,
+        study_id: str,
+        index: int,
+        coords: tuple[float, float, float],
+        n_samples: int,
+        field: tuple[Any, StudyPoint] | None = None,
     ) -> None:
         chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
         if sum(c.stop - c.start for c in chunks) != n_samples:
@@ -456,6 +463,10 @@ class JobManager:
                     os.unlink(path)
         else:
             result = await _outcome(self.runner.submit(summarise_chunks, encoded))
+        if field is not None and field[1].field_tolerance:  # the point names its tolerance and bound (spec 11)
+            params, point = field
+            bound = await _outcome(self.runner.submit(point.covariance_error_bound, params))
+            result = {**result, "field_tolerance": point.field_tolerance, "covariance_error_bound": bound}
         stored = await self._db(self._write, store.finish_point, study_id, index, coords, result)
         if not stored:
             raise _StoppedError(study_id)

@@ -42,6 +42,7 @@ def study_point(
             marginal=grid.get("marginal", "truncnormal"),
             n_samples=n_samples,
             seed=seed,
+            field_tolerance=grid.get("field_tolerance", 0.0),
         )
     return StudyPoint(mu=mu, sigma_pa=sigma_mpa * 1e6, patch_m=size_mm * 1e-3, n_samples=n_samples, seed=seed)
 

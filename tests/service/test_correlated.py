@@ -29,7 +29,7 @@ async def test_a_grid_over_correlation_lengths_equals_the_library(api: Api) -> N
         r = await c.post("/v1/studies", json=BODY)
         assert r.status_code == 202, r.text
         study = r.json()
-        assert study["grid"] == {**GRID, "patch_mm": None}
+        assert study["grid"] == {**GRID, "patch_mm": None, "field_tolerance": 0.0}
         done = await wait_status(c, study["id"], ("succeeded", "failed"))
         assert done["status"] == "succeeded", done
         result = (await c.get(f"/v1/studies/{study['id']}/result")).json()
