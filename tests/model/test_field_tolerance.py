@@ -252,3 +252,19 @@ def test_cli_json_names_tolerance_and_bound(capsys: pytest.CaptureFixture[str], 
     assert s["field_tolerance"] == 1e-3 and s["covariance_error_bound"] == bound and len(s["points"]) == 3
     assert main([*_STUDY, "--field-tolerance", "1e-3"]) == 0
     assert "field tolerance 0.001: every covariance entry" in capsys.readouterr().out
+
+
+def test_processes_give_the_same_tolerant_result(small: ModelParams) -> None:
+    point = sm.StudyPoint(
+        mu=0.3,
+        sigma_pa=1e8,
+        kernel="squared-exponential",
+        correlation_m=3e-4,
+        n_samples=30,
+        seed=4,
+        field_tolerance=1e-2,
+    )
+    one = sm.run_study(small, point)
+    two = sm.run_study(small, point, workers=2, batch_size=7)
+    assert two.to_dict() == one.to_dict() and one.covariance_error_bound is not None
+    np.testing.assert_array_equal(two.frequency_hz, one.frequency_hz)
