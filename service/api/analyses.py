@@ -61,7 +61,14 @@ def _prepare(
             validate_random_field(params, spec.sigma_pa, spec.patch_m)
         else:  # correlated (spec section 11); the schema ensures kernel and correlation_mm
             assert f.kernel is not None and f.correlation_mm is not None
-            spec = CorrelatedField(f.sigma_mpa * 1e6, f.kernel, f.correlation_mm * 1e-3, f.marginal, f.seed)
+            spec = CorrelatedField(
+                f.sigma_mpa * 1e6,
+                f.kernel,
+                f.correlation_mm * 1e-3,
+                f.marginal,
+                f.seed,
+                field_tolerance=f.field_tolerance,
+            )
             validate_correlated(params, spec.sigma_pa, spec.kernel, spec.correlation_m, spec.marginal)
     except SquealError as exc:
         raise from_core(exc, grid_prefix=("body", "field")) from None
