@@ -8,6 +8,7 @@ preset name plus overrides with :func:`make_params`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -17,7 +18,7 @@ import numpy as np
 from ._checks import real, whole
 from .errors import InvalidParameterError
 
-__all__ = ["PRESETS", "ModelParams", "make_params", "preset_names"]
+__all__ = ["MAX_SCALE_RATIO", "PRESETS", "SCALE", "ModelParams", "make_params", "preset_names"]
 
 _POSITIVE = (
     "disc_mass_kg",
@@ -36,6 +37,32 @@ _FINITE = ("support_displacement_m", "pad_offset_m")
 _DAMPING_RATIOS = ("disc_damping_ratio", "pad_damping_ratio", "tilt_damping_ratio")
 # -- pad geometry (spec section 12): chamfers and a slot remove columns of springs, default none --
 _GEOMETRY_LENGTHS = ("chamfer_leading_m", "chamfer_trailing_m", "slot_width_m")
+
+
+MAX_SCALE_RATIO = 1e6
+"""How far a dimensional parameter may be from its :data:`SCALE` (a factor, either way)."""
+
+SCALE: Mapping[str, float] = {
+    "disc_mass_kg": 3.88,
+    "disc_stiffness_n_per_m": 4.85e8,
+    "pad_mass_kg": 0.07,
+    "pad_inertia_kg_m2": 4.43e-6,
+    "support_stiffness_1_n_per_m": 256e3,
+    "support_stiffness_2_n_per_m": 256e3,
+    "support_spacing_m": 0.020,
+    "support_displacement_m": 0.5e-3,
+    "pad_length_m": 0.030,
+    "pad_width_m": 0.020,
+    "pad_thickness_m": 0.010,
+    "young_modulus_pa": 3000e6,
+    "friction_arm_m": 0.020,
+}
+"""The scale of each dimensional parameter: the paper's printed rig (both presets' order of magnitude).
+
+A positive parameter must lie within ``SCALE / MAX_SCALE_RATIO .. SCALE * MAX_SCALE_RATIO``; a
+support stiffness, the friction arm and the support displacement may also be 0 (the
+displacement's magnitude is bounded, its sign free). The pad offset is bounded by the pad length.
+"""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -124,6 +151,7 @@ class ModelParams:
                 if f.name in _DAMPING_RATIOS and not 0.0 <= value < 1.0:
                     raise InvalidParameterError(f.name, f"must be a damping ratio in [0, 1), got {value:g}")
             object.__setattr__(self, f.name, value)
+        self._check_scale()
         self._check_geometry_of_g()
         if not self.spring_columns.any():
             raise InvalidParameterError(
@@ -137,6 +165,27 @@ class ModelParams:
                 "support_stiffness_1_n_per_m",
                 "the two supports cannot both have zero stiffness (the pad would be free)",
             )
+
+    def _check_scale(self) -> None:
+        """Reject a dimensional value more than :data:`MAX_SCALE_RATIO` times off its :data:`SCALE`.
+
+        Such values are no rig, and the numerics break down on them (``pad_inertia_kg_m2 = 1e-300``
+        gave a 0 Hz mode, ``disc_mass_kg = 1e308`` overflowed).
+        """
+        for name, scale in SCALE.items():
+            value = abs(getattr(self, name))
+            if value == 0.0 and name not in _POSITIVE:
+                continue  # a zero support stiffness, friction arm or displacement is a model
+            ratio = value / scale
+            if ratio > MAX_SCALE_RATIO or (name in _POSITIVE and ratio < 1.0 / MAX_SCALE_RATIO):
+                low = "0" if name not in _POSITIVE else f"{scale / MAX_SCALE_RATIO:g}"
+                times = f"{ratio:.3g}" if math.isfinite(ratio) else "over 1e308"
+                raise InvalidParameterError(
+                    name,
+                    f"{getattr(self, name):g} is {times} times the scale {scale:g} of the paper's rig; the model "
+                    f"takes values within a factor {MAX_SCALE_RATIO:g} of it ({low} .. {scale * MAX_SCALE_RATIO:g}"
+                    f"{' in magnitude' if name in _FINITE else ''})",
+                )
 
     def _check_geometry_of_g(self) -> None:
         """Reject a centre of mass ``G`` no pin-on-disc rig has (docs/model-notes.md, "Parameter limits")."""

@@ -370,3 +370,52 @@ async def test_made_up_methods_and_paths_share_one_label_value(api: Api) -> None
     assert methods <= {"GET", "POST", "other"}, methods
     assert not any("made" in r or "nothing" in r for r in routes), routes
     assert len(lines) < 20, lines
+
+
+# -- item 11: physically meaningless parameters ------------------------------------------------------
+
+MEANINGLESS = [
+    ("pad_inertia_kg_m2", 1e-300),
+    ("pad_mass_kg", 1e308),
+    ("disc_mass_kg", 1e308),
+    ("disc_mass_kg", 1e-300),
+    ("young_modulus_pa", 1e-200),
+    ("support_stiffness_1_n_per_m", 1e300),
+]
+
+
+@pytest.mark.parametrize(("name", "value"), MEANINGLESS)
+async def test_physically_meaningless_parameters_are_422(api: Api, name: str, value: float) -> None:
+    params = {**SMALL, name: value}
+    async with api.client() as c:
+        for path, body in [
+            ("/v1/analyses", {"mu": 0.3, "params": params}),
+            ("/v1/sweeps", {"mu_start": 0.1, "mu_stop": 0.3, "mu_step": 0.1, "params": params}),
+            (
+                "/v1/studies",
+                {"params": params, "grid": {"mu": [0.3], "sigma_mpa": [0], "patch_mm": [1]}, "samples": 1, "seed": 0},
+            ),
+        ]:
+            r = await c.post(path, json=body)
+            assert r.status_code == 422, (path, r.text)
+            error = r.json()["detail"][0]
+            assert error["loc"] == ["body", "params", name], (path, error)
+            assert "times the scale" in error["msg"], error
+
+
+@pytest.mark.parametrize(("name", "value"), MEANINGLESS)
+def test_the_library_rejects_values_far_from_the_rigs_scale(name: str, value: float) -> None:
+    from squeal_model import InvalidParameterError
+    from squeal_model.params import MAX_SCALE_RATIO, SCALE
+
+    with pytest.raises(InvalidParameterError, match=f"^{name}: .* times the scale"):
+        make_params("paper", {name: value})
+    # the bounds themselves are accepted, either preset
+    for preset in ("paper", "paper-as-printed"):
+        make_params(preset, {name: SCALE[name] * MAX_SCALE_RATIO * 0.999})
+        make_params(preset, {name: SCALE[name] / MAX_SCALE_RATIO * 1.001})
+
+
+def test_zero_stays_a_valid_support_stiffness_arm_and_displacement() -> None:
+    make_params("paper", {"support_stiffness_1_n_per_m": 0.0, "friction_arm_m": 0.0})
+    make_params("paper", {"support_displacement_m": -1e-3})
