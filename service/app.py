@@ -30,6 +30,7 @@ from .api import analyses, bodies, health, sensitivity, studies
 from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
+from .figures import FigureCache
 from .jobs import store
 from .jobs.manager import JobManager
 from .jobs.reads import StudyReads
@@ -440,5 +441,6 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.key_cache = KeyCache()
+    app.state.figures = FigureCache()
     app.state.stopping = threading.Event()  # set when the server begins to shut down (SIGTERM)
     return app

@@ -16,7 +16,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
 from ..errors import ApiError, RequestInvalidError
-from ..figures import FIGURES, render_figure
+from ..figures import FIGURES, FigureCache, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
 from ..models import PointResult, Study
@@ -396,7 +396,11 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     "/{study_id}/figures/{name}.png",
     summary="Figures of the result",
     response_class=Response,
-    responses={**_RESULT_ERRORS, 200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
+    responses={
+        **_RESULT_ERRORS,
+        429: {"model": ErrorPublic, "description": "too many synchronous requests computing (see Retry-After)"},
+        200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}},
+    },
 )
 async def study_figure(
     study_id: str,
@@ -404,13 +408,27 @@ async def study_figure(
     key: CurrentKey,
     sessions: SessionsDep,
     reads: ReadsDep,
+    manager: ManagerDep,
+    request: Request,
 ) -> Response:
-    """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``."""
+    """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``.
+
+    At most 12 panels (one per mu) of at most 8 curves each. A figure is rendered once per study,
+    by a worker under the synchronous requests' cap (``429`` when it is full), and kept.
+    """
     if name not in FIGURES:
         raise ApiError(404, f"no figure {name!r}; available: {', '.join(FIGURES)}")
     study = await _owned(reads, study_id, key.id)
-    points = await _finished_points(sessions, study)
-    if not points:
-        raise ApiError(409, f"study {study.id} has no finished grid points to plot")
-    png = await run_in_threadpool(render_figure, name, [_point_dict(p, study.grid) for p in points])
+    if study.status in store.ACTIVE:
+        await _finished_points(sessions, study)  # 409: not ended
+    cache: FigureCache = request.app.state.figures
+
+    async def render() -> bytes:
+        points = await _finished_points(sessions, study)
+        if not points:
+            raise ApiError(409, f"study {study.id} has no finished grid points to plot")
+        png: bytes = await manager.sync.run(render_figure, name, [_point_dict(p, study.grid) for p in points])
+        return png
+
+    png = await cache.get((study.id, name), render)
     return Response(png, media_type="image/png")

@@ -419,3 +419,98 @@ def test_the_library_rejects_values_far_from_the_rigs_scale(name: str, value: fl
 def test_zero_stays_a_valid_support_stiffness_arm_and_displacement() -> None:
     make_params("paper", {"support_stiffness_1_n_per_m": 0.0, "friction_arm_m": 0.0})
     make_params("paper", {"support_displacement_m": -1e-3})
+
+
+# -- item 7: figures are bounded, rendered by a worker, once per study -------------------------------
+
+
+def _points(sigmas: list[float], patches: list[float]) -> list[dict[str, Any]]:
+    return [
+        {
+            "mu": 0.3,
+            "sigma_mpa": s,
+            "patch_mm": p,
+            "correlation_mm": None,
+            "kernel": None,
+            "marginal": "truncnormal",
+            "unstable_fraction": 0.1,
+            "ci95": [0.05, 0.15],
+        }
+        for s in sigmas
+        for p in patches
+    ]
+
+
+def test_a_figure_draws_a_bounded_number_of_curves(monkeypatch: pytest.MonkeyPatch) -> None:
+    from service.figures import MAX_LINES, render_figure
+    from squeal_model.paper import figures as paper_figures
+
+    curves: list[str] = []
+    real = paper_figures.fraction_axes
+
+    def count(*args: Any, **kwargs: Any) -> None:
+        curves.append(kwargs["label"])
+        real(*args, **kwargs)
+
+    monkeypatch.setattr(paper_figures, "fraction_axes", count)
+    png = render_figure("unstable-vs-patch", _points([float(s) for s in range(1, 101)], [1.0]))
+    assert png.startswith(b"\x89PNG")
+    assert len(curves) == MAX_LINES, curves
+    assert curves[0] == "1" and curves[-1] == "100"  # the smallest and the largest are kept
+
+
+def test_patch_ticks_are_plain_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
+    from matplotlib.figure import Figure
+
+    from service.figures import render_figure
+
+    labels: list[str] = []
+    real = Figure.savefig
+
+    def capture(self: Figure, *args: Any, **kwargs: Any) -> Any:
+        out = real(self, *args, **kwargs)
+        for ax in self.axes:
+            labels.extend(t.get_text() for t in ax.get_xticklabels(minor=False) + ax.get_xticklabels(minor=True))
+        return out
+
+    monkeypatch.setattr(Figure, "savefig", capture)
+    render_figure("unstable-vs-patch", _points([100.0, 300.0], [1.0, 2.0]))
+    shown = {t for t in labels if t}
+    assert {"1", "2"} <= shown, shown
+    assert not any("10^" in t or "times" in t for t in shown), shown
+
+
+async def test_a_figure_is_rendered_once_by_a_worker(api: Api, monkeypatch: pytest.MonkeyPatch) -> None:
+    import asyncio
+    import threading
+
+    from service.api import studies as studies_api
+
+    from .conftest import wait_status
+
+    renders: list[str] = []
+    real = studies_api.render_figure
+
+    def spy(*args: Any) -> bytes:
+        renders.append(threading.current_thread().name)
+        return real(*args)
+
+    monkeypatch.setattr(studies_api, "render_figure", spy)
+    body = {
+        "params": SMALL,
+        "grid": {"mu": [0.3], "sigma_mpa": [50.0, 100.0], "patch_mm": [2.0]},
+        "samples": 2,
+        "seed": 3,
+    }
+    async with api.client() as c:
+        sid = (await c.post("/v1/studies", json=body)).json()["id"]
+        await wait_status(c, sid, ("succeeded",))
+        rs = await asyncio.gather(*(c.get(f"/v1/studies/{sid}/figures/unstable-vs-patch.png") for _ in range(4)))
+        rs.append(await c.get(f"/v1/studies/{sid}/figures/unstable-vs-patch.png"))
+        assert all(r.status_code == 200 for r in rs), [r.text[:200] for r in rs]
+        assert len({r.content for r in rs}) == 1
+        # another key sees no figure of this study
+        async with api.client(api.other_key) as other:
+            assert (await other.get(f"/v1/studies/{sid}/figures/unstable-vs-patch.png")).status_code == 404
+    assert len(renders) == 1, renders
+    assert renders[0].startswith("squeal-inline"), renders
