@@ -26,7 +26,8 @@ async def create_sensitivity(
 
     ``Q`` is the pair's growth rate when it is locked in, otherwise its frequency gap. The field is
     homogeneous (``field`` null) or random as in ``POST /v1/analyses``. Without ``pair`` the pair is
-    found by a homogeneous sweep of 101 friction coefficients, which counts against the sweeps' limit.
+    found by a homogeneous sweep of 101 friction coefficients, which counts against the sweeps' limits
+    (points, and points x cells).
     """
     if body.pair is None and settings.max_sweep_points < PAIR_SWEEP_MU.size:
         raise RequestInvalidError(
@@ -35,6 +36,14 @@ async def create_sensitivity(
             f"{settings.max_sweep_points} (SQUEAL_MAX_SWEEP_POINTS): give the pair",
         )
     params, modulus = await run_in_threadpool(_prepare, body, settings)
+    cost = PAIR_SWEEP_MU.size * params.nx * params.nz
+    if body.pair is None and cost > settings.max_sweep_cost:
+        raise RequestInvalidError(
+            ("body", "pair"),
+            f"finding the default pair sweeps {PAIR_SWEEP_MU.size} friction coefficients x {params.nx * params.nz} "
+            f"cells = {cost}; the limit is {settings.max_sweep_cost} (SQUEAL_MAX_SWEEP_COST): give the pair or "
+            "use fewer cells",
+        )
     return await _run(
         manager.sync,
         sensitivity_task,

@@ -514,3 +514,28 @@ async def test_a_figure_is_rendered_once_by_a_worker(api: Api, monkeypatch: pyte
             assert (await other.get(f"/v1/studies/{sid}/figures/unstable-vs-patch.png")).status_code == 404
     assert len(renders) == 1, renders
     assert renders[0].startswith("squeal-inline"), renders
+
+
+# -- item 2: the cost model counts cells and series lengths ------------------------------------------
+
+
+@pytest.fixture
+async def small_costs(tmp_path: Path) -> AsyncIterator[Api]:
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_sweep_cost=50_000)
+    async with running_api(settings) as a:
+        yield a
+
+
+async def test_the_default_pair_sweep_counts_against_the_sweep_cost(small_costs: Api) -> None:
+    async with small_costs.client() as c:
+        # 101 friction coefficients x 600 cells = 60 600 > 50 000
+        r = await c.post("/v1/sensitivity", json={"mu": 0.3, "params": SMALL})
+        assert r.status_code == 422, r.text
+        error = r.json()["detail"][0]
+        assert error["loc"] == ["body", "pair"]
+        assert (
+            "101 friction coefficients x 600 cells = 60600" in error["msg"] and "SQUEAL_MAX_SWEEP_COST" in error["msg"]
+        )
+        # with the pair given there is no sweep
+        r = await c.post("/v1/sensitivity", json={"mu": 0.3, "params": SMALL, "pair": ["pad_translation", "pad_tilt"]})
+        assert r.status_code == 200, r.text
