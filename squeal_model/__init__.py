@@ -12,6 +12,7 @@ analysis for mode lock-in; Monte-Carlo studies over random stiffness fields.
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
 
 from .analysis import analyse, analyse_many, locate_lock_in, mu_grid, sweep
 from .contact import EquilibriumBatch, assemble_stiffness, load_vector, solve_equilibrium_batch
@@ -56,11 +57,44 @@ from .modes import (
     mass_diagonal,
     state_matrices,
 )
-from .montecarlo import StudyPoint, run_studies, run_study, sample_range, summarise, wilson_interval
+from .montecarlo import (
+    StudyPoint,
+    run_studies,
+    run_study,
+    run_transient_study,
+    sample_range,
+    summarise,
+    wilson_interval,
+)
 from .params import PRESETS, ModelParams, make_params, preset_names
 from .response import propagate, state_matrix, transition_matrix
-from .results import Analysis, Equilibrium, FrequencyStats, LockInWindow, Mode, StudyResult, Sweep
+from .results import (
+    Analysis,
+    Equilibrium,
+    FrequencyStats,
+    LockInWindow,
+    Mode,
+    StudyResult,
+    Sweep,
+    TransientStudyResult,
+)
 from .sensitivity import Sensitivity, coalescing_pair, sensitivity
+from .transient import TransientResult, TransientState, TransientSystem, advance_transient, transient
+
+if TYPE_CHECKING:  # imported on first use (below): uncertainty propagation needs pydantic, the FMUs do not
+    from .uq import UQModel, UQResult, UQSpec, UQUnavailableError, parse_spec, run_uq
+
+_LAZY = {"UQModel", "UQResult", "UQSpec", "UQUnavailableError", "parse_spec", "run_uq"}
+
+
+def __getattr__(name: str) -> Any:
+    """The uncertainty-propagation names, imported from :mod:`squeal_model.uq` when first used."""
+    if name in _LAZY:
+        from . import uq
+
+        return getattr(uq, name)
+    raise AttributeError(f"module 'squeal_model' has no attribute {name!r}")
+
 
 try:
     #: The installed distribution's version, the one version string of the project (pyproject.toml).
@@ -103,6 +137,15 @@ __all__ = [
     "StudyPoint",
     "StudyResult",
     "Sweep",
+    "TransientResult",
+    "TransientState",
+    "TransientStudyResult",
+    "TransientSystem",
+    "UQModel",
+    "UQResult",
+    "UQSpec",
+    "UQUnavailableError",
+    "advance_transient",
     "analyse",
     "analyse_many",
     "assemble_stiffness",
@@ -116,11 +159,14 @@ __all__ = [
     "make_params",
     "mass_diagonal",
     "mu_grid",
+    "parse_spec",
     "preset_names",
     "propagate",
     "resolve_field",
     "run_studies",
     "run_study",
+    "run_transient_study",
+    "run_uq",
     "sample_cell_modulus",
     "sample_column_stiffness",
     "sample_range",
@@ -130,6 +176,7 @@ __all__ = [
     "state_matrix",
     "summarise",
     "sweep",
+    "transient",
     "transition_matrix",
     "truncated_normal_pdf",
     "validate_field",
