@@ -51,21 +51,45 @@ def _runs(mus: np.ndarray, flags: np.ndarray) -> list[tuple[float, float]]:
     return [(float(mus[a]), float(mus[b])) for a, b in zip(starts, ends, strict=True)]
 
 
+DOFS = ("disc", "pad translation", "pad tilt")
+
+
 def damping_sweep(params: sm.ModelParams, out: Path) -> None:
-    """Draw ``damping-mu-sweep.png`` and print each damping distribution's unstable ranges."""
+    """Draw ``damping-mu-sweep.png`` and print each damping distribution's unstable ranges.
+
+    For every range it prints the unstable mode at the range's first ``mu``: its frequency and
+    the DOF with the largest kinetic-energy share, and the largest growth rate over the range.
+    """
     mus = sm.mu_grid(0.0, 1.0, 0.001)
     k = np.broadcast_to(sm.column_stiffness(params, sm.homogeneous_field(params)), (mus.size, params.nx))
     fig = Figure(figsize=(7.5, 4.8), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    print("damping distribution       unstable mu ranges (step 0.001)      growth at mu=0.2 / 0.3 (1/s)")
+    print(
+        "| damping | unstable for `mu` in (step 0.001) | unstable mode at the range's start "
+        "| largest growth rate in the range (1/s) | growth rate at `mu` = 0.2 / 0.3 (1/s) |"
+    )
+    print("|---|---|---|---|---|")
     for (label, ratios), style in zip(DISTRIBUTIONS, ("-", "-", "--", ":", "-", "-"), strict=True):
         p = _damped(params, ratios)
-        modes = sm.complex_modes_batch(p, sm.solve_equilibrium_batch(p, k, mus).stiffness)
+        modes = sm.complex_modes_batch(p, sm.solve_equilibrium_batch(p, k, mus).stiffness, vectors=True)
+        assert modes.participation is not None
         growth = modes.growth_rate_per_s.max(axis=1)
-        ranges = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in _runs(mus, modes.system_unstable)) or "none"
+        runs = _runs(mus, modes.system_unstable)
+        ranges, onsets, peaks = [], [], []
+        for a, b in runs:
+            ia, ib = round(a / 0.001), round(b / 0.001)
+            ranges.append(f"{a:.3f}" if a == b else f"{a:.3f}-{b:.3f}")
+            m = int(np.flatnonzero(modes.unstable[ia])[0])
+            dof = DOFS[int(np.argmax(modes.participation[ia, :, m]))]
+            share = float(np.max(modes.participation[ia, :, m]))
+            onsets.append(f"{modes.frequency_hz[ia, m]:.0f} Hz, {dof} ({100 * share:.0f} %)")
+            peaks.append(f"{growth[ia : ib + 1].max():.1f}")
         g = {m: growth[round(m / 0.001)] for m in (0.2, 0.3)}
-        print(f"  {label:24s} {ranges:38s} {g[0.2]:9.2f} / {g[0.3]:8.2f}")
+        print(
+            f"| {label} | {', '.join(ranges) or 'none'} | {'; '.join(onsets) or '-'} | {', '.join(peaks) or '-'} "
+            f"| {g[0.2]:.2f} / {g[0.3]:.1f} |"
+        )
         ax.plot(mus, growth, style, label=label, linewidth=1.4)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.set_yscale("symlog", linthresh=1.0)
