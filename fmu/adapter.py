@@ -127,6 +127,7 @@ class SquealUnit:
         self._time_known = False  # set by start_at; else the first doStep's communication point is the start
         self._x = np.zeros(6)
         self._initialised = False
+        self._fixed = False  # initialisation has ended (well or not): parameters can no longer change
         self.failure: str | None = None
         self._params: ModelParams | None = None
         self._field: np.ndarray | None = None
@@ -166,7 +167,7 @@ class SquealUnit:
             raise FmuStateError(f"{name} is an output and cannot be set")
         if name not in self._values and name not in _MODEL_NAMES:
             raise KeyError(name)
-        if self._initialised and name not in _INPUT_NAMES:
+        if self._fixed and name not in _INPUT_NAMES:
             raise FmuStateError(
                 f"{name} is a parameter (variability fixed) and cannot change after exitInitializationMode; "
                 "reset the instance to change it"
@@ -195,7 +196,7 @@ class SquealUnit:
 
     def set_field_array(self, values: Any) -> None:
         """FMI 3.0 ``cell_young_modulus_pa``: store a flat field (Pa); checked by :meth:`initialise`."""
-        if self._initialised:
+        if self._fixed:
             raise FmuStateError(
                 "cell_young_modulus_pa is a parameter (variability fixed) and cannot change after "
                 "exitInitializationMode; reset the instance to change it"
@@ -292,6 +293,7 @@ class SquealUnit:
             With the core's message, naming the quantity.
         """
         self._initialised = False
+        self._fixed = True
         self.failure = None
         try:
             self._build()
@@ -460,6 +462,7 @@ class SquealUnit:
         self._outputs, self.time, self._x = outputs, time, x
         self._time_known = True
         self._initialised, self.failure = initialised, failure
+        self._fixed = initialised or failure is not None
         if self._initialised and self._configuration() != self._config:
             self._build()
         self._key = None  # re-linearise at the next step

@@ -156,9 +156,10 @@ class SquealPinOnDisc(Fmi2Slave):
         except Exception as exc:  # every failure must reach the importer as a status, never as a crash
             kind, message = classify(exc)
             message = f"doStep at t = {current_time:g} s failed: {message}"
-            if kind == StepFailure.ERROR and self.raises_errors:
-                self._fail(message)
-            self.log(f"{self.instance_name}: {message}", Fmi2Status.discard)
+            if kind == StepFailure.ERROR:
+                self._fail(message)  # squeal's wrapper: fmi2Error; the stock one: logged, reported as Discard
+            else:
+                self.log(f"{self.instance_name}: {message}", Fmi2Status.discard)
             return False
         return True
 
@@ -167,25 +168,67 @@ class SquealPinOnDisc(Fmi2Slave):
         if self._allowed("terminate"):
             self.lifecycle.advance("terminate")
 
+    def _guard(self, function: str, call: Any, default: Any = None) -> Any:
+        """``call()``, with an exception (unknown value reference, wrong type) as fmi2Error.
+
+        Never a raise into the stock wrapper (which would make it Fatal): there it is logged and
+        ``default`` returned.
+        """
+        try:
+            return call()
+        except FmuCallError:
+            raise
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"{function}: {describe(exc)}")
+            return default
+
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
         if self._allowed("set"):
-            super().set_real(vrs, values)
+            self._guard("fmi2SetReal", lambda: super(SquealPinOnDisc, self).set_real(vrs, values))
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
         if self._allowed("set"):
-            super().set_integer(vrs, values)
+            self._guard("fmi2SetInteger", lambda: super(SquealPinOnDisc, self).set_integer(vrs, values))
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
         if self._allowed("set"):
-            super().set_boolean(vrs, values)
+            self._guard("fmi2SetBoolean", lambda: super(SquealPinOnDisc, self).set_boolean(vrs, values))
 
     def set_string(self, vrs: list[int], values: list[str]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
         if self._allowed("set"):
-            super().set_string(vrs, values)
+            self._guard("fmi2SetString", lambda: super(SquealPinOnDisc, self).set_string(vrs, values))
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """pythonfmu's, guarded (:meth:`_guard`)."""
+        values: list[float] = self._guard(
+            "fmi2GetReal", lambda: super(SquealPinOnDisc, self).get_real(vrs), [0.0] * len(vrs)
+        )
+        return values
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        """pythonfmu's, guarded (:meth:`_guard`)."""
+        values: list[int] = self._guard(
+            "fmi2GetInteger", lambda: super(SquealPinOnDisc, self).get_integer(vrs), [0] * len(vrs)
+        )
+        return values
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """pythonfmu's, guarded (:meth:`_guard`)."""
+        values: list[bool] = self._guard(
+            "fmi2GetBoolean", lambda: super(SquealPinOnDisc, self).get_boolean(vrs), [False] * len(vrs)
+        )
+        return values
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        """pythonfmu's, guarded (:meth:`_guard`)."""
+        values: list[str] = self._guard(
+            "fmi2GetString", lambda: super(SquealPinOnDisc, self).get_string(vrs), [""] * len(vrs)
+        )
+        return values
 
     def _get_fmu_state(self) -> dict[str, Any]:
         state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})

@@ -217,30 +217,87 @@ class SquealPinOnDisc(Fmi3Slave):
             return False  # stock wrapper: logged, nothing stored
         return True
 
+    def _guard(self, function: str, call: Any, default: Any = None) -> Any:
+        """``call()``, with an exception (unknown value reference, wrong type) as fmi3Error.
+
+        Never a raise into the stock wrapper (which would make it Fatal): there it is logged and
+        ``default`` returned.
+        """
+        try:
+            return call()
+        except FmuCallError:
+            raise
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"{function}: {describe(exc)}")
+            return default
+
+    def _zeros(self, vrs: Sequence[int], zero: Any) -> list[Any]:
+        """As many ``zero`` values as the variables ``vrs`` hold (unknown references count 1)."""
+        count = 0
+        for vr in vrs:
+            variable = self.vars.get(vr)
+            count += 1 if variable is None else self._guard("size", lambda v=variable: v.size(self.vars), 1)
+        return [zero] * count
+
     def set_float64(self, vrs: list[int], values: list[float]) -> None:
         """Check the value count, then store (pythonfmu3)."""
         if self._count_matches(vrs, values):
-            super().set_float64(vrs, values)
+            self._guard("fmi3SetFloat64", lambda: super(SquealPinOnDisc, self).set_float64(vrs, values))
 
     def set_int32(self, vrs: list[int], values: list[int]) -> None:
         """Check the value count, then store (pythonfmu3)."""
         if self._count_matches(vrs, values):
-            super().set_int32(vrs, values)
+            self._guard("fmi3SetInt32", lambda: super(SquealPinOnDisc, self).set_int32(vrs, values))
 
     def set_uint64(self, vrs: list[int], values: list[int]) -> None:
         """Check the value count, then store (pythonfmu3)."""
         if self._count_matches(vrs, values):
-            super().set_uint64(vrs, values)
+            self._guard("fmi3SetUInt64", lambda: super(SquealPinOnDisc, self).set_uint64(vrs, values))
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         """Check the value count, then store (pythonfmu3)."""
         if self._count_matches(vrs, values):
-            super().set_boolean(vrs, values)
+            self._guard("fmi3SetBoolean", lambda: super(SquealPinOnDisc, self).set_boolean(vrs, values))
 
     def set_string(self, vrs: list[int], values: list[str]) -> None:
         """Check the value count, then store (pythonfmu3)."""
         if self._count_matches(vrs, values):
-            super().set_string(vrs, values)
+            self._guard("fmi3SetString", lambda: super(SquealPinOnDisc, self).set_string(vrs, values))
+
+    def get_float64(self, vrs: list[int]) -> list[float]:
+        """pythonfmu3's, guarded (:meth:`_guard`)."""
+        values: list[float] = self._guard(
+            "fmi3GetFloat64", lambda: super(SquealPinOnDisc, self).get_float64(vrs), self._zeros(vrs, 0.0)
+        )
+        return values
+
+    def get_int32(self, vrs: list[int]) -> list[int]:
+        """pythonfmu3's, guarded (:meth:`_guard`)."""
+        values: list[int] = self._guard(
+            "fmi3GetInt32", lambda: super(SquealPinOnDisc, self).get_int32(vrs), self._zeros(vrs, 0)
+        )
+        return values
+
+    def get_uint64(self, vrs: list[int]) -> list[int]:
+        """pythonfmu3's, guarded (:meth:`_guard`)."""
+        values: list[int] = self._guard(
+            "fmi3GetUInt64", lambda: super(SquealPinOnDisc, self).get_uint64(vrs), self._zeros(vrs, 0)
+        )
+        return values
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """pythonfmu3's, guarded (:meth:`_guard`)."""
+        values: list[bool] = self._guard(
+            "fmi3GetBoolean", lambda: super(SquealPinOnDisc, self).get_boolean(vrs), self._zeros(vrs, False)
+        )
+        return values
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        """pythonfmu3's, guarded (:meth:`_guard`)."""
+        values: list[str] = self._guard(
+            "fmi3GetString", lambda: super(SquealPinOnDisc, self).get_string(vrs), self._zeros(vrs, "")
+        )
+        return values
 
     def setup_experiment(self, start_time: float) -> None:
         """The start time (squeal's wrapper passes ``fmi3EnterInitializationMode``'s ``startTime`` just before it).

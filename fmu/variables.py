@@ -367,8 +367,9 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
 }
 
 #: The model descriptions' ``DefaultExperiment``: at the defaults (``mu = 0.3``, inside the lock-in
-#: window, growth about 450 1/s) the 1e-6 m start grows about 8000-fold in 0.02 s, far below
-#: ``response_limit_m``; 1e-5 s steps give about 23 samples per period of the 4.4 kHz mode.
+#: window, growth about 450 1/s) the 1e-6 m start grows in 0.02 s to 332 times at the end and an
+#: envelope of 482 times (``benchmarks/fmu_default_growth.py``), far below ``response_limit_m``;
+#: 1e-5 s steps give about 23 samples per period of the 4.3 kHz mode.
 DEFAULT_EXPERIMENT: dict[str, float] = {"startTime": 0.0, "stopTime": 0.02, "stepSize": 1e-5}
 
 

@@ -1,0 +1,62 @@
+"""The FMI 3.0 C-host example of docs/fmu.md, run verbatim (marker ``fmu``).
+
+The page's script must be ``fmu.variables.c_host_script()`` (value references generated from the
+variable table), and the whole bash block must run as written: compile the C importer, unzip the
+FMU, run the script with every status as expected.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu.variables import c_host_script
+
+pytestmark = pytest.mark.fmu
+
+REPO = Path(__file__).resolve().parents[2]
+PAGE = REPO / "docs" / "fmu.md"
+
+
+def c_host_block() -> str:
+    text = PAGE.read_text(encoding="utf-8")
+    section = text[text.index("### Example: a C host") :]
+    match = re.search(r"```bash\n(.*?)```", section, re.S)
+    assert match is not None, "docs/fmu.md: no bash block under 'Example: a C host'"
+    return match.group(1)
+
+
+def test_the_page_shows_the_generated_script() -> None:
+    block = c_host_block()
+    script = block[block.index("<<'SCRIPT'\n") + len("<<'SCRIPT'\n") : block.index("\nSCRIPT\n") + 1]
+    assert script == c_host_script(), "docs/fmu.md: paste fmu.variables.c_host_script() into the C-host example"
+
+
+def test_the_c_host_example_runs_verbatim(fmu_paths: dict[int, Path], tmp_path: Path) -> None:
+    for tool in ("gcc", "unzip", "bash"):
+        if shutil.which(tool) is None and not os.environ.get("CI"):
+            pytest.skip(f"{tool} is not installed")
+    (tmp_path / "tests").symlink_to(REPO / "tests")
+    (tmp_path / "build" / "fmu").mkdir(parents=True)
+    (tmp_path / "build" / "fmu" / fmu_paths[3].name).symlink_to(fmu_paths[3])
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"  # python3: this environment's
+    out = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", c_host_block()],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    lines = out.stdout.splitlines()
+    assert lines[-1].startswith('{"done": true, "mismatches": 0}'), lines[-5:]
+    assert sum('"call"' in line for line in lines) == len(c_host_script().splitlines())
