@@ -1,7 +1,7 @@
 """The FMI 3.0 C-host example of docs/fmu.md, run verbatim (marker ``fmu``).
 
 The page's script must be ``fmu.variables.c_host_script()`` (value references generated from the
-variable table), and the whole bash block must run as written: compile the C importer, unzip the
+variable table), and the whole bash block must run as written: compile the C importer, extract the
 FMU, run the script with every status as expected.
 """
 
@@ -39,7 +39,7 @@ def test_the_page_shows_the_generated_script() -> None:
 
 
 def test_the_c_host_example_runs_verbatim(fmu_paths: dict[int, Path], tmp_path: Path) -> None:
-    for tool in ("gcc", "unzip", "bash"):
+    for tool in ("gcc", "bash"):
         if shutil.which(tool) is None and not os.environ.get("CI"):
             pytest.skip(f"{tool} is not installed")
     (tmp_path / "tests").symlink_to(REPO / "tests")
