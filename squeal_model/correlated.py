@@ -540,8 +540,9 @@ def _exact_plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan,
 _WRAP_SHARE = 0.25
 #: Part of the tolerance that the negative eigenvalues of an embedding (clipped to 0) may take.
 _NEGATIVE_SHARE = 0.5
-#: Rough CPU cost per sample (ns) of a normal, and per periodic point and log2 of an FFT (``_cost``).
-_NS_NORMAL, _NS_FFT, _NS_MULTIPLY_ADD = 12.0, 0.62, 0.2
+#: Rough CPU cost per sample (ns) of a normal, and per periodic point and log2 of an FFT (``_cost``);
+#: of placing a kept frequency into the zeroed grid (sparse layouts), per unit.
+_NS_NORMAL, _NS_FFT, _NS_MULTIPLY_ADD, _NS_SCATTER = 12.0, 0.62, 0.2, 10.0
 
 
 def _cost(plan: _Plan) -> float:
@@ -556,7 +557,8 @@ def _cost(plan: _Plan) -> float:
         fft = plan.kz.size * mx * math.log2(mx) + mz * plan.nx * math.log2(mz)
     else:
         fft = mz * mx * math.log2(mz * mx)
-    return _NS_NORMAL * plan.numbers_per_unit / 2 + _NS_FFT * fft / 2
+    scatter = 0.0 if plan.layout == "dense" else _NS_SCATTER * plan.scale.size
+    return _NS_NORMAL * plan.numbers_per_unit / 2 + (_NS_FFT * fft + scatter) / 2
 
 
 def _symmetric_plan(
@@ -577,12 +579,15 @@ def _symmetric_plan(
     return lam, ratio, error
 
 
-def _drop_smallest(lam: np.ndarray, shift: float, nz: int, nx: int, budget: float) -> tuple[_Circulant, float]:
+def _drop_smallest(
+    lam: np.ndarray, shift: float, nz: int, nx: int, budget: float, *, dense: bool = False
+) -> tuple[_Circulant, float]:
     """Circulant plan of the eigenvalues ``lam`` (negatives clipped) without the smallest ones summing to ``<= budget``.
 
     Frequencies ``k`` and ``-k`` are kept or dropped together (their eigenvalues are equal): the
     real and imaginary parts of the FFT, two samples of one unit, then stay independent.
     Returns the plan and the bound its dropped eigenvalues add to any covariance entry (their sum over ``M``).
+    ``dense``: drop nothing (every frequency gets noise; no scattering into a zeroed grid).
     """
     m = lam.size
     mz, mx = lam.shape
@@ -597,8 +602,9 @@ def _drop_smallest(lam: np.ndarray, shift: float, nz: int, nx: int, budget: floa
     first_kept = min(int(np.searchsorted(np.cumsum(ascending), budget, side="right")), ascending.size - 1)
     gone = orbit[value < ascending[first_kept]]
     keep_mask = np.ones(m, dtype=bool)
-    keep_mask[gone] = False
-    keep_mask[partner[gone]] = False
+    if not dense:
+        keep_mask[gone] = False
+        keep_mask[partner[gone]] = False
     keep = np.flatnonzero(keep_mask)
     rows, cols = np.divmod(keep, mx)
     kz, row_of = np.unique(rows, return_inverse=True)
@@ -682,11 +688,11 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
     def add_circulant(lam: np.ndarray, ratio: float, error: float, shift: float, method: str) -> None:
         if error > _NEGATIVE_SHARE * limit:
             return
-        plan, dropped = _drop_smallest(lam, shift, nz, nx, (limit - error) * lam.size)
-        bound = error + dropped
-        candidates.append(
-            (plan, Embedding(method, plan.shape, ratio, bound, shift, plan.numbers_per_unit // 2, tolerance))
-        )
+        for dense in (False, True):  # dropping pays only when the scattering costs less than the normals saved
+            plan, dropped = _drop_smallest(lam, shift, nz, nx, (limit - error) * lam.size, dense=dense)
+            bound = error + dropped
+            numbers = plan.numbers_per_unit // 2
+            candidates.append((plan, Embedding(method, plan.shape, ratio, bound, shift, numbers, tolerance)))
 
     wrap_level = _WRAP_SHARE * limit
     reach_z, reach_x = _steps_below(rho, dz, wrap_level), _steps_below(rho, dx, wrap_level)
