@@ -51,6 +51,11 @@ largest error of any covariance entry, which comes from round-off only):
     effect is within the stated bound). Used when the minimal circulant
     embedding is not valid (long correlation); the rank is then small.
 
+``field_tolerance`` (spec section 11, amendment of 2026-12-18; default 0, exact) is a budget on
+the error of any covariance entry: :func:`_tolerant_plan` picks the cheapest plan whose computed
+bound is within it (smallest eigenvalues dropped, a smaller periodic grid, independent cells,
+low-rank Kronecker factors), and :class:`Embedding` reports the bound reached.
+
 Random numbers: each *unit* (one sample, or a pair of samples ``2u, 2u + 1`` for
 the circulant methods) draws its normals from its own generator,
 ``SFC64(SeedSequence(seed, spawn_key=(u // 256, u % 256)))`` (:func:`unit_generator`:
