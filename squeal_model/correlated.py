@@ -284,7 +284,8 @@ class Embedding:
         Standard normals drawn per sample.
     field_tolerance
         The sampler's ``field_tolerance`` (0: exact). Above 0 ``covariance_error`` is the
-        bound that the tolerance allows (at most ``field_tolerance``, see :func:`validate_field_tolerance`).
+        bound reached with it: at most ``field_tolerance``, or the exact method's round-off bound
+        (at most 1e-9) when no cheaper plan stays within a tolerance that small.
     """
 
     method: str
@@ -741,8 +742,9 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
             add_circulant(lam, ratio, negative, shift, "cutoff-circulant")
             if candidates:
                 break
-    if not candidates:
-        return _exact_plan(params, kernel, length)  # exact (bound: round-off), tagged with the tolerance below
+    candidates = [c for c in candidates if c[1].covariance_error <= tolerance]
+    if not candidates:  # the exact plan (its bound: round-off, at most 1e-9), tagged with the tolerance below
+        return _exact_plan(params, kernel, length)
     return min(candidates, key=lambda c: _cost(c[0]))
 
 

@@ -268,3 +268,12 @@ def test_processes_give_the_same_tolerant_result(small: ModelParams) -> None:
     two = sm.run_study(small, point, workers=2, batch_size=7)
     assert two.to_dict() == one.to_dict() and one.covariance_error_bound is not None
     np.testing.assert_array_equal(two.frequency_hz, one.frequency_hz)
+
+
+@pytest.mark.parametrize("tolerance", (1e-300, 1e-12))
+def test_tiny_tolerances_stay_within_their_bound_or_are_exact(tolerance: float) -> None:
+    params = make_params("paper", {"nx": 24, "nz": 16})
+    for kernel in KERNELS:
+        for length in (1e-5, 1e-4, 1e-3, 1e-2, 1.0, 1e3):
+            e = CorrelatedSampler(params, 1e8, kernel, length, field_tolerance=tolerance).embedding
+            assert e.covariance_error <= max(tolerance, 1e-9), (kernel, length, e)
