@@ -6,7 +6,9 @@ Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] 
 Two targets (spec section 11, amendment of 2026-12-18): an exact point takes at most twice
 the time of drawing its own normals alone (``floor_s``: the same units' generators and
 normals on the same threads, nothing else; ``ratio`` = ``study_s / floor_s``, target <= 2);
-with ``--field-tolerance`` (default 1e-3) a point takes at most 1 s (``tol_s``), with the
+with ``--field-tolerance`` (default 1e-3) a point takes at most 1 s (``tol_s``; ``cpu_s`` the CPU
+time of all its threads: on a busy machine the wall time approaches ``cpu_s / threads`` only when
+the cores are free), with the
 method, the normals and the covariance bound (``bound``) its sampler reports. Exact and
 tolerant points and the floor of each ``l`` are timed one after the other in the same run.
 
@@ -139,7 +141,7 @@ def main() -> int:
     tol = args.field_tolerance
     print(
         f"{'kernel':>19} {'l_mm':>6} | exact: {'method':>16} {'normals':>8} {'study_s':>7} {'floor_s':>7} "
-        f"{'ratio':>5} | T={tol:g}: {'method':>16} {'normals':>7} {'bound':>8} {'tol_s':>6} {'<=1s':>4}"
+        f"{'ratio':>5} | T={tol:g}: {'method':>16} {'normals':>7} {'bound':>8} {'tol_s':>6} {'cpu_s':>6} {'<=1s':>4}"
     )
     worst_ratio = worst_tol = 0.0
     for kernel in args.kernel or KERNELS:
@@ -171,12 +173,12 @@ def main() -> int:
                 seed=1,
                 field_tolerance=tol,
             )
-            t_tol, _ = _time(lambda point=fast: sm.run_study(params, point, threads=args.threads), args.repeat)
+            t_tol, cpu_tol = _time(lambda point=fast: sm.run_study(params, point, threads=args.threads), args.repeat)
             e_tol = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal, field_tolerance=tol).embedding
             worst_tol = max(worst_tol, t_tol)
             print(
                 f"{kernel:>19} {l_mm:>6g} | {exact:>54} | {e_tol.method:>16} {e_tol.numbers_per_sample:>7} "
-                f"{e_tol.covariance_error:>8.2e} {t_tol:>6.2f} {'ok' if t_tol <= 1.0 else 'MISS':>4}",
+                f"{e_tol.covariance_error:>8.2e} {t_tol:>6.2f} {cpu_tol:>6.2f} {'ok' if t_tol <= 1.0 else 'MISS':>4}",
                 flush=True,
             )
             if args.stages:
