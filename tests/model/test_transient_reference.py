@@ -102,3 +102,21 @@ def test_ramps_of_mu_and_u_converge_at_second_order_in_the_hold() -> None:
         errors.append(np.abs(ref[:, 0] - r.q[:, 0]).max() / motion)
     assert errors[0] < 1e-5
     assert errors[1] / errors[0] == pytest.approx(25, rel=0.3)  # (1e-5 / 2e-6)^2
+
+
+@pytest.mark.slow
+def test_full_separation_and_recontact_small_grid() -> None:
+    """A 3 um push separates the pad completely (every column open) and it comes back: no special
+    case in the equations (spec section 15). The contact sweeps the whole pad every cycle here, and
+    DOP853 itself strays: at rtol 1e-10 it is 8e-5 of the motion from its own rtol 1e-12 run, and
+    rtol 1e-13 moves it by 4e-6 more. Against rtol 1e-12 ours agrees to 1.5e-6; the test holds it
+    to 1e-5, the reference's own spread."""
+    k = column_stiffness(SMALL, homogeneous_field(SMALL))
+    r = transient(SMALL, mu=0.3, duration_s=0.005, column_stiffness=k, perturbation_m=3e-6, name_branch=False)
+    assert r.separated and r.min_contact_columns == 0
+    assert r.contact_columns[-500:].max() > 0  # back in contact
+    q_eq = r.q[0].copy()
+    q_eq[0] = r.y_d_eq_m
+    ref = reference_transient(SMALL, k, q_eq, r.q[0], r.t_s, mu=0.3, rtol=1e-12)
+    motion = np.abs(ref[:, 0] - r.y_d_eq_m).max()
+    assert np.abs(ref[:, 0] - r.q[:, 0]).max() <= 1e-5 * motion
