@@ -181,18 +181,73 @@ def random_fields(params: sm.ModelParams, out: Path, samples: int) -> None:
     right.set_ylabel("median peak disc velocity, unstable samples (mm/s)")
     right.legend(fontsize=7)
     fig.savefig(out / "transient-study.png", dpi=120)
-    print("| sigma (MPa) | patch (mm) | unstable (modes) | audible (transient) | unstable but quiet | "
-          "unsaturated | stable but audible | median peak velocity, unstable (mm/s) |")  # fmt: skip
+    study_table(rows)
+
+
+def study_table(rows: list[dict[str, float]]) -> None:
+    """Print the random-field table (also from ``transient-study.csv`` with ``--table``)."""
+    print(
+        "| sigma (MPa) | patch (mm) | unstable (modes) | audible (transient) | unstable but quiet "
+        "(of unstable) | stable but audible (of stable) | unsaturated | median peak velocity, unstable (mm/s) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
+
+    def share(k: int, n: int) -> str:
+        if n == 0:
+            return "-"
+        lo, hi = sm.wilson_interval(k, n)
+        return f"{k} ({100 * k / n:.1f} %, {100 * lo:.1f}-{100 * hi:.1f})"
+
     for r in rows:
-        n = r["samples"]
+        n = int(r["samples"])
+        unstable = int(r["unstable"])
         med = r["unstable_peak_velocity_p50"]
         print(
-            f"| {r['sigma_mpa']:g} | {r['patch_mm']:g} | {100 * r['unstable'] / n:.1f} % "
+            f"| {r['sigma_mpa']:g} | {r['patch_mm']:g} | {100 * unstable / n:.1f} % "
             f"({100 * r['unstable_lo']:.1f}-{100 * r['unstable_hi']:.1f}) | {100 * r['audible'] / n:.1f} % "
-            f"({100 * r['audible_lo']:.1f}-{100 * r['audible_hi']:.1f}) | {r['unstable_quiet']} | "
-            f"{r['unstable_unsaturated']} | {r['stable_audible']} | {'-' if med is None else f'{med * 1e3:.2f}'} |"
+            f"({100 * r['audible_lo']:.1f}-{100 * r['audible_hi']:.1f}) | "
+            f"{share(int(r['unstable_quiet']), unstable)} | "
+            f"{share(int(r['stable_audible']), n - unstable)} | {int(r['unstable_unsaturated'])} | "
+            f"{'-' if med in (None, '') else f'{float(med) * 1e3:.2f}'} |"
         )
+
+
+def explain(params: sm.ModelParams, samples: int) -> None:
+    """Print why samples of the sigma 500 MPa / 1.5 mm point disagree with their modes (``--explain``).
+
+    For each sample the modes call stable but whose transient is audible: the growth rate of
+    the contact run one column longer and one column shorter, and when the first column
+    changed state; for the unstable but quiet ones, the modes' growth rate.
+    """
+    from squeal_model.contact import solve_equilibrium_batch
+    from squeal_model.montecarlo import _column_draws
+    from squeal_model.transient import TransientSystem
+
+    point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=samples, seed=1)
+    r = run_transient_study(params, point, max_duration_s=0.2)
+    unstable, audible = r.modal.unstable_mask, r.audible_mask
+    k = _column_draws(point.sampler(params), point.seed, 0, samples)
+    eq = solve_equilibrium_batch(params, k, 0.3)
+    growth = r.modal.growth_rate_per_s.max(axis=1)
+    print(f"stable but audible: {int((audible & ~unstable).sum())} of {samples}")
+    print("| sample | columns in contact | growth one column shorter (1/s) | one longer (1/s) | first kink (ms) |")
+    print("|---|---|---|---|---|")
+    for i in np.flatnonzero(audible & ~unstable):
+        system = TransientSystem(params, k[i])
+        lo, hi = int(eq.start[i]), int(eq.stop[i])
+        rates = [
+            float(sm.complex_modes_batch(params, system.stiffness(lo, h, 0.3)[None]).growth_rate_per_s.max())
+            for h in (hi - 1, hi + 1)
+        ]
+        one = sm.transient(params, mu=0.3, column_stiffness=k[i], duration_s=0.01, name_branch=False)
+        kink = "-" if one.first_kink_time_s is None else f"{one.first_kink_time_s * 1e3:.3f}"
+        print(f"| {i} | {hi - lo} | {rates[0]:.1f} | {rates[1]:.1f} | {kink} |")
+    quiet = unstable & r.saturated & ~audible
+    print(
+        f"unstable but quiet: {int(quiet.sum())}; their modes' growth rates (1/s): "
+        f"{np.array2string(np.sort(growth[quiet]), precision=1)}; median of the unstable audible ones: "
+        f"{np.median(growth[unstable & audible]):.1f}"
+    )
 
 
 def main() -> int:
@@ -201,7 +256,21 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--skip-study", action="store_true")
+    parser.add_argument("--table", action="store_true", help="only print the study table of transient-study.csv")
+    parser.add_argument("--explain", action="store_true", help="only explain the disagreements of one study point")
     args = parser.parse_args()
+    if args.explain:
+        explain(sm.make_params("paper"), args.samples)
+        return 0
+    if args.table:
+        with (args.out / "transient-study.csv").open() as f:
+            study_table(
+                [
+                    {k: (float(v) if v not in ("", "None") else None) for k, v in row.items()}
+                    for row in csv.DictReader(f)
+                ]
+            )
+        return 0
     args.out.mkdir(parents=True, exist_ok=True)
     params = sm.make_params("paper")
     paper_transients(params, args.out)
