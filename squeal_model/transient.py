@@ -38,11 +38,11 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from . import _transient_kernel as _k
 from ._checks import real
 from .analysis import sweep
 from .contact import assemble_stiffness, solve_equilibrium_batch
@@ -196,6 +196,13 @@ class TransientState:
     hi: int
 
 
+def _kernel() -> ModuleType:
+    """The compiled loop, imported on first use (numba's import costs about 0.5 s; most commands never need it)."""
+    from . import _transient_kernel
+
+    return _transient_kernel
+
+
 class _Tables:
     """The linear pieces of one hold (``mu``, ``u``), filled by the kernel as the run meets them."""
 
@@ -222,9 +229,9 @@ class _Buffers:
         self.ext_t = np.empty(capacity)
         self.ext_y = np.empty(capacity)
         self.ext_n = np.zeros(1, dtype=np.int64)
-        self.stats = np.zeros(_k.N_STATS)
-        self.stats[_k.S_MIN_COLS] = m
-        self.stats[_k.S_FIRST_KINK_T] = math.inf
+        self.stats = np.zeros(_kernel().N_STATS)
+        self.stats[_kernel().S_MIN_COLS] = m
+        self.stats[_kernel().S_FIRST_KINK_T] = math.inf
 
     def grow(self) -> None:
         n = self.ext_t.size
@@ -238,8 +245,8 @@ class _Buffers:
         self.ext_t[i], self.ext_y[i] = t, y
         self.ext_n[0] = i + 1
         env = abs(y - y_eq)
-        if env > self.stats[_k.S_RUN_MAX]:
-            self.stats[_k.S_RUN_MAX], self.stats[_k.S_RUN_MAX_T] = env, t
+        if env > self.stats[_kernel().S_RUN_MAX]:
+            self.stats[_kernel().S_RUN_MAX], self.stats[_kernel().S_RUN_MAX_T] = env, t
 
 
 _NO_TIMES = np.empty(0)
@@ -352,35 +359,35 @@ class TransientSystem:
         clock = np.array([state.t_s])
         while True:
             if buffers is None:
-                status = _k.run_hold(
+                status = _kernel().run_hold(
                     self.x, self._c0, self._c1, self._c2, self._sysv, mu, u, t_end, z, run, clock,
                     tab.have, tab.lam, tab.V, tab.Vinv, tab.zp, tab.s,
                     False, _NO_TIMES, _NO_Z, _NO_TIMES, _NO_INT, _NO_INT.copy(), False,
-                    _NO_TIMES, _NO_TIMES, _NO_INT.copy(), np.full(_k.N_STATS, math.inf), 0.0, False,
+                    _NO_TIMES, _NO_TIMES, _NO_INT.copy(), np.full(_kernel().N_STATS, math.inf), 0.0, False,
                 )  # fmt: skip
             else:
                 b = buffers
-                status = _k.run_hold(
+                status = _kernel().run_hold(
                     self.x, self._c0, self._c1, self._c2, self._sysv, mu, u, t_end, z, run, clock,
                     tab.have, tab.lam, tab.V, tab.Vinv, tab.zp, tab.s,
                     True, b.t, b.z, b.force, b.cols, b.next, last,
                     b.ext_t, b.ext_y, b.ext_n, b.stats, y_eq, stop_at_first_peak,
                 )  # fmt: skip
-            if status == _k.FULL:
+            if status == _kernel().FULL:
                 assert buffers is not None
                 buffers.grow()
                 continue
             break
         lo, hi = int(run[0]), int(run[1])
-        if status == _k.SINGULAR:
+        if status == _kernel().SINGULAR:
             raise SingularSystemError(
                 f"the linear piece with spring columns {lo}..{hi} of {self.m} in contact is singular or defective "
                 f"at mu = {mu:g} (t = {clock[0]:g} s): a transient needs both supports stiff where the pad may "
                 "separate, and no two modes exactly at their exceptional point (move mu or a damping ratio a little)"
             )
-        if status == _k.STUCK:
+        if status == _kernel().STUCK:
             raise SingularSystemError(f"the transient is stuck at t = {clock[0]:g} s: a column cannot settle")
-        return TransientState(float(clock[0]), z, lo, hi), status == _k.STOPPED
+        return TransientState(float(clock[0]), z, lo, hi), status == _kernel().STOPPED
 
     # -- equilibria ----------------------------------------------------------------------
     def equilibrium(self, mu: float, u: float) -> tuple[np.ndarray, int, int]:
@@ -488,7 +495,7 @@ def saturation(
     env = np.abs(buffers.ext_y[:n] - y_eq)
     i, _ = first_peak(buffers.ext_t[:n], env)
     return Saturation(
-        peak_disc_velocity_m_per_s=float(buffers.stats[_k.S_PEAK_V]),
+        peak_disc_velocity_m_per_s=float(buffers.stats[_kernel().S_PEAK_V]),
         first_peak_disc_displacement_m=float(env[i]),
         first_peak_time_s=float(buffers.ext_t[i]),
         saturated=stopped,
@@ -759,7 +766,7 @@ def transient(
     peak, t_peak = float(env[i_peak]), float(ext_t[i_peak])
     before = ext_t <= t_peak
     fit = fit_growth_rate(ext_t[before], env[before], 10 * abs(pert), 0.1 * peak)
-    first_kink = float(buffers.stats[_k.S_FIRST_KINK_T])
+    first_kink = float(buffers.stats[_kernel().S_FIRST_KINK_T])
     linear = before & (ext_t < first_kink)
     linear_fit = fit_growth_rate(ext_t[linear], env[linear], 10 * abs(pert), 0.1 * peak)
     last_half = t_out >= 0.5 * end
@@ -798,12 +805,12 @@ def transient(
         cea_frequency_hz=freqs,
         first_peak_disc_displacement_m=peak,
         first_peak_time_s=t_peak,
-        peak_disc_velocity_m_per_s=float(stats[_k.S_PEAK_V]),
-        peak_disc_velocity_time_s=float(stats[_k.S_PEAK_V_T]),
+        peak_disc_velocity_m_per_s=float(stats[_kernel().S_PEAK_V]),
+        peak_disc_velocity_time_s=float(stats[_kernel().S_PEAK_V_T]),
         rms_disc_velocity_m_per_s=rms,
-        min_contact_columns=min(int(stats[_k.S_MIN_COLS]), state.hi - state.lo, int(cols.min())),
+        min_contact_columns=min(int(stats[_kernel().S_MIN_COLS]), state.hi - state.lo, int(cols.min())),
         equilibrium_contact_columns=eq_columns,
-        separated=bool(stats[_k.S_SEPARATED]) or state.hi == state.lo,
+        separated=bool(stats[_kernel().S_SEPARATED]) or state.hi == state.lo,
         dominant_frequency_hz=dom,
         dominant_branch=branch,
     )
