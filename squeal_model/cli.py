@@ -163,7 +163,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--transient-max-ms",
         type=_finite,
         metavar="D",
-        help="also run each sample's nonlinear transient until its first peak or D ms (spec section 15)",
+        help="also run each sample's nonlinear transient until its first peak or D ms (spec section 15); "
+        "the transients run on two threads, or on --workers threads when that is more than 1",
     )
     p.add_argument(
         "--audible-velocity-m-per-s",
