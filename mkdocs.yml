@@ -57,6 +57,7 @@ nav:
   - Damping & sensitivity: damping-and-sensitivity.md
   - Correlated fields & pad geometry: fields-and-geometry.md
   - Nonlinear transient: transient.md
+  - Probability of squeal over tolerances: uq.md
   - FMU: fmu.md
   - Native FMU: fmu-native.md
   - Service: service.md

@@ -11,11 +11,12 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response
 from fastapi.responses import StreamingResponse
+from sqlalchemy import func, select
 from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
 from ..errors import ApiError, RequestInvalidError
-from ..figures import FIGURES, render_figure
+from ..figures import FIGURES, FigureCache, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
 from ..models import PointResult, Study
@@ -119,7 +120,18 @@ async def create_study(
     """Queue a Monte-Carlo study; every grid point uses the study's seed.
 
     Repeating a request with the same ``Idempotency-Key`` and body returns the same study.
+
+    The key's quota is checked first (a key at its limit gets ``429`` before any validation
+    work), then the request's limits and numerics (bounded: :func:`..jobs.specs.study_spec`).
     """
+    active = await run_in_threadpool(_active_studies, sessions, key.id, idempotency_key)
+    if active is not None and active >= settings.max_running_per_key:
+        raise ApiError(
+            429,
+            f"this key already has {active} unfinished studies (limit {settings.max_running_per_key}, "
+            "SQUEAL_MAX_RUNNING_PER_KEY); wait for one to finish or cancel one",
+            {"Retry-After": str(settings.retry_after_s)},
+        )
     spec = await run_in_threadpool(specs.study_spec, body, settings)
     try:
         study, created = await run_in_threadpool(
@@ -142,6 +154,23 @@ async def create_study(
         manager.launch(study.id)
     response.headers["Location"] = f"/v1/studies/{study.id}"
     return study_public(study)
+
+
+def _active_studies(sessions: store.Sessions, key_id: int, idempotency_key: str | None) -> int | None:
+    """Unfinished studies of a key, or ``None`` when ``idempotency_key`` names one of its studies already.
+
+    The quick look before a study is validated; :func:`..jobs.store.create_study` counts again in
+    the transaction that stores it.
+    """
+    with sessions() as s:
+        if idempotency_key is not None:
+            known = s.scalar(select(Study.id).where(Study.key_id == key_id, Study.idempotency_key == idempotency_key))
+            if known is not None:
+                return None
+        count = s.scalar(
+            select(func.count()).select_from(Study).where(Study.key_id == key_id, Study.status.in_(store.ACTIVE))
+        )
+        return int(count or 0)
 
 
 @router.get("", response_model=StudiesPublic, summary="List your studies", responses={401: _ERRORS[401]})
@@ -327,6 +356,8 @@ _STATS = ("min", "max", "mean", "p05", "p50", "p95")
 
 
 _FIELD_COLUMNS = ("correlation_mm", "kernel", "marginal")
+#: Columns of a point drawn with a field_tolerance (empty when exact; spec section 11 amendment).
+_TOLERANCE_COLUMNS = ("field_tolerance", "covariance_error_bound")
 
 
 def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
@@ -334,7 +365,7 @@ def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     header = ["mu", "sigma_mpa", "patch_mm", "samples", "unstable", "unstable_fraction", "ci95_low", "ci95_high"]
     header += [f"mode{m}_frequency_hz_{s}" for m in (1, 2, 3) for s in _STATS]
-    writer.writerow([*header, *_FIELD_COLUMNS])
+    writer.writerow([*header, *_FIELD_COLUMNS, *_TOLERANCE_COLUMNS])
     for p in points:
         r = p.result
         kind = _field_kind(grid, p.patch_mm)
@@ -342,6 +373,7 @@ def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
         row += list(r["ci95"])
         row += [mode["frequency_hz"][s] for mode in r["modes"] for s in _STATS]
         row += [kind[c] for c in _FIELD_COLUMNS]
+        row += [r.get(c) for c in _TOLERANCE_COLUMNS]
         writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
     return buf.getvalue()
 
@@ -367,7 +399,11 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     "/{study_id}/figures/{name}.png",
     summary="Figures of the result",
     response_class=Response,
-    responses={**_RESULT_ERRORS, 200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
+    responses={
+        **_RESULT_ERRORS,
+        429: {"model": ErrorPublic, "description": "too many synchronous requests computing (see Retry-After)"},
+        200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}},
+    },
 )
 async def study_figure(
     study_id: str,
@@ -375,13 +411,27 @@ async def study_figure(
     key: CurrentKey,
     sessions: SessionsDep,
     reads: ReadsDep,
+    manager: ManagerDep,
+    request: Request,
 ) -> Response:
-    """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``."""
+    """PNG plots: ``unstable-vs-patch`` (fraction vs patch size, one line per sigma) and ``unstable-vs-sigma``.
+
+    At most 12 panels (one per mu) of at most 8 curves each. A figure is rendered once per study,
+    by a worker under the synchronous requests' cap (``429`` when it is full), and kept.
+    """
     if name not in FIGURES:
         raise ApiError(404, f"no figure {name!r}; available: {', '.join(FIGURES)}")
     study = await _owned(reads, study_id, key.id)
-    points = await _finished_points(sessions, study)
-    if not points:
-        raise ApiError(409, f"study {study.id} has no finished grid points to plot")
-    png = await run_in_threadpool(render_figure, name, [_point_dict(p, study.grid) for p in points])
+    if study.status in store.ACTIVE:
+        await _finished_points(sessions, study)  # 409: not ended
+    cache: FigureCache = request.app.state.figures
+
+    async def render() -> bytes:
+        points = await _finished_points(sessions, study)
+        if not points:
+            raise ApiError(409, f"study {study.id} has no finished grid points to plot")
+        png: bytes = await manager.sync.run(render_figure, name, [_point_dict(p, study.grid) for p in points])
+        return png
+
+    png = await cache.get((study.id, name), render)
     return Response(png, media_type="image/png")

@@ -24,13 +24,13 @@ import logging
 import os
 import tempfile
 from collections.abc import Awaitable, Callable
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar, cast
 
 from ..errors import ApiError
 from .runners import Runner
-from .tasks import SyncStoppedError
+from .tasks import SyncStoppedError, check_stop_token
 
-__all__ = ["SyncWork"]
+__all__ = ["SyncWork", "with_field"]
 
 T = TypeVar("T")
 Reason = Literal["disconnected", "timeout"]
@@ -135,6 +135,46 @@ class SyncWork:
             exc = None if future.cancelled() else future.exception()
             how = f"stopped {exc}" if exc is not None else "dropped before it started"
             log.info("synchronous work abandoned (%s): %s; its slot is free", stopped, how)
+
+
+def with_field(fn: Callable[..., T], params: Any, /, *args: Any, modulus_pa: Any = None, **kw: Any) -> T:
+    """``fn(params, *args, modulus_pa=E, **kw)`` on a worker, ``E`` generated there from a field specification.
+
+    ``modulus_pa`` is ``None`` (homogeneous), an array, or a
+    :class:`squeal_model.field_source.FieldSpec` (a random field, an uploaded file's bytes): the
+    service checks a request's field and the worker draws or parses it, after the synchronous
+    requests' cap and within their time limit (the stop token is looked at before and after).
+    A correlated field drawn with a ``field_tolerance`` adds its tolerance and covariance error
+    bound to the result's JSON (spec section 11 amendment).
+    """
+    from squeal_model.field_source import CorrelatedField, FieldSpec
+
+    report: dict[str, float] = {}
+    if isinstance(modulus_pa, FieldSpec):
+        token = kw.get("stop_token")
+        check_stop_token(token)
+        if isinstance(modulus_pa, CorrelatedField):
+            modulus_pa, report = modulus_pa.modulus_and_report(params)
+        else:
+            modulus_pa = modulus_pa.modulus(params)
+        check_stop_token(token, "after it generated its field")
+    result = fn(params, *args, modulus_pa=modulus_pa, **kw)
+    if report:
+        return cast(T, _Reported(result, report))
+    return result
+
+
+class _Reported:
+    """A result whose JSON mapping gets a field report's keys besides its own."""
+
+    def __init__(self, result: Any, report: dict[str, float]) -> None:
+        self.result = result
+        self.report = report
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result's mapping and the report's keys."""
+        d: dict[str, Any] = self.result.to_dict()
+        return {**d, **self.report}
 
 
 def _new_token() -> str:
