@@ -140,3 +140,34 @@ def test_unwritable_out_is_a_clear_error(capsys: pytest.CaptureFixture[str], tmp
     blocker.write_text("")
     code, _, err = run(capsys, "transient", "--mu", "0.3", "--duration-ms", "1", "--out", str(blocker / "sub"))
     assert code == 2 and "cannot create the directory" in err
+
+
+def test_field_file_and_correlated_fields(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    params = make_params("paper")
+    E = np.full((params.nz, params.nx), params.young_modulus_pa)
+    E[:, -30:] *= 0.5  # a softer trailing zone
+    path = tmp_path / "field.npy"
+    np.save(path, E)
+    code, out, err = run(capsys, "transient", "--mu", "0.3", "--duration-ms", "2", "--field", str(path), "--json")
+    assert code == 0, err
+    r = transient(params, mu=0.3, duration_s=0.002, modulus_pa=E)
+    assert json.loads(out) == json.loads(json.dumps(r.summary()))
+    code, out, err = run(
+        capsys,
+        "transient",
+        "--mu",
+        "0.3",
+        "--duration-ms",
+        "2",
+        "--sigma-mpa",
+        "300",
+        "--kernel",
+        "squared-exponential",
+        "--correlation-mm",
+        "3",
+        "--json",
+    )
+    assert code == 0, err
+    assert json.loads(out)["equilibrium_contact_columns"] > 0
+    code, _, err = run(capsys, "transient", "--mu", "0.3", "--duration-ms", "2", "--field", str(tmp_path / "no.npy"))
+    assert code == 2 and err.startswith("squeal: error:")
