@@ -39,7 +39,10 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 def _njit(f: _F) -> _F:
     """Compile ``f`` (numba, cached on disk, without the GIL: samples run on threads) keeping its signature."""
-    return cast(_F, _compile(cache=True, nogil=True)(f))
+    try:
+        return cast(_F, _compile(cache=True, nogil=True)(f))
+    except RuntimeError:  # pragma: no cover - no writable cache location (a read-only install): compile per process
+        return cast(_F, _compile(nogil=True)(f))
 
 
 __all__ = [
