@@ -39,7 +39,10 @@ def _add_serve(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, help="listen port (env SQUEAL_PORT; default 8000)")
     p.add_argument("--workers", type=int, help="processes of the process pool (env SQUEAL_WORKERS; default: CPUs)")
     p.add_argument("--dask-scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (env SQUEAL_DASK_SCHEDULER)")
-    p.add_argument("--log-level", help="uvicorn log level (env SQUEAL_LOG_LEVEL; default info)")
+    p.add_argument("--log-level", help="log level (env SQUEAL_LOG_LEVEL; default info)")
+    p.add_argument(
+        "--log-format", choices=["text", "json"], help="log line format (env SQUEAL_LOG_FORMAT; default text)"
+    )
     _add_db(p)
 
 
@@ -60,12 +63,74 @@ def _build_parser() -> argparse.ArgumentParser:
     p = ksub.add_parser("revoke", help="revoke a key by its id (from `keys create` or `keys list`)")
     p.add_argument("id", help="the key's id")
     _add_db(p)
+    studies = sub.add_parser("studies", help="studies (admin)")
+    ssub = studies.add_subparsers(dest="studies_command", required=True, parser_class=_Parser)
+    p = ssub.add_parser("cancel", help="cancel every queued or running study of a key (e.g. after revoking it)")
+    p.add_argument("--key", required=True, dest="key_id", help="the key's id (from `keys list`)")
+    _add_db(p)
+    p = sub.add_parser("prune", help="delete finished studies (and their results and samples) older than DAYS")
+    p.add_argument("--older-than", required=True, dest="days", help="days since the study finished (> 0)")
+    p.add_argument(
+        "--status",
+        default="succeeded,failed,cancelled",
+        help="comma-separated statuses to prune (default succeeded,failed,cancelled)",
+    )
+    _add_db(p)
     return parser
+
+
+def _key_id(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 2**31 - 1:
+        raise _UsageError(f"invalid key id {text!r}; pass the id shown by `keys list`")
+    return int(text)
+
+
+def _cmd_studies(args: argparse.Namespace) -> None:
+    from .db import make_sessionmaker
+    from .jobs.store import cancel_key_studies
+
+    key_id = _key_id(args.key_id)
+    settings = _settings(args)
+    engine = _engine(settings)
+    try:
+        ids = cancel_key_studies(make_sessionmaker(engine), key_id)
+    finally:
+        engine.dispose()
+    print(f"cancelled {len(ids)} studies of key {key_id}" + "".join(f"\n{i}" for i in ids))
+
+
+def _cmd_prune(args: argparse.Namespace) -> None:
+    import math
+    from datetime import timedelta
+
+    from .db import make_sessionmaker
+    from .jobs.store import TERMINAL, prune_studies
+    from .models import utcnow
+
+    try:
+        days = float(args.days)
+    except ValueError:
+        raise _UsageError(f"--older-than {args.days!r}: not a number of days") from None
+    if not math.isfinite(days) or not 0 < days <= 36500:
+        raise _UsageError(f"--older-than {args.days!r}: days must be > 0 and at most 36500")
+    statuses = [x.strip() for x in args.status.split(",") if x.strip()]
+    bad = [x for x in statuses if x not in TERMINAL]
+    if not statuses or bad:
+        raise _UsageError(
+            f"--status {args.status!r}: choose from {', '.join(TERMINAL)} (queued and running studies are kept)"
+        )
+    settings = _settings(args)
+    engine = _engine(settings)
+    try:
+        n = prune_studies(make_sessionmaker(engine), utcnow() - timedelta(days=days), statuses)
+    finally:
+        engine.dispose()
+    print(f"deleted {n} studies ({', '.join(statuses)}) finished more than {days:g} days ago")
 
 
 def _settings(args: argparse.Namespace) -> Settings:
     overrides: dict[str, Any] = {}
-    for name in ("database_url", "host", "port", "workers", "dask_scheduler", "log_level"):
+    for name in ("database_url", "host", "port", "workers", "dask_scheduler", "log_level", "log_format"):
         value = getattr(args, name, None)
         if value is not None:
             overrides[name] = value
@@ -109,9 +174,14 @@ def _create_key(settings: Settings, name: str) -> str:
 
 
 def _serve(settings: Settings) -> None:
+    import logging.config
+
     import uvicorn
 
     from .app import create_app
+    from .logs import logging_config
+
+    logging.config.dictConfig(logging_config(settings.log_level, settings.log_format))
 
     _engine(settings).dispose()
     # Database calls run in worker threads; a short GIL switch interval keeps their hand-over to and
@@ -127,12 +197,17 @@ def _serve(settings: Settings) -> None:
             stopping.set()
             super().handle_exit(sig, frame)
 
+    # SIGTERM: requests still running after most of SQUEAL_SHUTDOWN_TIMEOUT_S are cut, then the
+    # lifespan kills the workers (their work is abandoned; unstored chunks are recomputed at the next
+    # start), so that the whole exit stays within the timeout.
+    graceful = max(0.5, settings.shutdown_timeout_s - 3.0)
     config = uvicorn.Config(
         app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
-        timeout_graceful_shutdown=settings.shutdown_timeout_s,
+        log_config=logging_config(settings.log_level, settings.log_format),
+        timeout_graceful_shutdown=graceful,  # type: ignore[arg-type]  # a float works; the hint says int
     )
     _Server(config).run()
 
@@ -173,6 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = _build_parser().parse_args(argv)
         if args.command == "keys":
             _cmd_keys(args)
+        elif args.command == "studies":
+            _cmd_studies(args)
+        elif args.command == "prune":
+            _cmd_prune(args)
         elif args.command == "migrate":
             settings = _settings(args)
             _engine(settings).dispose()

@@ -38,6 +38,15 @@ class Settings(BaseSettings):
         300 x 200 cells). The core keeps only per-point summaries of a sweep.
     max_study_cost
         Samples x cells of one study (its computing time; memory is bounded per chunk).
+    worker_memory_mb
+        Address space (``RLIMIT_AS``) of every process-pool worker, MB; a task that needs more
+        fails with a message naming this setting, the worker and the server live on. ``0``: no
+        limit. An idle worker with the model loaded maps about 400 MB.
+    shutdown_timeout_s
+        On ``SIGTERM`` the server exits within this time: requests still running are cut, the
+        workers are killed, and unfinished studies resume at the next start.
+    log_format
+        ``text`` (time, level, logger, message) or ``json`` (one object a line).
     """
 
     model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
@@ -64,6 +73,8 @@ class Settings(BaseSettings):
     max_sync_requests: int | None = Field(default=None, ge=1)  # default: half the workers (at least 1)
     sync_timeout_s: float = Field(default=120.0, gt=0, le=86400)
     shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)
+    worker_memory_mb: int = Field(default=2048, ge=0, le=2**30)
+    log_format: Literal["text", "json"] = "text"
 
     def sync_limit(self) -> int:
         """Synchronous requests computing at once: ``max_sync_requests``, else half the workers (at least 1)."""

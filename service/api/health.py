@@ -9,7 +9,6 @@ from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
 from starlette.concurrency import run_in_threadpool
 
-from ..jobs.runners import ping
 from ..schemas import ErrorPublic, HealthPublic
 from .deps import CurrentKey, ManagerDep, SessionsDep
 
@@ -31,7 +30,7 @@ async def healthz() -> HealthPublic:
     responses={503: {"model": HealthPublic, "description": "database or executor unreachable"}},
 )
 async def readyz(sessions: SessionsDep, manager: ManagerDep) -> JSONResponse:
-    """The database answers a query and the executor runs a task."""
+    """The database answers a query and the executor has live workers (a busy one counts)."""
     checks: dict[str, str] = {}
 
     def db() -> None:
@@ -44,7 +43,8 @@ async def readyz(sessions: SessionsDep, manager: ManagerDep) -> JSONResponse:
     except Exception as exc:
         checks["database"] = f"unreachable: {type(exc).__name__}: {exc}".splitlines()[0]
     try:
-        await asyncio.wait_for(run_in_threadpool(ping, manager.runner, 10.0), timeout=11.0)
+        # Not a task: behind a large study it would wait for a free worker (readiness failed under load).
+        await asyncio.wait_for(run_in_threadpool(manager.runner.check), timeout=11.0)
         checks["executor"] = "ok"
     except Exception as exc:
         checks["executor"] = f"unreachable: {type(exc).__name__}: {exc}".splitlines()[0]

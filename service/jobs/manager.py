@@ -239,7 +239,8 @@ class JobManager:
         self.runner = runner
         self.sync = SyncWork(runner, limit=sync_limit, timeout_s=sync_timeout_s)
         self._on_write = on_write
-        self._slots = _Slots(self.chunks_in_flight_limit)
+        self._slots: dict[int, _Slots] = {}  # per API key: one key's studies cannot take every slot
+        self._stopping = False
         self._tasks: dict[str, asyncio.Task[None]] = {}
         self._db_thread = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-db")
         self._writer = _ChunkWriter(self._save_chunks, self._db)
@@ -249,13 +250,24 @@ class JobManager:
         self._db_retry_s = db_retry_s
 
     def chunks_in_flight_limit(self) -> int:
-        """Chunks kept in flight now: twice the runner's current parallelism."""
+        """Chunks one API key keeps in flight now: twice the runner's current parallelism.
+
+        Each key has its own slots; the runner shares its workers between the keys in turn
+        (:class:`.pool.WorkerPool`), so a key's large study cannot hold every worker while
+        another key's work waits.
+        """
         return max(1, 2 * self.runner.parallelism)
+
+    def _key_slots(self, key_id: int) -> _Slots:
+        slots = self._slots.get(key_id)
+        if slots is None:
+            slots = self._slots[key_id] = _Slots(self.chunks_in_flight_limit)
+        return slots
 
     @property
     def chunks_in_flight(self) -> int:
-        """Chunks submitted to the runner and not yet returned."""
-        return self._slots.used
+        """Chunks submitted to the runner and not yet returned (all keys)."""
+        return sum(s.used for s in self._slots.values())
 
     async def _db(self, fn: Callable[..., T], /, *args: Any) -> T:
         """Run ``fn(*args)`` on the manager's database thread; wait for a database that is away.
@@ -328,6 +340,7 @@ class JobManager:
 
     async def stop(self) -> None:
         """Stop all studies; they stay active in the database and resume at the next start."""
+        self._stopping = True  # running chunks are abandoned with the workers (the runner closes next)
         tasks = list(self._tasks.values())
         for t in tasks:
             t.cancel()
@@ -367,6 +380,8 @@ class JobManager:
         started = study.status == "running"
         size = study.chunk_samples
         n = int(study.samples)
+        slots = self._key_slots(int(study.key_id))
+        owner = f"key:{study.key_id}"
         async with asyncio.TaskGroup() as group:
             for index, (mu, sigma_mpa, patch_mm) in enumerate(grid):
                 if index in done_points:
@@ -378,25 +393,35 @@ class JobManager:
                 if not missing:
                     if not started:
                         started = await self._start(study_id)
-                    group.create_task(self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n))
+                    group.create_task(self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n, owner))
                     continue
                 for a in missing:
-                    await self._slots.acquire()
+                    await slots.acquire()
                     if not started:
                         try:
                             started = await self._start(study_id)
                         except BaseException:
-                            self._slots.release()
+                            slots.release()
                             raise
                     b = min(n, a + size)
                     # The slot is freed exactly once: by the chunk when its task returns, or when the
                     # task ends without having run (cancelled before its first step, e.g. because
                     # another chunk of the study failed), which would otherwise leak the slot.
-                    release = _Once(self._slots.release)
+                    release = _Once(slots.release)
                     try:
                         task = group.create_task(
                             self._chunk(
-                                study_id, index, (mu, sigma_mpa, patch_mm), params, point, a, b, study, state, release
+                                study_id,
+                                index,
+                                (mu, sigma_mpa, patch_mm),
+                                params,
+                                point,
+                                a,
+                                b,
+                                study,
+                                state,
+                                release,
+                                owner,
                             )
                         )
                     except BaseException:
@@ -421,10 +446,11 @@ class JobManager:
         study: Any,
         state: dict[str, int],
         release: Callable[[], None],
+        owner: str,
     ) -> None:
         try:
-            fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
-            data: bytes = await _outcome(fut)
+            fut = self.runner.submit_for(owner, sample_chunk, params, point, a, b, tolerance=study.tolerance)
+            data: bytes = await self._outcome_or_stop(fut)
         finally:
             release()
         if not await self._writer.save(store.ChunkData(study_id, index, a, b, data)):
@@ -433,10 +459,23 @@ class JobManager:
         self.rate.add(b - a)
         state["remaining"] -= 1
         if state["remaining"] == 0:
-            await self._finish_point(study_id, index, coords, point.n_samples)
+            await self._finish_point(study_id, index, coords, point.n_samples, owner)
+
+    async def _outcome_or_stop(self, fut: concurrent.futures.Future[T]) -> T:
+        """:func:`_outcome`; when the study is cancelled meanwhile, its task is stopped in its worker.
+
+        A cancelled study's running chunks end within seconds (their workers are killed and
+        replaced), not when they would have finished. At shutdown the runner kills every worker.
+        """
+        try:
+            return await _outcome(fut)
+        except asyncio.CancelledError:
+            if not self._stopping:
+                self.runner.stop(fut)
+            raise
 
     async def _finish_point(
-        self, study_id: str, index: int, coords: tuple[float, float, float], n_samples: int
+        self, study_id: str, index: int, coords: tuple[float, float, float], n_samples: int, owner: str
     ) -> None:
         chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
         if sum(c.stop - c.start for c in chunks) != n_samples:
@@ -450,12 +489,12 @@ class JobManager:
             try:
                 layout = await asyncio.to_thread(write_chunk_file, path, encoded)
                 del encoded
-                result = await _outcome(self.runner.submit(summarise_chunk_file, path, layout))
+                result = await self._outcome_or_stop(self.runner.submit_for(owner, summarise_chunk_file, path, layout))
             finally:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
-            result = await _outcome(self.runner.submit(summarise_chunks, encoded))
+            result = await self._outcome_or_stop(self.runner.submit_for(owner, summarise_chunks, encoded))
         stored = await self._db(self._write, store.finish_point, study_id, index, coords, result)
         if not stored:
             raise _StoppedError(study_id)

@@ -16,15 +16,13 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import logging
-import multiprocessing
 import operator
-import os
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol, TypeVar
 
 from ..settings import Settings
+from .pool import WorkerPool
 
 __all__ = ["DaskRunner", "InlineRunner", "ProcessRunner", "Runner", "open_runner", "ping"]
 
@@ -55,6 +53,20 @@ class Runner(Protocol):
         """Schedule ``fn(*args, **kwargs)``; the future holds its result or exception."""
         ...
 
+    def submit_for(
+        self, owner: str, fn: Callable[..., T], /, *args: Any, **kwargs: Any
+    ) -> concurrent.futures.Future[T]:
+        """:meth:`submit` on behalf of ``owner`` (a runner that can shares its workers fairly between owners)."""
+        ...
+
+    def stop(self, future: concurrent.futures.Future[Any]) -> None:
+        """Stop the task of ``future`` if the runner can (cancel it, or end it while it runs)."""
+        ...
+
+    def check(self) -> None:
+        """Raise when the runner cannot run tasks (cheap; does not wait for a free worker)."""
+        ...
+
 
 class InlineRunner:
     """Run tasks one at a time in a thread of the service process (for tests)."""
@@ -69,157 +81,62 @@ class InlineRunner:
         """Schedule ``fn(*args, **kwargs)`` on the runner's thread."""
         return self._pool.submit(fn, *args, **kwargs)
 
+    def submit_for(
+        self, owner: str, fn: Callable[..., T], /, *args: Any, **kwargs: Any
+    ) -> concurrent.futures.Future[T]:
+        """:meth:`submit` (one thread: no sharing to arrange)."""
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def stop(self, future: concurrent.futures.Future[Any]) -> None:
+        """Cancel the task if it has not started (a running one ends by itself)."""
+        future.cancel()
+
+    def check(self) -> None:
+        """Always ready."""
+
     def close(self) -> None:
         """Stop the thread (pending tasks are cancelled)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _watch_parent(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(0.25)
-    os._exit(1)  # the service died (even by kill -9): do not live on as an orphan
-
-
-def _init_worker(parent: int) -> None:
-    """Initializer of a pool worker: lower priority, and exit when the service process is gone."""
-    os.nice(10)  # workers run at a lower priority so that the API stays responsive while they compute
-    threading.Thread(target=_watch_parent, args=(parent,), name="squeal-parent-watch", daemon=True).start()
-
-
-class _Resubmitted(concurrent.futures.Future[T]):
-    """The future of a task that may be resubmitted: cancelled only while its current attempt is.
-
-    A task that has started in a worker cannot be cancelled, so neither can this future (its
-    callers, e.g. the synchronous requests' cap, rely on a cancelled task not running).
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.current: list[concurrent.futures.Future[T]] = []
-        self.cancel_requested = False
-
-    def cancel(self) -> bool:
-        self.cancel_requested = True
-        for inner in list(self.current):
-            if not inner.cancel():
-                return False
-        return super().cancel()
-
-
 class ProcessRunner:
-    """Run tasks in a local pool of ``workers`` processes (started with ``spawn``, niceness +10).
+    """Run tasks in the service's own pool of ``workers`` processes (:class:`.pool.WorkerPool`).
 
-    A worker that dies (killed, out of memory) breaks the whole pool and fails every task in it
-    with ``BrokenProcessPool``: the runner then replaces the pool and resubmits those tasks, up to
-    ``retries`` times per task (a task that kills its worker every time fails in the end). Workers
-    exit by themselves when the service process dies.
+    Tasks are queued per owner and the workers taken in turn; a worker that dies (killed, out of
+    memory) costs only its own task, which runs again up to ``retries`` times (a task that kills
+    its worker every time fails in the end, with a message saying so); each worker lives under an
+    address-space limit of ``memory_limit_mb``; workers exit by themselves when the service
+    process dies, and are killed (their work abandoned) when the runner closes.
     """
 
-    def __init__(self, workers: int, *, retries: int = 3) -> None:
-        self._workers = workers
-        self._retries = retries
-        self._lock = threading.Lock()
-        self._pool = self._new_pool()
+    def __init__(self, workers: int, *, retries: int = 3, memory_limit_mb: int | None = None) -> None:
+        limit = memory_limit_mb * 2**20 if memory_limit_mb else None
+        self.pool = WorkerPool(workers, retries=retries, memory_limit_bytes=limit)
         self.parallelism = workers
         self.shares_files = True
         self.same_host = True
-        self.pools_replaced = 0
-        self._closed = False
-        self._repairer = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="squeal-pool-repair")
-
-    def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
-        return concurrent.futures.ProcessPoolExecutor(
-            max_workers=self._workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker,
-            initargs=(os.getpid(),),
-        )
-
-    def _replace(self, broken: concurrent.futures.ProcessPoolExecutor) -> None:
-        with self._lock:
-            if self._pool is broken and not self._closed:
-                log.warning("a worker process died; replacing the process pool and resubmitting its tasks")
-                broken.shutdown(wait=False, cancel_futures=True)
-                self._pool = self._new_pool()
-                self.pools_replaced += 1
-
-    def _pool_submit(
-        self, fn: Callable[..., T], args: Any, kwargs: Any
-    ) -> tuple[concurrent.futures.ProcessPoolExecutor, concurrent.futures.Future[T]]:
-        while True:
-            with self._lock:
-                if self._closed:
-                    raise RuntimeError("the process pool is closed")
-                pool = self._pool
-                try:
-                    return pool, pool.submit(fn, *args, **kwargs)
-                except concurrent.futures.process.BrokenProcessPool:
-                    pass
-            self._replace(pool)
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> concurrent.futures.Future[T]:
-        """Schedule ``fn(*args, **kwargs)`` on the pool; resubmitted when a worker dies under it."""
-        out: _Resubmitted[T] = _Resubmitted()
-        current = out.current
+        """Schedule ``fn(*args, **kwargs)`` in the shared lane (``owner`` ``""``)."""
+        return self.pool.submit("", fn, *args, **kwargs)
 
-        def attempt(n: int) -> None:
-            pool, inner = self._pool_submit(fn, args, kwargs)
-            current[:] = [inner]
+    def submit_for(
+        self, owner: str, fn: Callable[..., T], /, *args: Any, **kwargs: Any
+    ) -> concurrent.futures.Future[T]:
+        """Schedule ``fn(*args, **kwargs)`` in ``owner``'s lane (owners share the workers in turn)."""
+        return self.pool.submit(owner, fn, *args, **kwargs)
 
-            def done(f: concurrent.futures.Future[T]) -> None:
-                if f.cancelled():
-                    if out.cancel_requested:
-                        out.cancel()
-                    elif n < self._retries:
-                        # Cancelled by the pool, not by the caller (a broken pool shut down while it is
-                        # replaced): run it again, or a chunk reported cancelled would stall its study.
-                        self._repairer.submit(resubmit, n + 1)
-                    elif out.set_running_or_notify_cancel():
-                        out.set_exception(RuntimeError(f"the task was cancelled by its process pool {n + 1} times"))
-                    return
-                exc = f.exception()
-                if isinstance(exc, concurrent.futures.process.BrokenProcessPool) and n < self._retries:
-                    # This runs on the broken pool's own management thread: repair from another one.
-                    self._repairer.submit(retry, pool, n + 1)
-                    return
-                if not out.set_running_or_notify_cancel():
-                    return
-                if exc is not None:
-                    out.set_exception(exc)
-                else:
-                    out.set_result(f.result())
+    def stop(self, future: concurrent.futures.Future[Any]) -> None:
+        """Cancel the task if it waits; kill its worker (replaced at once) if it runs."""
+        self.pool.stop(future)
 
-            inner.add_done_callback(done)
-
-        def retry(broken: concurrent.futures.ProcessPoolExecutor, n: int) -> None:
-            self._replace(broken)
-            resubmit(n)
-
-        def resubmit(n: int) -> None:
-            if out.cancelled():
-                return
-            try:
-                attempt(n)
-            except RuntimeError as exc:  # closed meanwhile
-                if out.set_running_or_notify_cancel():
-                    out.set_exception(exc)
-
-        def cancel(f: concurrent.futures.Future[T]) -> None:
-            if f.cancelled():
-                for inner in current:
-                    inner.cancel()
-
-        out.add_done_callback(cancel)
-        attempt(0)
-        return out
+    def check(self) -> None:
+        """Raise unless the pool has a live worker (busy ones count: readiness needs no free worker)."""
+        self.pool.check()
 
     def close(self) -> None:
-        """Stop the worker processes (pending tasks are cancelled)."""
-        with self._lock:
-            self._closed = True
-            pool = self._pool
-        pool.shutdown(wait=True, cancel_futures=True)
-        self._repairer.shutdown(wait=True)
+        """Kill the worker processes; queued and running tasks fail (their work is abandoned)."""
+        self.pool.close()
 
 
 class DaskRunner:
@@ -282,6 +199,21 @@ class DaskRunner:
         dask_future.add_done_callback(_done)
         return out
 
+    def submit_for(
+        self, owner: str, fn: Callable[..., T], /, *args: Any, **kwargs: Any
+    ) -> concurrent.futures.Future[T]:
+        """:meth:`submit` (the Dask scheduler places the tasks)."""
+        return self.submit(fn, *args, **kwargs)
+
+    def stop(self, future: concurrent.futures.Future[Any]) -> None:
+        """Cancel the task (Dask releases it; a running one's result is dropped)."""
+        future.cancel()
+
+    def check(self) -> None:
+        """Raise unless the scheduler answers and has worker threads."""
+        if self._count_threads() < 1:
+            raise RuntimeError("the Dask cluster has no workers")
+
     def close(self) -> None:
         """Disconnect from the cluster."""
         self._closed.set()
@@ -305,7 +237,7 @@ def open_runner(settings: Settings) -> Iterator[InlineRunner | ProcessRunner | D
             raise ValueError("SQUEAL_RUNNER=dask needs SQUEAL_DASK_SCHEDULER (e.g. tcp://scheduler:8786)")
         runner = DaskRunner(settings.dask_scheduler)
     elif kind == "process":
-        runner = ProcessRunner(settings.workers)
+        runner = ProcessRunner(settings.workers, memory_limit_mb=settings.worker_memory_mb or None)
     else:
         runner = InlineRunner()
     try:

@@ -30,6 +30,7 @@ __all__ = [
     "StudyLimitError",
     "StudyRecord",
     "StudySpec",
+    "cancel_key_studies",
     "cancel_study",
     "chunk_ranges",
     "count_by_status",
@@ -47,6 +48,7 @@ __all__ = [
     "load_chunks",
     "partial_samples",
     "point_results",
+    "prune_studies",
     "read_study",
     "revoke_key",
     "save_chunks",
@@ -351,6 +353,43 @@ def cancel_study(sessions: Sessions, study_id: str, key_id: int) -> StudyRecord 
         )
     record = read_study(sessions, study_id)
     return record if record is not None and record.key_id == key_id else None
+
+
+def cancel_key_studies(sessions: Sessions, key_id: int) -> list[str]:
+    """Cancel every queued or running study of key ``key_id``; return their ids.
+
+    A running server stops driving them at its next write of each (within a chunk's time).
+    """
+    with sessions.begin() as s:
+        ids = list(s.scalars(select(Study.id).where(Study.key_id == key_id, Study.status.in_(ACTIVE))))
+        if ids:
+            s.execute(
+                update(Study)
+                .where(Study.id.in_(ids), Study.status.in_(ACTIVE))
+                .values(status="cancelled", finished_at=utcnow())
+            )
+    return ids
+
+
+def prune_studies(sessions: Sessions, before: datetime, statuses: Sequence[str]) -> int:
+    """Delete the studies in ``statuses`` (finished ones only) that finished before ``before``.
+
+    Their point results and stored chunks go with them. Returns how many studies were deleted.
+    """
+    bad = set(statuses) - set(TERMINAL)
+    if bad:
+        raise ValueError(f"only finished studies can be pruned ({', '.join(TERMINAL)}), not {sorted(bad)}")
+    with sessions.begin() as s:
+        ids = list(s.scalars(select(Study.id).where(Study.status.in_(list(statuses)), Study.finished_at < before)))
+        for batch in _batches(ids, 500):
+            s.execute(delete(SampleChunk).where(SampleChunk.study_id.in_(batch)))
+            s.execute(delete(PointResult).where(PointResult.study_id.in_(batch)))
+            s.execute(delete(Study).where(Study.id.in_(batch)))
+    return len(ids)
+
+
+def _batches(items: Sequence[str], n: int) -> list[list[str]]:
+    return [list(items[i : i + n]) for i in range(0, len(items), n)]
 
 
 def unfinished_study_ids(sessions: Sessions) -> list[str]:

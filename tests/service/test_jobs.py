@@ -213,54 +213,6 @@ async def test_database_calls_wait_for_the_database_then_give_up(sessions: store
         runner.close()
 
 
-def test_a_process_pool_task_that_has_started_cannot_be_cancelled() -> None:
-    import time
-
-    from service.jobs.runners import ProcessRunner
-
-    runner = ProcessRunner(1)
-    try:
-        first = runner.submit(time.sleep, 3.0)
-        deadline = time.monotonic() + 60
-        while not first.current[0].running():  # type: ignore[attr-defined]  # handed to the worker
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
-        second = runner.submit(time.sleep, 0.0)  # handed to the pool's call queue: it cannot be cancelled
-        third = runner.submit(time.sleep, 0.0)  # waiting in the pool's own queue
-        time.sleep(0.5)
-        # A started task runs on: its future is not cancelled (the sync cap frees its slot when it ends).
-        assert not first.cancel() and not first.cancelled()
-        assert third.cancel() and third.cancelled()
-        assert first.result(timeout=60) is None and second.result(timeout=60) is None
-    finally:
-        runner.close()
-
-
-def test_a_task_cancelled_by_its_pool_is_run_again_not_reported_cancelled() -> None:
-    """Only the caller may cancel a task: one that its pool cancels (e.g. the broken pool being shut
-    down while a worker is replaced) runs again. A chunk reported cancelled would leave its study
-    running for ever (the study's task group ignores a cancelled child)."""
-    import time
-
-    from service.jobs.runners import ProcessRunner
-
-    runner = ProcessRunner(1)
-    try:
-        first = runner.submit(time.sleep, 1.0)
-        deadline = time.monotonic() + 60
-        while not first.current[0].running():  # type: ignore[attr-defined]
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
-        runner.submit(time.sleep, 0.0)  # fills the pool's call queue
-        waiting = runner.submit(abs, -7)  # waits in the pool's own queue
-        time.sleep(0.2)
-        assert waiting.current[0].cancel()  # type: ignore[attr-defined]  # the pool's side, not the caller's
-        assert waiting.result(timeout=60) == 7
-        assert not waiting.cancelled()
-    finally:
-        runner.close()
-
-
 async def test_a_chunk_cancelled_by_the_executor_fails_its_study_instead_of_stalling_it() -> None:
     import concurrent.futures
 

@@ -1,0 +1,110 @@
+"""Admin commands of ``squeal-service``: ``prune`` (retention) and ``studies cancel --key``."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select, update
+
+from service.cli import main
+from service.db import make_engine, make_sessionmaker, migrate
+from service.jobs import store
+from service.models import PointResult, SampleChunk, Study, utcnow
+
+from .conftest import SMALL
+
+pytestmark = pytest.mark.service
+
+
+def _db(tmp_path: Path) -> tuple[str, store.Sessions, int, int]:
+    url = f"sqlite:///{tmp_path / 'admin.db'}"
+    engine = make_engine(url)
+    migrate(engine)
+    sessions = make_sessionmaker(engine)
+    a = store.create_key(sessions, "a")[0].id
+    b = store.create_key(sessions, "b")[0].id
+    return url, sessions, a, b
+
+
+def _study(sessions: store.Sessions, key_id: int, status: str, age_days: float) -> str:
+    spec = store.StudySpec(
+        preset="paper",
+        params=SMALL,
+        grid={"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
+        samples=1024,
+        seed=1,
+        tolerance=1e-9,
+        chunk_samples=1024,
+    )
+    study, _ = store.create_study(sessions, key_id, spec, request_hash="h", idempotency_key=None, max_active=100)
+    when = utcnow() - timedelta(days=age_days)
+    with sessions.begin() as s:
+        s.execute(update(Study).where(Study.id == study.id).values(status=status, finished_at=when))
+        if status != "succeeded":
+            s.add(SampleChunk(study_id=study.id, point_index=0, start=0, stop=1024, data=b"x"))
+        else:
+            s.add(PointResult(study_id=study.id, index=0, mu=0.3, sigma_mpa=300.0, patch_mm=2.0, result={}))
+    return study.id
+
+
+def _ids(sessions: store.Sessions) -> set[str]:
+    with sessions() as s:
+        return set(s.scalars(select(Study.id)))
+
+
+def _rows(sessions: store.Sessions, table: type) -> int:
+    with sessions() as s:
+        return int(s.scalar(select(func.count()).select_from(table)) or 0)
+
+
+def test_prune_deletes_old_finished_studies_of_the_statuses_asked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url, sessions, a, _ = _db(tmp_path)
+    old_cancelled = _study(sessions, a, "cancelled", 40)
+    old_failed = _study(sessions, a, "failed", 40)
+    old_ok = _study(sessions, a, "succeeded", 40)
+    new_cancelled = _study(sessions, a, "cancelled", 1)
+    running = _study(sessions, a, "running", 40)
+    assert main(["prune", "--older-than", "30", "--status", "cancelled,failed", "--database-url", url]) == 0
+    assert "deleted 2 studies" in capsys.readouterr().out
+    assert _ids(sessions) == {old_ok, new_cancelled, running}
+    assert _rows(sessions, SampleChunk) == 2  # the new cancelled one's and the running one's
+    assert main(["prune", "--older-than", "30", "--database-url", url]) == 0  # every finished status
+    assert _ids(sessions) == {new_cancelled, running} and _rows(sessions, PointResult) == 0
+    assert {old_cancelled, old_failed}.isdisjoint(_ids(sessions))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--older-than", "0"], "days must be > 0"),
+        (["--older-than", "nan"], "days must be > 0"),
+        (["--older-than", "ten"], "not a number"),
+        (["--older-than", "3", "--status", "running"], "queued and running studies are kept"),
+    ],
+)
+def test_prune_rejects_bad_arguments(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    url, *_ = _db(tmp_path)
+    assert main(["prune", *args, "--database-url", url]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_studies_cancel_by_key_cancels_only_that_keys_active_studies(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url, sessions, a, b = _db(tmp_path)
+    mine = [_study(sessions, a, "running", 0), _study(sessions, a, "queued", 0)]
+    done = _study(sessions, a, "succeeded", 0)
+    other = _study(sessions, b, "running", 0)
+    assert main(["studies", "cancel", "--key", str(a), "--database-url", url]) == 0
+    assert "cancelled 2 studies" in capsys.readouterr().out
+    with sessions() as s:
+        status = {i: st for i, st in s.execute(select(Study.id, Study.status)).all()}
+    assert [status[i] for i in mine] == ["cancelled", "cancelled"]
+    assert (status[done], status[other]) == ("succeeded", "running")
+    assert main(["studies", "cancel", "--key", "x", "--database-url", url]) == 2
