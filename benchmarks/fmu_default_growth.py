@@ -2,7 +2,8 @@
 
 Builds the four FMUs (or takes FMU files as arguments), runs each with fmpy's ``simulate_fmu`` at
 the model description's default experiment (0 to 0.02 s, steps of 1e-5 s, the defaults: mu = 0.3,
-paper preset, 1e-6 m initial disc displacement) and prints
+paper preset, 1e-6 m initial disc displacement, response_model 'linear' where the FMU has it)
+and prints
 
 - the growth of |y_d| at the last communication point over the start, and
 - the growth of the envelope: max |y_d| over the last period of the unstable mode, over the start.
@@ -17,12 +18,14 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 
 
 def growth(path: Path) -> tuple[float, float, float]:
     """``(|y_d(end)| / y0, max |y_d| over the last period / y0, unstable frequency in Hz)``."""
-    result = simulate_fmu(str(path), output=["disc_displacement_m", "unstable_frequency_hz"])
+    names = {v.name for v in read_model_description(str(path)).modelVariables}
+    start = {"response_model": "linear"} if "response_model" in names else {}  # the linearised response
+    result = simulate_fmu(str(path), start_values=start, output=["disc_displacement_m", "unstable_frequency_hz"])
     t, y = result["time"], np.abs(result["disc_displacement_m"])
     frequency = float(result["unstable_frequency_hz"][-1])
     last_period = t >= t[-1] - 1.0 / frequency

@@ -9,6 +9,9 @@ process (the paper preset, 300 x 200 springs), and times ``setReal(mu)`` + ``doS
 - ``inputs constant``: the same inputs and step size (cached analysis and exponential);
 - ``mu cycles``: 50 friction values visited in turn (the exponential cache hits).
 
+each with both time responses (``response_model``): ``linear`` and the default ``nonlinear``
+(the transient of spec section 15 advanced over the step, kink to kink).
+
 Run: ``.venv/bin/python benchmarks/fmu_dostep.py [--steps N]``.
 """
 
@@ -27,7 +30,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmu.build import build_fmus
 
 
-def _instance(path: Path, version: int) -> tuple[object, int]:
+def _instance(path: Path, version: int, model: str) -> tuple[object, int]:
     md = read_model_description(str(path))
     unzipdir = extract(str(path))
     kw = {
@@ -44,22 +47,26 @@ def _instance(path: Path, version: int) -> tuple[object, int]:
     else:
         fmu.instantiate()
         fmu.enterInitializationMode()
+    model_vr = next(v.valueReference for v in md.modelVariables if v.name == "response_model")
+    fmu.setString([model_vr], [model])
     fmu.exitInitializationMode()
     mu_vr = next(v.valueReference for v in md.modelVariables if v.name == "mu")
     return fmu, mu_vr
 
 
-def _time_steps(fmu: object, version: int, mu_vr: int, mus: list[float], dt: float) -> list[float]:
+def _time_steps(
+    fmu: object, version: int, mu_vr: int, mus: list[float], dt: float, t: float
+) -> tuple[list[float], float]:
+    """Step times (s) and the FMU's time after them (each step starts where the last one ended)."""
     set_mu = fmu.setReal if version == 2 else fmu.setFloat64  # type: ignore[attr-defined]
     times = []
-    t = 0.0
     for mu in mus:
         start = time.perf_counter()
         set_mu([mu_vr], [mu])
         fmu.doStep(t, dt)  # type: ignore[attr-defined]
         times.append(time.perf_counter() - start)
         t += dt
-    return times
+    return times, t
 
 
 def main() -> None:
@@ -75,17 +82,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         paths = dict(zip((2, 3), build_fmus(Path(tmp)), strict=True))
         print(f"doStep cost, paper preset (nx x nz = 300 x 200), {n} steps per case, dt = {dt} s")
-        print(f"{'FMU':8s} {'case':16s} {'median_ms':>10s} {'p90_ms':>8s} {'max_ms':>8s}")
+        print(f"{'FMU':8s} {'response':10s} {'case':16s} {'median_ms':>10s} {'p90_ms':>8s} {'max_ms':>8s}")
         for version, path in paths.items():
-            fmu, mu_vr = _instance(path, version)
-            _time_steps(fmu, version, mu_vr, cases["mu cycles"][:100], dt)  # warm up
-            for case, mus in cases.items():
-                times = sorted(_time_steps(fmu, version, mu_vr, mus, dt))
-                median = statistics.median(times) * 1e3
-                p90 = times[int(0.9 * len(times))] * 1e3
-                print(f"FMI {version}.0  {case:16s} {median:10.3f} {p90:8.3f} {times[-1] * 1e3:8.3f}")
-            fmu.terminate()  # type: ignore[attr-defined]
-            fmu.freeInstance()  # type: ignore[attr-defined]
+            for model in ("linear", "nonlinear"):
+                fmu, mu_vr = _instance(path, version, model)
+                t = _time_steps(fmu, version, mu_vr, cases["mu cycles"][:100], dt, 0.0)[1]  # warm up
+                for case, mus in cases.items():
+                    times, t = _time_steps(fmu, version, mu_vr, mus, dt, t)
+                    times.sort()
+                    median = statistics.median(times) * 1e3
+                    p90 = times[int(0.9 * len(times))] * 1e3
+                    print(f"FMI {version}.0  {model:10s} {case:16s} {median:10.3f} {p90:8.3f} {times[-1] * 1e3:8.3f}")
+                fmu.terminate()  # type: ignore[attr-defined]
+                fmu.freeInstance()  # type: ignore[attr-defined]
 
 
 if __name__ == "__main__":

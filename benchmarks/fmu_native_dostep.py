@@ -4,7 +4,9 @@ Builds the pythonfmu FMI 2.0 FMU and the native (C) FMI 2.0 and FMI 3.0 FMUs int
 folder, instantiates each through fmpy in this process (paper preset, 300 x 200 springs) and
 times the ``doStep`` call alone after setting a new friction coefficient each step (a new
 equilibrium, eigen-analysis and matrix exponential every step), in one run so the ratio is
-measured on the same machine state. ``setReal``/``setFloat64`` is timed separately. fmpy's
+measured on the same machine state. ``setReal``/``setFloat64`` is timed separately. The
+pythonfmu FMU runs with ``response_model = linear``, the native FMUs' response (they have no
+nonlinear transient yet). fmpy's
 ctypes call overhead (a few microseconds) is part of every number.
 
 Run: ``.venv/bin/python benchmarks/fmu_native_dostep.py [--steps N] [--python-steps M]``.
@@ -40,6 +42,9 @@ def _instance(path: Path, version: int) -> tuple[Any, int]:
     if version == 2:
         fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
+    model = [v.valueReference for v in md.modelVariables if v.name == "response_model"]
+    if model:  # the pythonfmu FMUs: the linearised response, the native FMUs' only one so far
+        fmu.setString(model, ["linear"])
     fmu.exitInitializationMode()
     mu_vr = next(v.valueReference for v in md.modelVariables if v.name == "mu")
     return fmu, mu_vr

@@ -13,6 +13,15 @@ linear, so its size is arbitrary: when ``|y_d|`` or ``|y_p|`` would exceed
 is set (inside lock-in it would otherwise grow without bound and overflow); a step
 whose exponential itself overflows fails with :class:`ResponseOverflowError`.
 
+With ``response_model = 'nonlinear'`` (the default) the time response is instead the
+core's nonlinear transient (:mod:`squeal_model.transient`, spec section 15): the state
+``(q, q')`` and its run of spring columns in contact start at the static equilibrium of the
+initial inputs plus ``initial_disc_displacement_m`` and are carried from step to step by
+:func:`squeal_model.transient.advance_transient` with the master's ``mu`` and ``u`` held over
+the step (exact, kink to kink: no step-size error). The displacement outputs are about the
+static equilibrium of the current inputs. A state that is not finite after a step fails
+that step (:class:`ResponseOverflowError`); ``response_saturated`` stays false.
+
 The unit never logs nor knows FMI statuses: it raises :class:`squeal_model.SquealError`
 subclasses, which the slaves turn into an FMI status and a log message.
 """
@@ -43,9 +52,10 @@ from squeal_model._checks import real, whole
 from squeal_model.field_source import ArrayField, FileField, PatchField
 from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
 from squeal_model.response import state_matrix, transition_matrix
+from squeal_model.transient import TransientState, TransientSystem, advance_transient
 
 from ._blas import single_threaded_blas
-from .variables import INPUTS, MAX_CELLS, OUTPUTS
+from .variables import ALL_OUTPUTS, INPUTS, MAX_CELLS
 
 __all__ = [
     "MAX_CELLS",
@@ -68,10 +78,15 @@ _DEFAULTS: dict[str, Any] = {
     "instability_tolerance": DEFAULT_INSTABILITY_TOLERANCE,
     "initial_disc_displacement_m": 1e-6,
     "response_limit_m": 1.0,
+    "response_model": "nonlinear",
     "mu": 0.3,
 }
+#: The values of the parameter ``response_model``.
+RESPONSE_MODELS = ("linear", "nonlinear")
 _INPUT_NAMES = frozenset(v.name for v in INPUTS)
-_ZERO_OUTPUTS: dict[str, float | bool] = {v.name: (False if v.kind == "Boolean" else 0.0) for v in OUTPUTS}
+_ZERO_OUTPUTS: dict[str, float | bool] = {
+    v.name: (False if v.kind == "Boolean" else 0 if v.kind == "Integer" else 0.0) for v in ALL_OUTPUTS
+}
 
 
 class FmuStateError(SquealError, RuntimeError):
@@ -138,6 +153,10 @@ class SquealUnit:
         self._step_params: ModelParams | None = None
         self._A: np.ndarray | None = None
         self._expm: OrderedDict[tuple[float, float, float], np.ndarray] = OrderedDict()
+        self._nonlinear = True
+        self._system: TransientSystem | None = None
+        self._state: TransientState | None = None  # the nonlinear transient's state (absolute q, q')
+        self._q_eq = np.zeros(3)  # static equilibrium of the current inputs
 
     # -- variable access ----------------------------------------------------------------
     @property
@@ -240,8 +259,17 @@ class SquealUnit:
             raise InvalidParameterError(
                 "initial_disc_displacement_m", f"{d0:g} m exceeds response_limit_m = {limit:g} m"
             )
+        model = self._values["response_model"]
+        if not isinstance(model, str) or model not in RESPONSE_MODELS:
+            raise InvalidParameterError(
+                "response_model", f"must be one of {', '.join(map(repr, RESPONSE_MODELS))}, got {model!r}"
+            )
         field, params = self._make_field(params)
         self._params, self._field, self._tolerance, self._limit = params, field, tolerance, limit
+        self._nonlinear = model == "nonlinear"
+        self._system = TransientSystem(
+            params, column_stiffness(params, homogeneous_field(params) if field is None else field)
+        )
         self._config = self._configuration()
         self._key = None
         self._step_params = None
@@ -302,6 +330,11 @@ class SquealUnit:
             self._outputs["response_saturated"] = False
             with single_threaded_blas():
                 self._relinearise()
+                self._state = None
+                if self._nonlinear:
+                    assert self._system is not None
+                    mu, u = self._inputs()
+                    self._state = self._system.initial_state(float(mu), float(u), d0, self._q_eq)
         except Exception as exc:
             self.failure = str(exc) if isinstance(exc, SquealError) else f"{type(exc).__name__}: {exc}"
             raise
@@ -326,6 +359,7 @@ class SquealUnit:
         params = self._step_params
         analysis = analyse(params, mu=mu, modulus_pa=self._field, tolerance=self._tolerance)
         self._A, self._key = state_matrix(params, analysis.equilibrium.stiffness), key
+        self._q_eq = np.array(analysis.equilibrium.q, dtype=float)
         self._write_analysis(analysis)
 
     def _write_analysis(self, analysis: Analysis) -> None:
@@ -346,10 +380,26 @@ class SquealUnit:
         out["max_pressure_pa"] = eq.max_pressure_pa
 
     def _write_response(self) -> None:
-        x = self._x
-        self._outputs["disc_displacement_m"] = float(x[0])
-        self._outputs["pad_displacement_m"] = float(x[1])
-        self._outputs["pad_rotation_rad"] = float(x[2])
+        system = self._system
+        assert system is not None
+        if self._state is not None:  # nonlinear: the absolute state, shown about the current equilibrium
+            z, lo, hi = self._state.z, self._state.lo, self._state.hi
+            x = np.concatenate([z[:3] - self._q_eq, z[3:]])
+            q = z[:3]
+        else:  # linear: about the equilibrium, whose active set it keeps
+            x = self._x
+            q = self._q_eq + x[:3]
+            closed = np.flatnonzero(system.compression(self._q_eq) > 0)
+            lo, hi = (0, 0) if closed.size == 0 else (int(closed[0]), int(closed[-1]) + 1)
+        s0, s1, _ = system.sums(lo, hi)
+        out = self._outputs
+        out["disc_displacement_m"] = float(x[0])
+        out["pad_displacement_m"] = float(x[1])
+        out["pad_rotation_rad"] = float(x[2])
+        out["disc_velocity_m_per_s"] = float(x[3])
+        out["dynamic_normal_force_n"] = float(s0 * (q[0] - q[1]) - s1 * q[2])
+        out["contact_columns"] = hi - lo
+        out["dynamic_contact_length_m"] = (hi - lo) * system.params.dx_m
 
     def step(self, current_time: float, step_size: float) -> None:
         """Advance the time response from ``current_time`` by ``step_size`` (s).
@@ -362,7 +412,11 @@ class SquealUnit:
         InvalidParameterError, EquilibriumError
             The current inputs have no analysis (e.g. ``mu < 0``, total lift-off).
         ResponseOverflowError
-            The step is so long that ``expm(A dt)`` overflows.
+            The step is so long that ``expm(A dt)`` overflows, or the nonlinear state is not finite
+            after it.
+        SingularSystemError
+            A linear piece of the nonlinear transient is singular (a pad free on a support of zero
+            stiffness) or a column cannot settle.
 
         A failed step changes nothing: outputs, time and response keep their values.
         """
@@ -374,6 +428,9 @@ class SquealUnit:
             self.time, self._time_known = float(current_time), True  # no start time given: the first point is it
         check_step(self.time, current_time, step_size)
         outputs = dict(self._outputs)
+        if self._state is not None:
+            self._step_nonlinear(current_time, step_size, outputs)
+            return
         with single_threaded_blas():
             self._relinearise()
             assert self._key is not None and self._A is not None
@@ -404,6 +461,28 @@ class SquealUnit:
         self.time = current_time + step_size
         self._write_response()
 
+    def _step_nonlinear(self, current_time: float, step_size: float, outputs: dict[str, float | bool]) -> None:
+        """One step of the nonlinear transient with the current inputs held (spec section 15)."""
+        assert self._system is not None and self._state is not None
+        try:
+            with single_threaded_blas():
+                self._relinearise()
+                mu, u = self._inputs()
+                with np.errstate(over="ignore", invalid="ignore"):  # a non-finite state is reported below
+                    state = advance_transient(self._system, self._state, step_size, mu=mu, support_displacement_m=u)
+        except Exception:
+            self._outputs = outputs  # the step failed: the last good outputs remain
+            raise
+        if not (np.all(np.isfinite(state.z)) and math.isfinite(state.t_s)):
+            self._outputs = outputs
+            raise ResponseOverflowError(
+                f"the nonlinear transient is not finite after a step of {step_size:g} s from t = {current_time:g} s "
+                f"(mu = {mu:g}): the step was discarded, the state is the one before it"
+            )
+        self._state = state
+        self.time = current_time + step_size
+        self._write_response()
+
     # -- FMU state ----------------------------------------------------------------------
     def snapshot(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         """Everything needed to resume this instance, as a JSON-ready mapping with a format, version and checksum.
@@ -417,6 +496,9 @@ class SquealUnit:
             "outputs": dict(self._outputs),
             "time": self.time,
             "x": self._x.tolist(),
+            "transient": None
+            if self._state is None
+            else {"t": self._state.t_s, "z": self._state.z.tolist(), "lo": self._state.lo, "hi": self._state.hi},
             "initialised": self._initialised,
             "failure": self.failure,
             "fmi3": self.fmi3,
@@ -454,10 +536,18 @@ class SquealUnit:
             x = np.asarray(payload["x"], dtype=float)
             initialised, failure = bool(payload["initialised"]), payload["failure"]
             extra = dict(payload["extra"])
+            tr = payload["transient"]
+            transient = (
+                None
+                if tr is None
+                else TransientState(float(tr["t"]), np.asarray(tr["z"], dtype=float), int(tr["lo"]), int(tr["hi"]))
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise FmuStateError(f"the state is incomplete ({type(exc).__name__}: {exc})") from exc
         if x.shape != (6,) or set(outputs) != set(self._outputs):
             raise FmuStateError("the state is incomplete (response or outputs missing)")
+        if transient is not None and transient.z.shape != (6,):
+            raise FmuStateError("the state is incomplete (the nonlinear transient's state has not 6 values)")
         self._values, self._explicit, self._field_array = values, explicit, field_array
         self._outputs, self.time, self._x = outputs, time, x
         self._time_known = True
@@ -465,13 +555,15 @@ class SquealUnit:
         self._fixed = initialised or failure is not None
         if self._initialised and self._configuration() != self._config:
             self._build()
+        self._state = transient
         self._key = None  # re-linearise at the next step
         return extra
 
 
 #: ``format`` and ``version`` of the states of :meth:`SquealUnit.snapshot`.
 STATE_FORMAT = "squeal-fmu-state"
-STATE_VERSION = 1
+#: Version 2: the nonlinear transient's state (``transient``: time, ``(q, q')``, run of columns in contact).
+STATE_VERSION = 2
 
 
 def _checksum(payload: dict[str, Any]) -> str:

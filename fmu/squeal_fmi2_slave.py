@@ -88,7 +88,9 @@ class SquealPinOnDisc(Fmi2Slave):
                 self._fail(f"cannot set {name}: {describe(exc)}")
 
         if spec.causality == "output":
-            variability = Fmi2Variability.discrete if spec.kind == "Boolean" else Fmi2Variability.continuous
+            variability = (
+                Fmi2Variability.discrete if spec.kind in ("Boolean", "Integer") else Fmi2Variability.continuous
+            )
             return _TYPES[spec.kind](
                 spec.name,
                 causality=Fmi2Causality.output,

@@ -47,7 +47,7 @@ from fmu.slave_support import (
     model_version,
     state_from_bytes,
 )
-from fmu.variables import FMI3_ARRAYS, VARIABLES, VariableSpec
+from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, TRANSIENT_VARIABLES, VariableSpec
 
 _STRUCTURAL = ("nx", "nz")
 
@@ -97,7 +97,7 @@ class SquealPinOnDisc(Fmi3Slave):
             nested=False,
         )
         refs: dict[str, int] = {}
-        for spec in VARIABLES:
+        for spec in BASE_VARIABLES:
             variable = self._variable(spec)
             self.register_variable(variable, nested=False)
             refs[spec.name] = variable.value_reference
@@ -127,6 +127,8 @@ class SquealPinOnDisc(Fmi3Slave):
             ),
             nested=False,
         )
+        for spec in TRANSIENT_VARIABLES:  # after the arrays: the earlier value references stay
+            self.register_variable(self._variable(spec), nested=False)
 
     def _fail(self, message: str) -> None:
         """Report an error: as fmi3Error (squeal's wrapper), or only in the log (stock wrapper)."""
@@ -179,7 +181,9 @@ class SquealPinOnDisc(Fmi3Slave):
             )
         kind = {"Real": Float64, "Integer": Int32, "Boolean": Boolean, "String": String}[spec.kind]
         if spec.causality == "output":
-            variability = Fmi3Variability.discrete if spec.kind == "Boolean" else Fmi3Variability.continuous
+            variability = (
+                Fmi3Variability.discrete if spec.kind in ("Boolean", "Integer") else Fmi3Variability.continuous
+            )
             return kind(
                 spec.name,
                 causality=Fmi3Causality.output,

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 __all__ = [
+    "ALL_OUTPUTS",
+    "BASE_VARIABLES",
     "BELOW_ONE",
     "DEFAULT_EXPERIMENT",
     "FMI3_ARRAYS",
@@ -23,6 +25,7 @@ __all__ = [
     "OUTPUTS",
     "PARAMETERS",
     "POSITIVE_MINIMUM",
+    "TRANSIENT_VARIABLES",
     "UNIT_DEFINITIONS",
     "VARIABLES",
     "VariableSpec",
@@ -238,15 +241,16 @@ PARAMETERS: tuple[VariableSpec, ...] = (
         "parameter",
         "Real",
         "m",
-        "disc displacement about the static equilibrium at the start of the time response (m)",
+        "disc displacement about the static equilibrium at the start of the time response (m); with "
+        "response_model 'nonlinear' it must leave a column in contact",
     ),
     VariableSpec(
         "response_limit_m",
         "parameter",
         "Real",
         "m",
-        "saturation limit of the time response: when |y_d| or |y_p| would exceed it, the response is scaled "
-        "down to it and response_saturated is set, > 0 (m)",
+        "response_model 'linear' only: saturation limit of the time response: when |y_d| or |y_p| would exceed "
+        "it, the response is scaled down to it and response_saturated is set, > 0 (m)",
         _POSITIVE,
     ),
 )
@@ -322,13 +326,65 @@ OUTPUTS: tuple[VariableSpec, ...] = (
         "output",
         "Boolean",
         "",
-        "true once the time response has been scaled down to response_limit_m (its amplitude is then no "
-        "longer the linear growth; the growth rate outputs still are)",
+        "response_model 'linear' only (always false with 'nonlinear', whose response saturates by itself): true "
+        "once the time response has been scaled down to response_limit_m (its amplitude is then no longer the "
+        "linear growth; the growth rate outputs still are)",
+    ),
+)
+
+#: The variables of the nonlinear transient (spec section 15): the parameter that selects the time response
+#: and the instantaneous contact outputs. They follow the others in value-reference order (in FMI 3.0 after
+#: the arrays too), so the value references of the variables before them are those of earlier versions.
+TRANSIENT_VARIABLES: tuple[VariableSpec, ...] = (
+    VariableSpec(
+        "response_model",
+        "parameter",
+        "String",
+        "",
+        "time response: 'nonlinear' (default) integrates the piecewise-linear contact dynamics of spec section 15 "
+        "exactly over each step with mu and support_displacement_m held, columns opening and closing; "
+        "'linear' propagates the response linearised about the static equilibrium (unbounded inside lock-in, "
+        "scaled down at response_limit_m)",
+    ),
+    VariableSpec(
+        "disc_velocity_m_per_s",
+        "output",
+        "Real",
+        "m/s",
+        "time response: disc velocity y_d' (m/s)",
+    ),
+    VariableSpec(
+        "dynamic_normal_force_n",
+        "output",
+        "Real",
+        "N",
+        "time response: instantaneous total contact force of the springs in contact (N); normal_force_n is the "
+        "static equilibrium's",
+    ),
+    VariableSpec(
+        "contact_columns",
+        "output",
+        "Integer",
+        "",
+        "time response: number of spring columns in contact now (with response_model 'linear' the equilibrium's: "
+        "the linearised response keeps its active set)",
+    ),
+    VariableSpec(
+        "dynamic_contact_length_m",
+        "output",
+        "Real",
+        "m",
+        "time response: contact length now, spring columns in contact times dx (m); contact_length_m is the "
+        "static equilibrium's",
     ),
 )
 
 #: Every scalar variable of both FMUs, in value-reference order.
-VARIABLES: tuple[VariableSpec, ...] = (*PARAMETERS, *INPUTS, *OUTPUTS)
+VARIABLES: tuple[VariableSpec, ...] = (*PARAMETERS, *INPUTS, *OUTPUTS, *TRANSIENT_VARIABLES)
+#: The scalar variables before :data:`TRANSIENT_VARIABLES` (FMI 3.0 numbers its arrays after these).
+BASE_VARIABLES: tuple[VariableSpec, ...] = (*PARAMETERS, *INPUTS, *OUTPUTS)
+#: Outputs of both FMUs (the transient's included).
+ALL_OUTPUTS: tuple[VariableSpec, ...] = tuple(v for v in VARIABLES if v.causality == "output")
 
 #: Array variables of the FMI 3.0 FMU only; their dimensions are ``nz``/``nx``, which become
 #: structural parameters (UInt64) there.
@@ -356,6 +412,7 @@ FMI3_ARRAYS: tuple[VariableSpec, ...] = (
 UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "s": {"s": 1},
     "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
     "rad": {"rad": 1},
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
@@ -367,9 +424,10 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
 }
 
 #: The model descriptions' ``DefaultExperiment``: at the defaults (``mu = 0.3``, inside the lock-in
-#: window, growth about 450 1/s) the 1e-6 m start grows in 0.02 s to 332 times at the end and an
-#: envelope of 482 times (``benchmarks/fmu_default_growth.py``), far below ``response_limit_m``;
-#: 1e-5 s steps give about 23 samples per period of the 4.3 kHz mode.
+#: window, growth about 450 1/s) the linear response's 1e-6 m start grows in 0.02 s to 332 times at the
+#: end and an envelope of 482 times (``benchmarks/fmu_default_growth.py``), far below ``response_limit_m``;
+#: the default nonlinear response starts above its saturated level (the pad separates at times) and
+#: stays near 1e-6 m; 1e-5 s steps give about 23 samples per period of the 4.3 kHz mode.
 DEFAULT_EXPERIMENT: dict[str, float] = {"startTime": 0.0, "stopTime": 0.02, "stepSize": 1e-5}
 
 
@@ -401,13 +459,13 @@ def value_references(version: int) -> dict[str, int]:
     """Value reference of every variable of the FMUs of FMI ``version`` (2 or 3), pythonfmu's and native alike.
 
     FMI 2.0 numbers :data:`VARIABLES` from 0; FMI 3.0 gives 0 to the independent variable ``time``,
-    then numbers :data:`VARIABLES` and :data:`FMI3_ARRAYS` from 1.
+    then numbers :data:`BASE_VARIABLES`, :data:`FMI3_ARRAYS` and :data:`TRANSIENT_VARIABLES` from 1.
     """
     if version == 2:
         return {v.name: k for k, v in enumerate(VARIABLES)}
     if version != 3:
         raise ValueError(f"FMI version must be 2 or 3, got {version}")
-    return {"time": 0, **{v.name: k for k, v in enumerate((*VARIABLES, *FMI3_ARRAYS), start=1)}}
+    return {"time": 0, **{v.name: k for k, v in enumerate((*BASE_VARIABLES, *FMI3_ARRAYS, *TRANSIENT_VARIABLES), 1)}}
 
 
 def c_host_script() -> str:

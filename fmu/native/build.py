@@ -29,7 +29,7 @@ from xml.sax.saxutils import quoteattr
 from squeal_model import PRESETS, ModelParams, SquealError
 
 from ..slave_support import model_version
-from ..variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, MAX_CELLS, UNIT_DEFINITIONS, VARIABLES, VariableSpec
+from ..variables import BASE_VARIABLES, DEFAULT_EXPERIMENT, FMI3_ARRAYS, MAX_CELLS, UNIT_DEFINITIONS, VariableSpec
 
 __all__ = [
     "FMI2_NATIVE_NAME",
@@ -100,16 +100,21 @@ _TIME = VariableSpec("time", "input", "Real", "s", "simulation time (s)")
 
 
 def native_variables(version: int) -> list[NativeVariable]:
-    """The variables of the native FMU of FMI ``version`` (2 or 3), in value-reference order."""
+    """The variables of the native FMU of FMI ``version`` (2 or 3), in value-reference order.
+
+    The native FMUs have the linearised time response only, so far: the nonlinear transient's
+    variables (:data:`fmu.variables.TRANSIENT_VARIABLES`, which follow every other in value-reference
+    order) are not theirs yet, and the value references of the rest are the pythonfmu FMUs'.
+    """
     out: list[NativeVariable] = []
     if version == 2:
-        for spec in VARIABLES:
+        for spec in BASE_VARIABLES:
             out.append(NativeVariable(len(out), spec, spec.kind, spec.causality, 0))
         return out
     if version != 3:
         raise ValueError(f"FMI version must be 2 or 3, got {version}")
     out.append(NativeVariable(0, _TIME, "Real", "independent", 0))
-    for spec in VARIABLES:
+    for spec in BASE_VARIABLES:
         if spec.name in ("nx", "nz"):
             out.append(NativeVariable(len(out), spec, "UInt64", "structuralParameter", 0))
         else:
@@ -126,7 +131,7 @@ def _start_values() -> dict[str, object]:
 
     unit = SquealUnit(fmi3=False)
     starts: dict[str, object] = {}
-    for spec in VARIABLES:
+    for spec in BASE_VARIABLES:
         if spec.causality != "output":
             starts[spec.name] = unit.get(spec.name)
     return starts

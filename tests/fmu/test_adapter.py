@@ -25,7 +25,7 @@ def _unit(**values: object) -> SquealUnit:
 
 
 def test_time_response_is_the_exact_linearised_solution() -> None:
-    unit = _unit(mu=0.29, initial_disc_displacement_m=3e-6)
+    unit = _unit(mu=0.29, initial_disc_displacement_m=3e-6, response_model="linear")
     params = make_params("paper", {"nx": 30, "nz": 20})
     K = analyse(params, mu=0.29).equilibrium.stiffness
     m = mass_diagonal(params)
@@ -111,7 +111,7 @@ def test_cli_build_error_is_one_line(tmp_path, capsys) -> None:  # type: ignore[
 def test_damping_parameters_reach_the_outputs_and_the_time_response() -> None:
     """Spec section 10 through the FMU: the modes are the core's damped modes, the response decays."""
     ratios = {"disc_damping_ratio": 0.01, "pad_damping_ratio": 0.01, "tilt_damping_ratio": 0.01}
-    unit = _unit(mu=0.1, initial_disc_displacement_m=3e-6, **ratios)
+    unit = _unit(mu=0.1, initial_disc_displacement_m=3e-6, response_model="linear", **ratios)
     params = make_params("paper", {"nx": 30, "nz": 20, **ratios})
     a = analyse(params, mu=0.1)
     assert unit.get("mode1_growth_rate_per_s") == a.modes[0].growth_rate_per_s < 0

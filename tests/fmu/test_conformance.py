@@ -71,10 +71,18 @@ def errors(d: Driver) -> list[str]:
     return [m for s, m in d.messages if s == ERROR]
 
 
+def linear(kind: tuple[str, int]) -> dict[str, str]:
+    """The linearised time response (the one whose long steps overflow): the pythonfmu FMUs' parameter.
+
+    The native FMUs have only that response so far (docs/fmu-native.md).
+    """
+    return {"response_model": "linear"} if kind[0] == "python" else {}
+
+
 def unit_response(values: dict[str, Any], steps: list[tuple[float, float]]) -> list[dict[str, float]]:
-    """The response of the pythonfmu FMUs' unit after each step (a step that fails is skipped)."""
+    """The linearised response of the pythonfmu FMUs' unit after each step (a step that fails is skipped)."""
     unit = SquealUnit()
-    for name, value in values.items():
+    for name, value in {**values, "response_model": "linear"}.items():
         unit.set(name, value)
     unit.initialise()
     rows = []
@@ -93,9 +101,9 @@ def close(a: float, b: float) -> bool:
 RETRY = [(0.0, 1e-5), (1e-5, 10.0), (1e-5, 1e-5), (2e-5, 1e-5)]
 
 
-def test_a_shorter_step_after_a_discarded_long_one_succeeds(inst: Driver) -> None:
+def test_a_shorter_step_after_a_discarded_long_one_succeeds(kind: tuple[str, int], inst: Driver) -> None:
     """init, doStep(0, 1e-5) OK, doStep(1e-5, 10) Discard, doStep(1e-5, 1e-5) OK and the response goes on."""
-    inst.start(**SMALL)  # mu = 0.3: lock-in, the response grows at ~450 1/s
+    inst.start(**SMALL, **linear(kind))  # mu = 0.3: lock-in, the response grows at ~450 1/s
     want = unit_response(SMALL, RETRY)
     inst.step(0.0, 1e-5)
     assert status_of(inst.step, 1e-5, 10.0) == DISCARD
@@ -192,7 +200,7 @@ def test_last_successful_time_after_ok_discard_and_error(kind: tuple[str, int], 
     version = kind[1]
     d = Driver(version, fmu_dir)
     try:
-        d.start(**SMALL)
+        d.start(**SMALL, **linear(kind))
 
         def step(t: float, dt: float) -> tuple[int, float]:
             if version == 2:

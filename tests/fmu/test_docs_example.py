@@ -60,3 +60,25 @@ def test_the_c_host_example_runs_verbatim(fmu_paths: dict[int, Path], tmp_path: 
     lines = out.stdout.splitlines()
     assert lines[-1].startswith('{"done": true, "mismatches": 0}'), lines[-5:]
     assert sum('"call"' in line for line in lines) == len(c_host_script().splitlines())
+
+
+def _python_example() -> tuple[str, str]:
+    """The ramp example's Python block and the output the page says it prints."""
+    text = PAGE.read_text(encoding="utf-8")
+    section = text[text.index("## Example: the squeal's onset and level") :]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    shown = re.search(r"```text\n(.*?)```", section, re.S)
+    assert code is not None and shown is not None, "docs/fmu.md: the ramp example needs its python and text blocks"
+    return code.group(1), shown.group(1)
+
+
+def test_the_friction_ramp_example_runs_verbatim_and_prints_what_the_page_says(
+    fmu_paths: dict[int, Path], tmp_path: Path
+) -> None:
+    code, shown = _python_example()
+    (tmp_path / "build" / "fmu").mkdir(parents=True)
+    (tmp_path / "build" / "fmu" / fmu_paths[2].name).symlink_to(fmu_paths[2])
+    (tmp_path / "example.py").write_text(code, encoding="utf-8")
+    run = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True, check=False)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout == shown

@@ -17,7 +17,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmu.variables import DEFAULT_EXPERIMENT, FMI3_ARRAYS, OUTPUTS, UNIT_DEFINITIONS, VARIABLES
+from fmu.variables import ALL_OUTPUTS, DEFAULT_EXPERIMENT, FMI3_ARRAYS, OUTPUTS, UNIT_DEFINITIONS, VARIABLES
 from squeal_model import (
     analyse,
     column_stiffness,
@@ -150,7 +150,7 @@ def _envelope_growth(version: int, path: Path, mu: float) -> tuple[float, float]
         str(path),
         stop_time=t_end,
         output_interval=dt,
-        start_values={"mu": mu},
+        start_values={"mu": mu, "response_model": "linear"},
         output=["disc_displacement_m", "max_growth_rate_per_s"],
     )
     t, y = result["time"], np.abs(result["disc_displacement_m"])
@@ -310,7 +310,9 @@ def test_fixed_parameter_set_after_initialisation_is_an_error(driver: Driver) ->
 def test_lock_in_response_saturates_instead_of_overflowing(fmu_paths: dict[int, Path], v: int) -> None:
     # at the default mu = 0.3 (inside lock-in) 1 s of response would reach ~1e140 m and then NaN
     names = ["disc_displacement_m", "pad_displacement_m", "pad_rotation_rad", "response_saturated"]
-    result = simulate_fmu(str(fmu_paths[v]), stop_time=1.0, output_interval=1e-3, output=names)
+    result = simulate_fmu(
+        str(fmu_paths[v]), stop_time=1.0, output_interval=1e-3, start_values={"response_model": "linear"}, output=names
+    )
     for name in names[:3]:
         assert np.all(np.isfinite(result[name])), name
     assert np.max(np.abs(result["disc_displacement_m"])) <= 1.0  # response_limit_m
@@ -321,7 +323,7 @@ def test_lock_in_response_saturates_instead_of_overflowing(fmu_paths: dict[int, 
 
 
 def test_a_step_whose_growth_overflows_is_discarded(driver: Driver) -> None:
-    driver.start(nx=30, nz=20)  # mu = 0.3: growth about 447 1/s
+    driver.start(nx=30, nz=20, response_model="linear")  # mu = 0.3: growth about 447 1/s
     with pytest.raises(FMICallException) as info:
         driver.step(0.0, 5.0)  # exp(447 * 5) overflows a double
     assert info.value.status == DISCARD
@@ -488,15 +490,21 @@ def test_default_experiment_shows_lock_in_growth_without_saturation(fmu_paths: d
     assert md.defaultExperiment is not None
     assert float(md.defaultExperiment.stopTime) == DEFAULT_EXPERIMENT["stopTime"]
     assert float(md.defaultExperiment.stepSize) == DEFAULT_EXPERIMENT["stepSize"]
-    result = simulate_fmu(str(fmu_paths[version]), output=["disc_displacement_m", "response_saturated", "unstable"])
+    names = ["disc_displacement_m", "response_saturated", "unstable", "contact_columns"]
+    result = simulate_fmu(str(fmu_paths[version]), start_values={"response_model": "linear"}, output=names)
     assert result["time"][-1] == pytest.approx(DEFAULT_EXPERIMENT["stopTime"])
     assert result["unstable"].all() and not result["response_saturated"].any()
     assert np.abs(result["disc_displacement_m"][-200:]).max() > 100 * 1e-6  # grown from the 1e-6 m start
+    # the default, nonlinear response: the 1e-6 m start opens every column at times and stays bounded
+    result = simulate_fmu(str(fmu_paths[version]), output=names)
+    y = np.abs(result["disc_displacement_m"])
+    assert np.all(np.isfinite(y)) and y.max() < 2e-6 and not result["response_saturated"].any()
+    assert result["contact_columns"].min() == 0
 
 
 def test_outputs_declare_no_direct_feed_through(fmu_paths: dict[int, Path], version: int) -> None:
     md = read_model_description(str(fmu_paths[version]))
-    assert {o.variable.name for o in md.outputs} == {v.name for v in OUTPUTS}
+    assert {o.variable.name for o in md.outputs} == {v.name for v in ALL_OUTPUTS}
     assert all(o.dependencies == [] for o in md.outputs)  # declared and empty: outputs change only in doStep
 
 

@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu
 
 from fmu.adapter import SquealUnit
 from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
-from fmu.variables import FMI3_ARRAYS, OUTPUTS, VARIABLES
+from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, value_references
 from squeal_model import SquealError, column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
@@ -44,6 +44,7 @@ ANALYSIS = [v.name for v in OUTPUTS if v.kind == "Real" and not v.name.endswith(
 ANALYSIS += ["contact_length_m"]
 RESPONSE = ("disc_displacement_m", "pad_displacement_m", "pad_rotation_rad")
 REAL_OUTPUTS = [v.name for v in OUTPUTS if v.kind == "Real"]
+_TRANSIENT = frozenset(v.name for v in TRANSIENT_VARIABLES)
 
 
 @pytest.fixture(scope="module")
@@ -148,12 +149,14 @@ def test_variables_are_those_of_the_pythonfmu_fmu(
 ) -> None:
     """Same names, value references, causalities, variabilities, types (and dimensions) as pythonfmu's."""
     native, python = _variables(native_unzipped[version]), _variables(unzipped[version])
+    # the native FMUs have the linearised response only: the nonlinear transient's variables are not theirs yet
+    python = {n: a for n, a in python.items() if n not in _TRANSIENT}
     assert list(native) == list(python)
     keys = ("valueReference", "causality", "variability", "type", "dims")
     for name, attrs in python.items():
         assert {k: native[name].get(k) for k in keys} == {k: attrs.get(k) for k in keys}, name
     # units and limits from fmu/variables.py on every variable that has them
-    specs = {v.name: v for v in (*VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
+    specs = {v.name: v for v in (*BASE_VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
     for name, spec in specs.items():
         attrs = native[name]
         if spec.unit and spec.kind == "Real":
@@ -180,11 +183,14 @@ def test_units_experiment_and_structure_are_those_of_the_pythonfmu_fmu(
     native_unzipped: dict[int, Path], unzipped: dict[int, Path], version: int
 ) -> None:
     native, python = _structure(native_unzipped[version]), _structure(unzipped[version])
-    assert native["units"] == python["units"]
+    transient_units = {v.unit for v in TRANSIENT_VARIABLES} - {v.unit for v in BASE_VARIABLES}
+    assert native["units"] == {u: d for u, d in python["units"].items() if u not in transient_units}
     assert {k: float(v) for k, v in native["experiment"].items()} == {
         k: float(v) for k, v in python["experiment"].items()
     }
-    assert native["outputs"] == python["outputs"]
+    vr = value_references(version)
+    transient = {str(vr[n] + (1 if version == 2 else 0)) for n in _TRANSIENT}  # FMI 2.0: 1-based indices
+    assert native["outputs"] == {o for o in python["outputs"] if o[1] not in transient}
 
 
 def test_model_description_has_units_experiment_and_no_feedthrough(
@@ -192,7 +198,7 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
 ) -> None:
     root = ElementTree.parse(native_unzipped[version] / "modelDescription.xml").getroot()
     units = {u.attrib["name"] for u in root.iter("Unit")}
-    assert {v.unit for v in VARIABLES if v.unit} <= units
+    assert {v.unit for v in BASE_VARIABLES if v.unit} <= units
     assert root.find("DefaultExperiment") is not None
     cs = root.find("CoSimulation")
     assert cs is not None and cs.attrib["modelIdentifier"] == MODEL_IDENTIFIER
@@ -222,7 +228,7 @@ def test_outputs_follow_mu_and_u_as_the_core(native: Driver, geometry: dict[str,
 
 def _adapter_run(values: dict[str, Any], schedule: list[tuple[float, float]], fmi3: bool) -> list[dict[str, Any]]:
     unit = SquealUnit(fmi3=fmi3)
-    for name, value in values.items():
+    for name, value in {**values, "response_model": "linear"}.items():  # the native FMUs' response so far
         unit.set(name, value)
     unit.initialise()
     rows, t = [], 0.0
