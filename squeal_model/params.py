@@ -41,10 +41,7 @@ _ON_BOUNDARY = 1e-9
 _GEOMETRY_LENGTHS = ("chamfer_leading_m", "chamfer_trailing_m", "slot_width_m")
 
 
-MAX_SCALE_RATIO = 1e6
-"""How far a dimensional parameter may be from its :data:`SCALE` (a factor, either way)."""
-
-SCALE: Mapping[str, float] = {
+_PAPER_PRINTED: dict[str, Any] = {
     "disc_mass_kg": 3.88,
     "disc_stiffness_n_per_m": 4.85e8,
     "pad_mass_kg": 0.07,
@@ -57,6 +54,15 @@ SCALE: Mapping[str, float] = {
     "pad_width_m": 0.020,
     "pad_thickness_m": 0.010,
     "young_modulus_pa": 3000e6,
+    "nx": 300,
+    "nz": 200,
+}
+
+MAX_SCALE_RATIO = 1e6
+"""How far a dimensional parameter may be from its :data:`SCALE` (a factor, either way)."""
+
+SCALE: Mapping[str, float] = {
+    **{name: value for name, value in _PAPER_PRINTED.items() if name not in ("nx", "nz")},
     "friction_arm_m": 0.020,
 }
 """The scale of each dimensional parameter: the paper's printed rig (both presets' order of magnitude).
@@ -278,23 +284,6 @@ class ModelParams:
         """Parameters as a JSON-ready mapping."""
         return {name: getattr(self, name) for name in self.names()}
 
-
-_PAPER_PRINTED: dict[str, Any] = {
-    "disc_mass_kg": 3.88,
-    "disc_stiffness_n_per_m": 4.85e8,
-    "pad_mass_kg": 0.07,
-    "pad_inertia_kg_m2": 4.43e-6,
-    "support_stiffness_1_n_per_m": 256e3,
-    "support_stiffness_2_n_per_m": 256e3,
-    "support_spacing_m": 0.020,
-    "support_displacement_m": 0.5e-3,
-    "pad_length_m": 0.030,
-    "pad_width_m": 0.020,
-    "pad_thickness_m": 0.010,
-    "young_modulus_pa": 3000e6,
-    "nx": 300,
-    "nz": 200,
-}
 
 # Calibrated by `squeal calibrate` against spec section 8 (see docs/calibration.md).
 _CALIBRATED: dict[str, float] = {
