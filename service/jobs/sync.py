@@ -153,7 +153,7 @@ def with_field(fn: Callable[..., T], params: Any, /, *args: Any, modulus_pa: Any
     if isinstance(modulus_pa, FieldSpec):
         token = kw.get("stop_token")
         check_stop_token(token)
-        if isinstance(modulus_pa, CorrelatedField):
+        if isinstance(modulus_pa, CorrelatedField) and modulus_pa.field_tolerance:
             modulus_pa, report = modulus_pa.modulus_and_report(params)
         else:
             modulus_pa = modulus_pa.modulus(params)
