@@ -26,7 +26,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import squeal_model
 
-from .api import analyses, bodies, health, sensitivity, studies
+from .api import analyses, bodies, health, sensitivity, studies, transients
 from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
@@ -393,6 +393,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     app.include_router(studies.router)
     app.include_router(analyses.router)
     app.include_router(sensitivity.router)
+    app.include_router(transients.router)
     app.include_router(web_router)
 
     @app.exception_handler(ApiError)

@@ -38,6 +38,9 @@ class Settings(BaseSettings):
         300 x 200 cells). The core keeps only per-point summaries of a sweep.
     max_study_cost
         Samples x cells of one study (its computing time; memory is bounded per chunk).
+    max_transient_samples
+        Output samples (duration x output rate) of one ``POST /v1/transients``: the series held
+        by its worker (12 numbers a sample: 96 MB at the default million).
     """
 
     model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
@@ -61,6 +64,7 @@ class Settings(BaseSettings):
     # Work of one request by its real cost (issue 10): the limits above bound each factor alone.
     max_sweep_cost: int = Field(default=25_000_000, ge=1)  # friction coefficients x cells of a sweep
     max_study_cost: int = Field(default=600_000_000_000, ge=1)  # samples x cells of a study
+    max_transient_samples: int = Field(default=1_000_000, ge=2)  # duration x output rate of a transient
     max_sync_requests: int | None = Field(default=None, ge=1)  # default: half the workers (at least 1)
     sync_timeout_s: float = Field(default=120.0, gt=0, le=86400)
     shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)

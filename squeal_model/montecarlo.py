@@ -35,12 +35,16 @@ __all__ = [
     "SHARED_MAX_SAMPLES",
     "SampleBatch",
     "StudyPoint",
+    "TransientSampleBatch",
     "run_studies",
     "run_study",
     "run_transient_study",
     "sample_cells",
     "sample_range",
     "summarise",
+    "summarise_range",
+    "summarise_transient",
+    "transient_sample_range",
     "wilson_interval",
     "with_field_tolerance",
 ]
@@ -540,6 +544,165 @@ def run_studies(
     return [r for r in results if r is not None]
 
 
+@dataclass(frozen=True, slots=True)
+class TransientSampleBatch:
+    """Per-sample results of samples ``start <= i < stop`` of a transient study point.
+
+    Attributes
+    ----------
+    modal
+        The samples' modal results (those of :func:`sample_range`).
+    peak_velocity_m_per_s, first_peak_m, first_peak_time_s, saturated
+        ``(m,)`` each, as in :class:`squeal_model.results.TransientStudyResult`.
+    """
+
+    modal: SampleBatch
+    peak_velocity_m_per_s: np.ndarray
+    first_peak_m: np.ndarray
+    first_peak_time_s: np.ndarray
+    saturated: np.ndarray
+
+
+def _transient_options(max_duration_s: float, audible_velocity_m_per_s: float) -> tuple[float, float]:
+    max_s = non_negative_real("max_duration_s", max_duration_s, what="maximum duration")
+    if max_s <= 0:
+        raise InvalidParameterError("max_duration_s", f"must be positive, got {max_s:g}")
+    limit = non_negative_real("audible_velocity_m_per_s", audible_velocity_m_per_s, what="velocity threshold")
+    return max_s, limit
+
+
+def _transient_batch(
+    params: ModelParams,
+    point: StudyPoint,
+    sampler: Sampler,
+    a: int,
+    b: int,
+    pool: Executor,
+    *,
+    max_duration_s: float,
+    perturbation_m: float,
+    tolerance: float,
+) -> TransientSampleBatch:
+    """Samples ``a <= i < b`` (one vectorised batch of equilibria and modes, the transients on ``pool``)."""
+    from .transient import TransientSystem, saturation
+
+    m = b - a
+    peak_v = np.empty(m)
+    peak_y = np.empty(m)
+    peak_t = np.empty(m)
+    saturated = np.empty(m, dtype=bool)
+
+    def one(task: tuple[int, np.ndarray, np.ndarray]) -> None:
+        j, k, q = task
+        r = saturation(
+            TransientSystem(params, k),
+            mu=point.mu,
+            max_duration_s=max_duration_s,
+            perturbation_m=perturbation_m,
+            q_eq=q,
+        )
+        peak_v[j] = r.peak_disc_velocity_m_per_s
+        peak_y[j] = r.first_peak_disc_displacement_m
+        peak_t[j] = r.first_peak_time_s
+        saturated[j] = r.saturated
+
+    k = _column_draws(sampler, point.seed, a, b)
+    eq = solve_equilibrium_batch(params, k, point.mu)
+    modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
+    modal = SampleBatch(
+        start=a,
+        stop=b,
+        unstable=modes.system_unstable,
+        frequency_hz=modes.frequency_hz,
+        growth_rate_per_s=modes.growth_rate_per_s,
+    )
+    kk = np.ascontiguousarray(k)
+    list(pool.map(one, [(j, kk[j], eq.q[j]) for j in range(m)]))
+    return TransientSampleBatch(modal, peak_v, peak_y, peak_t, saturated)
+
+
+def transient_sample_range(
+    params: ModelParams,
+    point: StudyPoint,
+    start: int,
+    stop: int,
+    *,
+    max_duration_s: float = DEFAULT_TRANSIENT_MAX_S,
+    perturbation_m: float = 1e-9,
+    tolerance: float = DEFAULT_INSTABILITY_TOLERANCE,
+    batch_size: int = 1024,
+    threads: int | None = 1,
+) -> TransientSampleBatch:
+    """Samples ``start <= i < stop`` of a transient study point (a picklable worker task).
+
+    The samples of :func:`run_transient_study` with the same point, bitwise, when ``start`` is
+    a multiple of ``batch_size`` (the batches of equilibria and modes are the same).
+    """
+    point.validate(params)
+    validate_tolerance(tolerance)
+    whole("batch_size", batch_size, minimum=1)
+    max_s, _ = _transient_options(max_duration_s, 0.0)
+    sampler = point.sampler(params)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=_thread_count(threads)) as pool:
+        parts = [
+            _transient_batch(
+                params,
+                point,
+                sampler,
+                b0,
+                min(stop, b0 + batch_size),
+                pool,
+                max_duration_s=max_s,
+                perturbation_m=perturbation_m,
+                tolerance=tolerance,
+            )
+            for b0 in range(start, stop, batch_size)
+        ]
+    modal = summarise_range([p.modal for p in parts], start, stop)
+    return TransientSampleBatch(
+        modal,
+        np.concatenate([p.peak_velocity_m_per_s for p in parts]),
+        np.concatenate([p.first_peak_m for p in parts]),
+        np.concatenate([p.first_peak_time_s for p in parts]),
+        np.concatenate([p.saturated for p in parts]),
+    )
+
+
+def summarise_range(parts: list[SampleBatch], start: int, stop: int) -> SampleBatch:
+    """Consecutive batches joined into one batch of samples ``start..stop``."""
+    return SampleBatch(
+        start=start,
+        stop=stop,
+        unstable=np.concatenate([b.unstable for b in parts]),
+        frequency_hz=np.concatenate([b.frequency_hz for b in parts]),
+        growth_rate_per_s=np.concatenate([b.growth_rate_per_s for b in parts]),
+    )
+
+
+def summarise_transient(
+    batches: Sequence[TransientSampleBatch],
+    *,
+    max_duration_s: float,
+    audible_velocity_m_per_s: float,
+    perturbation_m: float,
+    histogram_bins: int | None = None,
+) -> TransientStudyResult:
+    """Combine transient batches (in any order) into a transient study result."""
+    ordered = sorted(batches, key=lambda b: b.modal.start)
+    return TransientStudyResult(
+        modal=summarise([b.modal for b in ordered], histogram_bins=histogram_bins),
+        max_duration_s=max_duration_s,
+        audible_velocity_m_per_s=audible_velocity_m_per_s,
+        perturbation_m=perturbation_m,
+        peak_velocity_m_per_s=np.concatenate([b.peak_velocity_m_per_s for b in ordered]),
+        first_peak_m=np.concatenate([b.first_peak_m for b in ordered]),
+        first_peak_time_s=np.concatenate([b.first_peak_time_s for b in ordered]),
+        saturated=np.concatenate([b.saturated for b in ordered]),
+    )
+
+
 def run_transient_study(
     params: ModelParams,
     point: StudyPoint,
@@ -568,33 +731,14 @@ def run_transient_study(
     TransientStudyResult
         The modal study and, per sample, the peak disc velocity and first peak.
     """
-    from .transient import TransientSystem, saturation
-
     point.validate(params)
     validate_tolerance(tolerance)
     whole("batch_size", batch_size, minimum=1)
-    max_s = non_negative_real("max_duration_s", max_duration_s, what="maximum duration")
-    if max_s <= 0:
-        raise InvalidParameterError("max_duration_s", f"must be positive, got {max_s:g}")
-    limit = non_negative_real("audible_velocity_m_per_s", audible_velocity_m_per_s, what="velocity threshold")
+    max_s, limit = _transient_options(max_duration_s, audible_velocity_m_per_s)
     n_threads = _thread_count(threads)
     n = int(point.n_samples)
     sampler = point.sampler(params)
-    batches: list[SampleBatch] = []
-    peak_v = np.empty(n)
-    peak_y = np.empty(n)
-    peak_t = np.empty(n)
-    saturated = np.empty(n, dtype=bool)
-
-    def one(task: tuple[int, np.ndarray, np.ndarray]) -> None:
-        i, k, q = task
-        r = saturation(
-            TransientSystem(params, k), mu=point.mu, max_duration_s=max_s, perturbation_m=perturbation_m, q_eq=q
-        )
-        peak_v[i] = r.peak_disc_velocity_m_per_s
-        peak_y[i] = r.first_peak_disc_displacement_m
-        peak_t[i] = r.first_peak_time_s
-        saturated[i] = r.saturated
+    batches: list[TransientSampleBatch] = []
 
     from concurrent.futures import ThreadPoolExecutor
 
@@ -602,29 +746,25 @@ def run_transient_study(
         for a, b in _chunks(n, batch_size):
             if cancelled is not None and cancelled():
                 raise CancelledError(f"study cancelled after {a} of {n} samples")
-            k = _column_draws(sampler, point.seed, a, b)
-            eq = solve_equilibrium_batch(params, k, point.mu)
-            modes = complex_modes_batch(params, eq.stiffness, tolerance=tolerance)
             batches.append(
-                SampleBatch(
-                    start=a,
-                    stop=b,
-                    unstable=modes.system_unstable,
-                    frequency_hz=modes.frequency_hz,
-                    growth_rate_per_s=modes.growth_rate_per_s,
+                _transient_batch(
+                    params,
+                    point,
+                    sampler,
+                    a,
+                    b,
+                    pool,
+                    max_duration_s=max_s,
+                    perturbation_m=perturbation_m,
+                    tolerance=tolerance,
                 )
             )
-            kk = np.ascontiguousarray(k)
-            list(pool.map(one, [(a + j, kk[j], eq.q[j]) for j in range(b - a)]))
             if progress is not None:
                 progress(b, n)
-    return TransientStudyResult(
-        modal=summarise(batches, histogram_bins=histogram_bins),
+    return summarise_transient(
+        batches,
         max_duration_s=max_s,
         audible_velocity_m_per_s=limit,
         perturbation_m=perturbation_m,
-        peak_velocity_m_per_s=peak_v,
-        first_peak_m=peak_y,
-        first_peak_time_s=peak_t,
-        saturated=saturated,
+        histogram_bins=histogram_bins,
     )
