@@ -60,6 +60,8 @@ class Study(Base):
     samples: Mapped[int] = mapped_column(BigInteger)
     seed: Mapped[int] = mapped_column(BigInteger)
     tolerance: Mapped[float] = mapped_column(Float)
+    #: a transient study's options (spec section 15; migration 0003), null for a modal study
+    transient: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, default=None)
     chunk_samples: Mapped[int] = mapped_column(Integer)
     points_total: Mapped[int] = mapped_column(Integer)
     points_done: Mapped[int] = mapped_column(Integer, default=0)

@@ -38,6 +38,7 @@ __all__ = [
     "StudyResultPublic",
     "SweepCreate",
     "SweepPublic",
+    "TransientPointPublic",
 ]
 
 StudyStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -175,6 +176,13 @@ class StudyCreate(_Strict):
                     "samples": 16,
                     "seed": 7,
                 },
+                {
+                    "grid": {"mu": [0.3], "sigma_mpa": [300], "patch_mm": [2]},
+                    "samples": 16,
+                    "seed": 1,
+                    "transient_max_ms": 50,
+                    "audible_velocity_m_per_s": 0.001,
+                },
             ]
         }
     )
@@ -185,6 +193,26 @@ class StudyCreate(_Strict):
     samples: int = Field(ge=1, description="random fields per grid point")
     seed: int = Field(ge=0, le=2**63 - 1, description="seed of every point's SeedSequence")
     tolerance: PosFloat = Field(default=1e-6, le=1.0, description="instability tolerance (spec section 4)")
+    # -- transient studies (spec section 15), as squeal study --transient-max-ms / --audible-velocity-m-per-s --
+    transient_max_ms: float | None = Field(
+        default=None,
+        gt=0,
+        le=10_000,
+        allow_inf_nan=False,
+        description="also run each sample's nonlinear transient until its first peak or this long (ms); "
+        "its cost counts against SQUEAL_MAX_STUDY_COST",
+    )
+    audible_velocity_m_per_s: NonNegFloat | None = Field(
+        default=None,
+        description="with transient_max_ms: a sample is audible when its peak disc velocity exceeds this (m/s, "
+        "default 1e-3)",
+    )
+
+    @model_validator(mode="after")
+    def _audible_needs_transient(self) -> StudyCreate:
+        if self.audible_velocity_m_per_s is not None and self.transient_max_ms is None:
+            raise ValueError("audible_velocity_m_per_s needs transient_max_ms (a transient study)")
+        return self
 
 
 class Progress(BaseModel):
@@ -222,6 +250,12 @@ class StudyPublic(BaseModel):
     started_at: datetime | None
     finished_at: datetime | None
     error: str | None = Field(description="why the study failed (null otherwise)")
+    transient_max_ms: float | None = Field(
+        default=None, description="a transient study's maximum duration of each sample's run (ms); null: modal"
+    )
+    audible_velocity_m_per_s: float | None = Field(
+        default=None, description="a transient study's audible threshold (m/s); null for a modal study"
+    )
     partial_points: list[PartialPointPublic] = Field(
         default_factory=list,
         description="grid points begun and not finished, with the samples stored of each: while it runs, the "
@@ -254,6 +288,26 @@ class ModeStatsPublic(BaseModel):
     frequency_hz: FrequencyStatsPublic
 
 
+class TransientPointPublic(BaseModel):
+    """A transient study point's ``transient`` object (``squeal study --transient-max-ms --json``, spec 15)."""
+
+    max_duration_s: float
+    audible_velocity_m_per_s: float
+    perturbation_m: float
+    audible: int = Field(description="samples whose peak disc velocity exceeds the threshold")
+    audible_fraction: float
+    audible_ci95: list[float] = Field(description="Wilson 95 % interval of the audible fraction")
+    unstable_quiet: int = Field(description="samples the modes call unstable that saturate below the threshold")
+    unstable_unsaturated: int = Field(description="unstable samples that had not saturated by max_duration_s")
+    stable_audible: int
+    saturated: int = Field(description="samples that reached their first peak within max_duration_s")
+    peak_velocity_m_per_s: dict[str, float] | None = Field(
+        description="min, percentiles and max of the saturated samples' peak disc velocity (m/s); null if none"
+    )
+    unstable_peak_velocity_m_per_s: dict[str, float] | None = Field(description="the same of the unstable ones")
+    unstable_first_peak_m: dict[str, float] | None = Field(description="their first peaks (m)")
+
+
 class PointPublic(BaseModel):
     """One grid point: its coordinates and the ``squeal study --json`` fields."""
 
@@ -273,6 +327,9 @@ class PointPublic(BaseModel):
     covariance_error_bound: float | None = Field(
         default=None, description="bound on the error of any covariance entry reached with it (absent when exact)"
     )
+    transient: TransientPointPublic | None = Field(
+        default=None, description="a transient study's audible fraction and saturation counts (absent when modal)"
+    )
 
     # no return annotation: pydantic would take it for the schema of the answer instead of the fields'
     @model_serializer(mode="wrap")
@@ -282,6 +339,8 @@ class PointPublic(BaseModel):
         if self.field_tolerance is None:
             data.pop("field_tolerance", None)
             data.pop("covariance_error_bound", None)
+        if self.transient is None:
+            data.pop("transient", None)
         return data
 
 

@@ -85,6 +85,8 @@ def study_public(study: Study | store.StudyRecord, partial: tuple[tuple[int, int
         started_at=as_utc(study.started_at),
         finished_at=as_utc(study.finished_at),
         error=study.error,
+        transient_max_ms=None if study.transient is None else study.transient["max_duration_s"] * 1e3,
+        audible_velocity_m_per_s=None if study.transient is None else study.transient["audible_velocity_m_per_s"],
         partial_points=_partial_points(study, partial),
     )
 
@@ -360,12 +362,37 @@ _FIELD_COLUMNS = ("correlation_mm", "kernel", "marginal")
 _TOLERANCE_COLUMNS = ("field_tolerance", "covariance_error_bound")
 
 
-def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
+#: Columns of a transient study's points (spec section 15; absent from a modal study's CSV).
+_TRANSIENT_COLUMNS = (
+    "audible",
+    "audible_fraction",
+    "audible_ci95_low",
+    "audible_ci95_high",
+    "unstable_quiet",
+    "unstable_unsaturated",
+    "saturated",
+)
+
+
+def _transient_row(t: dict[str, Any]) -> list[Any]:
+    low, high = t["audible_ci95"]
+    return [
+        t["audible"],
+        t["audible_fraction"],
+        low,
+        high,
+        t["unstable_quiet"],
+        t["unstable_unsaturated"],
+        t["saturated"],
+    ]
+
+
+def _csv(points: list[PointResult], grid: dict[str, Any], transient: bool = False) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     header = ["mu", "sigma_mpa", "patch_mm", "samples", "unstable", "unstable_fraction", "ci95_low", "ci95_high"]
     header += [f"mode{m}_frequency_hz_{s}" for m in (1, 2, 3) for s in _STATS]
-    writer.writerow([*header, *_FIELD_COLUMNS, *_TOLERANCE_COLUMNS])
+    writer.writerow([*header, *_FIELD_COLUMNS, *_TOLERANCE_COLUMNS, *(_TRANSIENT_COLUMNS if transient else ())])
     for p in points:
         r = p.result
         kind = _field_kind(grid, p.patch_mm)
@@ -374,6 +401,8 @@ def _csv(points: list[PointResult], grid: dict[str, Any]) -> str:
         row += [mode["frequency_hz"][s] for mode in r["modes"] for s in _STATS]
         row += [kind[c] for c in _FIELD_COLUMNS]
         row += [r.get(c) for c in _TOLERANCE_COLUMNS]
+        if transient:
+            row += _transient_row(r["transient"])
         writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
     return buf.getvalue()
 
@@ -389,7 +418,7 @@ async def study_result_csv(study_id: str, key: CurrentKey, sessions: SessionsDep
     study = await _owned(reads, study_id, key.id)
     points = await _finished_points(sessions, study)
     return Response(
-        _csv(points, study.grid),
+        _csv(points, study.grid, study.transient is not None),
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="study-{study.id}.csv"'},
     )

@@ -40,6 +40,7 @@ from .runners import Runner
 from .specs import study_point
 from .sync import SyncWork
 from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
+from .transient_tasks import summarise_transient_chunk_file, summarise_transient_chunks, transient_sample_chunk
 
 __all__ = ["JobManager", "error_message"]
 
@@ -379,7 +380,9 @@ class JobManager:
                     if not started:
                         started = await self._start(study_id)
                     group.create_task(
-                        self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n, (params, point))
+                        self._finish_point(
+                            study_id, index, (mu, sigma_mpa, patch_mm), n, (params, point), study.transient
+                        )
                     )
                     continue
                 for a in missing:
@@ -425,7 +428,14 @@ class JobManager:
         release: Callable[[], None],
     ) -> None:
         try:
-            fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
+            if study.transient is not None:  # spec section 15: each sample's transient too
+                opts = study.transient
+                fut = self.runner.submit(
+                    transient_sample_chunk, params, point, a, b, tolerance=study.tolerance,
+                    max_duration_s=opts["max_duration_s"], perturbation_m=opts["perturbation_m"],
+                )  # fmt: skip
+            else:
+                fut = self.runner.submit(sample_chunk, params, point, a, b, tolerance=study.tolerance)
             data: bytes = await _outcome(fut)
         finally:
             release()
@@ -435,7 +445,7 @@ class JobManager:
         self.rate.add(b - a)
         state["remaining"] -= 1
         if state["remaining"] == 0:
-            await self._finish_point(study_id, index, coords, point.n_samples, (params, point))
+            await self._finish_point(study_id, index, coords, point.n_samples, (params, point), study.transient)
 
     async def _finish_point(
         self,
@@ -444,6 +454,7 @@ class JobManager:
         coords: tuple[float, float, float],
         n_samples: int,
         field: tuple[Any, StudyPoint] | None = None,
+        transient: dict[str, float] | None = None,
     ) -> None:
         chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
         if sum(c.stop - c.start for c in chunks) != n_samples:
@@ -457,12 +468,19 @@ class JobManager:
             try:
                 layout = await asyncio.to_thread(write_chunk_file, path, encoded)
                 del encoded
-                result = await _outcome(self.runner.submit(summarise_chunk_file, path, layout))
+                if transient is not None:
+                    fut = self.runner.submit(summarise_transient_chunk_file, path, layout, **transient)
+                else:
+                    fut = self.runner.submit(summarise_chunk_file, path, layout)
+                result = await _outcome(fut)
             finally:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
-            result = await _outcome(self.runner.submit(summarise_chunks, encoded))
+            if transient is not None:
+                result = await _outcome(self.runner.submit(summarise_transient_chunks, encoded, **transient))
+            else:
+                result = await _outcome(self.runner.submit(summarise_chunks, encoded))
         if field is not None and field[1].field_tolerance:  # the point names its tolerance and bound (spec 11)
             params, point = field
             bound = await _outcome(self.runner.submit(point.covariance_error_bound, params))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -13,6 +14,8 @@ from squeal_model import ModelParams, SquealError, StudyPoint, make_params
 from squeal_model.contact import solve_equilibrium_batch
 from squeal_model.fields import column_stiffness
 from squeal_model.modes import complex_modes_batch, validate_tolerance
+from squeal_model.montecarlo import DEFAULT_AUDIBLE_VELOCITY_M_PER_S
+from squeal_model.transient import DEFAULT_PERTURBATION_M
 
 from ..errors import RequestInvalidError, from_core
 from ..schemas import StudyCreate
@@ -21,11 +24,13 @@ from .store import StudySpec
 
 __all__ = [
     "NUMERIC_ERRORS",
+    "TRANSIENT_CELLS_PER_MS",
     "model_params",
     "numerics_error",
     "probe_mus",
     "probe_numerics",
     "request_hash",
+    "study_cost",
     "study_point",
     "study_spec",
 ]
@@ -131,6 +136,22 @@ def probe_numerics(params: ModelParams, mus: list[float], tolerance: float) -> N
         raise numerics_error(exc) from None
 
 
+TRANSIENT_CELLS_PER_MS = 240_000
+"""The cost of one transient sample per millisecond of its maximum duration, in the study cost's unit
+(samples x cells). Measured 2026-12-18 with benchmarks/transient_study_cost.py (paper preset, mu 0.3,
+300 MPa patches of 2 mm, 64 samples, one thread, load average 9.8): a sample's modes cost 2.25 ns
+per cell (0.135 ms at 300 x 200 cells), its transient 0.53 ms per millisecond of the maximum at
+both 10 ms (no sample saturated) and 50 ms (48 of 64 did): 2.35e5 and 2.37e5 cells per ms, rounded
+up. A sample runs to its first peak or the maximum, so the maximum is what is counted: at 50 ms a
+transient sample costs about 200 modal ones."""
+
+
+def study_cost(n_points: int, samples: int, cells: int, transient_max_ms: float | None) -> int:
+    """Samples x (cells + the transient's cost in cells) of a study, what SQUEAL_MAX_STUDY_COST bounds."""
+    extra = 0 if transient_max_ms is None else math.ceil(TRANSIENT_CELLS_PER_MS * transient_max_ms)
+    return n_points * samples * (cells + extra)
+
+
 def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
     """Check a study request against the core and the limits; return what to store."""
     params = model_params(body.preset, body.params, settings)
@@ -155,10 +176,16 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
             f"limit of {settings.max_total_samples} per study (SQUEAL_MAX_TOTAL_SAMPLES)",
         )
     cells = params.nx * params.nz
-    if n_points * body.samples * cells > settings.max_study_cost:
+    cost = study_cost(n_points, body.samples, cells, body.transient_max_ms)
+    if cost > settings.max_study_cost:
+        per_sample = f"{cells} cells"
+        if body.transient_max_ms is not None:
+            per_sample = (
+                f"({cells} cells + {body.transient_max_ms:g} ms of transient x {TRANSIENT_CELLS_PER_MS} cells per ms)"
+            )
         raise RequestInvalidError(
             ("body", "samples"),
-            f"{n_points} grid points x {body.samples} samples x {cells} cells = {n_points * body.samples * cells} "
+            f"{n_points} grid points x {body.samples} samples x {per_sample} = {cost} "
             f"exceeds the limit of {settings.max_study_cost} per study (SQUEAL_MAX_STUDY_COST)",
         )
     stored = grid.stored()
@@ -179,10 +206,25 @@ def study_spec(body: StudyCreate, settings: Settings) -> StudySpec:
         seed=body.seed,
         tolerance=body.tolerance,
         chunk_samples=settings.chunk_samples,
+        transient=_transient_options(body),
     )
+
+
+def _transient_options(body: StudyCreate) -> dict[str, float] | None:
+    """What a transient study stores of its options (spec section 15), or None for a modal study."""
+    if body.transient_max_ms is None:
+        return None
+    audible = body.audible_velocity_m_per_s
+    return {
+        "max_duration_s": body.transient_max_ms * 1e-3,
+        "audible_velocity_m_per_s": DEFAULT_AUDIBLE_VELOCITY_M_PER_S if audible is None else audible,
+        "perturbation_m": DEFAULT_PERTURBATION_M,
+    }
 
 
 def request_hash(body: StudyCreate) -> str:
     """SHA-256 of the canonical JSON of a validated request (for ``Idempotency-Key``)."""
-    canonical = json.dumps(body.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    # a modal study's hash is the one it had before transient studies existed
+    unset = {k for k in ("transient_max_ms", "audible_velocity_m_per_s") if getattr(body, k) is None}
+    canonical = json.dumps(body.model_dump(mode="json", exclude=unset), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()

@@ -87,6 +87,8 @@ class StudySpec:
     seed: int
     tolerance: float
     chunk_samples: int
+    #: a transient study's options (max_duration_s, audible_velocity_m_per_s, perturbation_m), or None
+    transient: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +112,8 @@ class StudyRecord:
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
+    #: a transient study's options (spec section 15), None for a modal study
+    transient: dict[str, Any] | None = None
     #: ``(point index, samples stored)`` of the grid points begun and not finished, in grid order
     partial: tuple[tuple[int, int], ...] = ()
 
@@ -244,6 +248,7 @@ def create_study(
             seed=spec.seed,
             tolerance=spec.tolerance,
             chunk_samples=spec.chunk_samples,
+            transient=spec.transient,
             points_total=n_points,
             points_done=0,
             total_samples=n_points * spec.samples,

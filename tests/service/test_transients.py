@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import itertools
 from pathlib import Path
 from typing import Any
@@ -11,11 +13,13 @@ import pytest
 
 from service import Settings
 from service.jobs import transient_tasks
+from service.jobs.specs import TRANSIENT_CELLS_PER_MS
 from service.jobs.transient_tasks import decimate
-from squeal_model import make_params, sample_cell_modulus
+from squeal_model import StudyPoint, make_params, sample_cell_modulus
+from squeal_model.montecarlo import run_transient_study
 from squeal_model.transient import transient
 
-from .conftest import SMALL, Api, running_api, sqlite_url
+from .conftest import SMALL, Api, running_api, sqlite_url, wait_status
 
 pytestmark = pytest.mark.service
 
@@ -165,3 +169,75 @@ async def test_the_output_limit_is_configurable(tmp_path: Path, no_work: list[An
     assert r.status_code == 422, r.text
     (error,) = r.json()["detail"]
     assert "1001 output samples" in error["msg"] and "the limit is 1000" in error["msg"], error
+
+
+# -- transient Monte-Carlo studies ----------------------------------------------------------------
+TRANSIENT_STUDY = {
+    "params": SMALL,
+    "grid": {"mu": [0.25, 0.3], "sigma_mpa": [300], "patch_mm": [2]},
+    "samples": 12,
+    "seed": 5,
+    "transient_max_ms": 20,
+    "audible_velocity_m_per_s": 5e-4,
+}
+
+
+async def test_a_transient_studys_rows_are_the_cores(api: Api) -> None:
+    async with api.client() as c:
+        r = await c.post("/v1/studies", json=TRANSIENT_STUDY)
+        assert r.status_code == 202, r.text
+        study = r.json()
+        assert (study["transient_max_ms"], study["audible_velocity_m_per_s"]) == (20, 5e-4)
+        await wait_status(c, study["id"], ("succeeded",), timeout=300)
+        result = (await c.get(f"/v1/studies/{study['id']}/result")).json()
+        text = (await c.get(f"/v1/studies/{study['id']}/result.csv")).text
+    params = make_params("paper", SMALL)
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert len(result["points"]) == len(rows) == 2
+    for point, row in zip(result["points"], rows, strict=True):
+        core = StudyPoint(mu=point["mu"], sigma_pa=300e6, patch_m=2e-3, n_samples=12, seed=5)
+        want = run_transient_study(params, core, max_duration_s=0.02, audible_velocity_m_per_s=5e-4).to_dict()
+        got = {
+            k: v
+            for k, v in point.items()
+            if k not in ("mu", "sigma_mpa", "patch_mm", "correlation_mm", "kernel", "marginal")
+        }
+        assert got == want
+        t = want["transient"]
+        assert float(row["audible_fraction"]) == t["audible_fraction"]
+        assert [float(row["audible_ci95_low"]), float(row["audible_ci95_high"])] == t["audible_ci95"]
+        assert int(row["unstable_unsaturated"]) == t["unstable_unsaturated"]
+        assert int(row["unstable_quiet"]) == t["unstable_quiet"] and int(row["audible"]) == t["audible"]
+    # the grid's stable and unstable points differ: the transient ran (an unstable sample is audible or counted)
+    assert result["points"][1]["unstable"] > 0
+
+
+async def test_a_modal_studys_csv_and_result_have_no_transient_columns(api: Api) -> None:
+    body = {k: v for k, v in TRANSIENT_STUDY.items() if k not in ("transient_max_ms", "audible_velocity_m_per_s")}
+    async with api.client() as c:
+        study = (await c.post("/v1/studies", json={**body, "samples": 2})).json()
+        assert study["transient_max_ms"] is None
+        await wait_status(c, study["id"], ("succeeded",))
+        result = (await c.get(f"/v1/studies/{study['id']}/result")).json()
+        header = (await c.get(f"/v1/studies/{study['id']}/result.csv")).text.splitlines()[0]
+    assert "transient" not in result["points"][0] and "audible" not in header
+
+
+async def test_an_audible_threshold_needs_a_transient(api: Api) -> None:
+    body = {k: v for k, v in TRANSIENT_STUDY.items() if k != "transient_max_ms"}
+    async with api.client() as c:
+        r = await c.post("/v1/studies", json=body)
+    assert r.status_code == 422 and "needs transient_max_ms" in r.text, r.text
+
+
+async def test_a_transient_study_counts_its_transients_cost(tmp_path: Path) -> None:
+    # 2 points x 12 samples x 600 cells = 14 400 for the modes; 20 ms of transient add 4.4e6 cells a sample
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_study_cost=1_000_000)
+    modal = {k: v for k, v in TRANSIENT_STUDY.items() if k not in ("transient_max_ms", "audible_velocity_m_per_s")}
+    async with running_api(settings) as a, a.client() as c:
+        r = await c.post("/v1/studies", json=TRANSIENT_STUDY)
+        assert r.status_code == 422, r.text
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["body", "samples"] and "SQUEAL_MAX_STUDY_COST" in error["msg"], error
+        assert f"20 ms of transient x {TRANSIENT_CELLS_PER_MS} cells per ms" in error["msg"], error
+        assert (await c.post("/v1/studies", json=modal)).status_code == 202

@@ -1,0 +1,55 @@
+"""Benchmark: what a transient study sample costs against a modal one (the service's study cost model).
+
+Run: .venv/bin/python benchmarks/transient_study_cost.py [--samples N] [--max-ms D ...]
+
+The service bounds a study by samples x cells (``SQUEAL_MAX_STUDY_COST``). A transient study's
+sample also runs its transient to its first peak or ``transient_max_ms``; the service counts it
+as ``TRANSIENT_CELLS_PER_MS`` cells per millisecond of that maximum
+(``service/jobs/specs.py``). This measures both on one thread, in one process: a modal study
+point (its seconds per sample per cell) and transient study points of the same samples at each
+maximum duration (seconds per sample per millisecond of the maximum), and prints their ratio:
+the cells one millisecond of transient is worth. Point: ``paper`` preset, ``mu = 0.3``, 300 MPa
+patches of 2 mm (mostly unstable samples, which run longest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import squeal_model as sm
+from squeal_model.montecarlo import run_transient_study
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=64)
+    ap.add_argument("--max-ms", type=float, nargs="+", default=[10.0, 50.0])
+    args = ap.parse_args()
+    params = sm.make_params("paper")
+    cells = params.nx * params.nz
+    point = sm.StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=2e-3, n_samples=args.samples, seed=1)
+    run_transient_study(params, sm.StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=2e-3, n_samples=2, seed=9),
+                        max_duration_s=1e-3, threads=1)  # fmt: skip  # compile the loop
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    t = time.perf_counter()
+    sm.run_study(params, point, threads=1)
+    modal = (time.perf_counter() - t) / args.samples
+    per_cell = modal / cells
+    print(f"modal: {modal * 1e3:.3f} ms a sample, {per_cell * 1e9:.2f} ns a sample-cell ({cells} cells)")
+    for max_ms in args.max_ms:
+        t = time.perf_counter()
+        r = run_transient_study(params, point, max_duration_s=max_ms * 1e-3, threads=1)
+        extra = (time.perf_counter() - t) / args.samples - modal
+        per_ms = extra / max_ms
+        print(
+            f"transient to {max_ms:g} ms: {extra * 1e3:.2f} ms a sample beyond the modes, {per_ms * 1e3:.3f} ms per "
+            f"ms of maximum = {per_ms / per_cell:.3g} cells per ms ({r.to_dict()['transient']['saturated']} of "
+            f"{args.samples} saturated)"
+        )
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
