@@ -41,6 +41,13 @@ class Settings(BaseSettings):
     max_transient_samples
         Output samples (duration x output rate) of one ``POST /v1/transients``: the series held
         by its worker (12 numbers a sample: 96 MB at the default million).
+    max_transient_duration_ms
+        Longest ``POST /v1/transients`` (ms of simulated time; the core's limit is 10 s, which
+        takes about 15 s at the paper's 300 columns).
+    max_transient_ramp_holds
+        Intervals over which a ramped ``mu`` or support displacement is held (the core's 2 us
+        each) in one ``POST /v1/transients``: each needs its own modes, about 0.26 ms (measured
+        2026-12-18), so the default 50 000 (100 ms of ramp) is about 13 s of computing.
     """
 
     model_config = SettingsConfigDict(env_prefix="SQUEAL_", extra="ignore")
@@ -65,6 +72,8 @@ class Settings(BaseSettings):
     max_sweep_cost: int = Field(default=25_000_000, ge=1)  # friction coefficients x cells of a sweep
     max_study_cost: int = Field(default=600_000_000_000, ge=1)  # samples x cells of a study
     max_transient_samples: int = Field(default=1_000_000, ge=2)  # duration x output rate of a transient
+    max_transient_duration_ms: float = Field(default=10_000.0, gt=0, le=10_000.0)
+    max_transient_ramp_holds: int = Field(default=50_000, ge=1)
     max_sync_requests: int | None = Field(default=None, ge=1)  # default: half the workers (at least 1)
     sync_timeout_s: float = Field(default=120.0, gt=0, le=86400)
     shutdown_timeout_s: int = Field(default=10, ge=1, le=3600)

@@ -33,7 +33,7 @@ class TransientCreate(_ModelRequest):
         json_schema_extra={
             "examples": [
                 {"mu": 0.3, "duration_ms": 25},
-                {"mu": 0.25, "duration_ms": 50, "mu_ramp": [[50, 0.32]], "series_points": 1000},
+                {"mu": 0.25, "duration_ms": 5, "mu_ramp": [[5, 0.3]], "series_points": 1000},
                 {"mu": 0.3, "duration_ms": 25, "field": {"sigma_mpa": 300, "patch_mm": 2, "seed": 1}},
             ]
         }

@@ -7,6 +7,7 @@ time limit (:mod:`..jobs.sync`), which also draws its random field and decimates
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Sequence
@@ -16,7 +17,7 @@ from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from squeal_model import InvalidParameterError, ModelParams, SquealError
-from squeal_model.transient import MAX_MU, PiecewiseLinear
+from squeal_model.transient import DEFAULT_RAMP_STEP_S, MAX_MU, PiecewiseLinear
 
 from ..errors import RequestInvalidError, from_core
 from ..jobs import specs
@@ -29,12 +30,16 @@ from ..transient_schemas import TransientCreate, TransientPublic
 from .analyses import _ERRORS, _prepare
 from .deps import CurrentKey, ManagerDep, SettingsDep
 
-__all__ = ["BRANCH_STEP", "router", "transient_cost"]
+__all__ = ["BRANCH_STEP", "STOP_AT_PEAK_HOLD_COST", "ramp_holds", "router", "transient_cost"]
 
 router = APIRouter(prefix="/v1", tags=["analyses"])
 
 #: Step of the friction sweep that names the dominant branch (that of ``squeal_model.transient``).
 BRANCH_STEP = 0.005
+#: What a ramp hold costs, in holds, when the run stops at its first peak: the core then solves the
+#: static equilibrium of every hold too (measured 2026-12-18 at the paper's resolution, 5 ms of ramp:
+#: 6.3 ms a hold against 0.29 ms without; 22 times, rounded up).
+STOP_AT_PEAK_HOLD_COST = 24
 
 _LOCATIONS = {
     "mu": ("body", "mu"),
@@ -77,14 +82,44 @@ def transient_cost(body: TransientCreate, params: ModelParams) -> tuple[int, int
     return samples, sweep_points * params.nx * params.nz
 
 
+def ramp_holds(duration_s: float, ramps: Sequence[PiecewiseLinear], step_s: float = DEFAULT_RAMP_STEP_S) -> int:
+    """How many intervals the core holds ``mu`` and ``u`` over in a run (``squeal_model.transient``'s count).
+
+    Between two points of the tables (within the run) where a value changes, one interval per
+    ``step_s``; one where none changes.
+    """
+    cuts = {0.0, duration_s}
+    for table in ramps:
+        cuts.update(float(t) for t in table.times_s if 0.0 < t < duration_s)
+    edges = sorted(cuts)
+    n = 0
+    for a, b in itertools.pairwise(edges):
+        varies = any(table(a) != table(b) for table in ramps)
+        n += max(1, math.ceil((b - a) / step_s)) if varies else 1
+    return n
+
+
 def _check(body: TransientCreate, settings: Settings, params: ModelParams) -> None:
     """The limits and the core's checks of the request, before any work (``422`` naming the field)."""
+    if body.duration_ms > settings.max_transient_duration_ms:
+        raise RequestInvalidError(
+            ("body", "duration_ms"),
+            f"{body.duration_ms:g} ms is longer than the limit of {settings.max_transient_duration_ms:g} ms "
+            "(SQUEAL_MAX_TRANSIENT_DURATION_MS)",
+        )
     samples, sweep_cost = transient_cost(body, params)
     if samples > settings.max_transient_samples:
         raise RequestInvalidError(
             ("body", "output_rate_hz"),
             f"{body.duration_ms:g} ms at {body.output_rate_hz:g} Hz is {samples} output samples; the limit is "
             f"{settings.max_transient_samples} (SQUEAL_MAX_TRANSIENT_SAMPLES): lower the rate or the duration",
+        )
+    points = sweep_cost // (params.nx * params.nz)
+    if points > settings.max_sweep_points:
+        raise RequestInvalidError(
+            ("body", "name_branch"),
+            f"naming the dominant branch sweeps mu 0..{body.mu:g} by {BRANCH_STEP:g}: {points} friction coefficients; "
+            f"the limit is {settings.max_sweep_points} (SQUEAL_MAX_SWEEP_POINTS): set name_branch to false",
         )
     if sweep_cost > settings.max_sweep_cost:
         raise RequestInvalidError(
@@ -93,16 +128,32 @@ def _check(body: TransientCreate, settings: Settings, params: ModelParams) -> No
             f"cells = {sweep_cost}; the limit is {settings.max_sweep_cost} (SQUEAL_MAX_SWEEP_COST): "
             "set name_branch to false or use fewer cells",
         )
+    tables = []
     for name, start, ramp, bounds in (
         ("mu", body.mu, body.mu_ramp, {"minimum": 0.0, "maximum": MAX_MU, "what": "friction coefficient"}),
         ("support_displacement_m", params.support_displacement_m, body.support_displacement_ramp, {}),
     ):
         try:
-            PiecewiseLinear.make(name, start, _ramp(ramp), **bounds)  # type: ignore[arg-type]
+            tables.append(PiecewiseLinear.make(name, start, _ramp(ramp), **bounds))  # type: ignore[arg-type]
         except InvalidParameterError as exc:
             loc = _location(exc)
             field = "mu_ramp" if name == "mu" else "support_displacement_ramp"
             raise RequestInvalidError(loc if loc is not None and len(loc) > 2 else ("body", field), str(exc)) from None
+    holds = ramp_holds(body.duration_ms * 1e-3, tables)
+    ramped = holds > 1 and not all(t.constant for t in tables)
+    cost = holds * (STOP_AT_PEAK_HOLD_COST if body.stop_at_first_peak and ramped else 1)
+    if cost > settings.max_transient_ramp_holds:
+        extra = (
+            f" x {STOP_AT_PEAK_HOLD_COST} (stop_at_first_peak solves each hold's equilibrium too) = {cost}"
+            if cost != holds
+            else ""
+        )
+        raise RequestInvalidError(
+            ("body", "mu_ramp" if body.mu_ramp else "support_displacement_ramp"),
+            f"the ramps hold mu and u over {holds} intervals of at most {DEFAULT_RAMP_STEP_S * 1e6:g} us, each with "
+            f"its own modes{extra}; the limit is {settings.max_transient_ramp_holds} "
+            "(SQUEAL_MAX_TRANSIENT_RAMP_HOLDS): ramp over a shorter time",
+        )
 
 
 @router.post("/transients", response_model=TransientPublic, summary="A nonlinear transient", responses=_ERRORS)

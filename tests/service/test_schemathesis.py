@@ -35,7 +35,7 @@ enabled = false
 # such requests are 422 naming the field and the reason. Only these operations' acceptance of
 # valid data is not checked; their rejection of invalid data is.
 include-method = "POST"
-include-path-regex = "^/v1/(studies|analyses|analyses/upload|sweeps|sensitivity)$"
+include-path-regex = "^/v1/(studies|analyses|analyses/upload|sweeps|sensitivity|transients)$"
 checks.positive_data_acceptance.enabled = false
 """
 
@@ -51,6 +51,12 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProc
         "SQUEAL_MAX_CELLS": "60000",
         "SQUEAL_MAX_RUNNING_PER_KEY": "1000000",
         "SQUEAL_MAX_SWEEP_POINTS": "101",  # the default pair of /v1/sensitivity sweeps 101 points
+        # transients (spec 15) well within the client's 10 s read timeout on the inline runner: 100 ms
+        # unramped, 5 ms of ramp (each 2 us hold needs its own modes), a transient study's samples
+        # x maximum duration bounded through the study cost (240 000 cells per ms)
+        "SQUEAL_MAX_TRANSIENT_DURATION_MS": "100",
+        "SQUEAL_MAX_TRANSIENT_RAMP_HOLDS": "2500",
+        "SQUEAL_MAX_STUDY_COST": "200000000",
         "SQUEAL_LOG_LEVEL": "warning",
     }
     key = create_key(env)

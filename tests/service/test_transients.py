@@ -231,7 +231,7 @@ async def test_an_audible_threshold_needs_a_transient(api: Api) -> None:
 
 
 async def test_a_transient_study_counts_its_transients_cost(tmp_path: Path) -> None:
-    # 2 points x 12 samples x 600 cells = 14 400 for the modes; 20 ms of transient add 4.4e6 cells a sample
+    # 2 points x 12 samples x 600 cells = 14 400 for the modes; 20 ms of transient add 4.8e6 cells a sample
     settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_study_cost=1_000_000)
     modal = {k: v for k, v in TRANSIENT_STUDY.items() if k not in ("transient_max_ms", "audible_velocity_m_per_s")}
     async with running_api(settings) as a, a.client() as c:
@@ -241,3 +241,45 @@ async def test_a_transient_study_counts_its_transients_cost(tmp_path: Path) -> N
         assert error["loc"] == ["body", "samples"] and "SQUEAL_MAX_STUDY_COST" in error["msg"], error
         assert f"20 ms of transient x {TRANSIENT_CELLS_PER_MS} cells per ms" in error["msg"], error
         assert (await c.post("/v1/studies", json=modal)).status_code == 202
+
+
+def test_the_ramp_holds_are_counted_as_the_core_makes_them() -> None:
+    from service.api.transients import ramp_holds
+    from squeal_model.transient import PiecewiseLinear, _holds
+
+    mu = PiecewiseLinear.make("mu", 0.25, [(0.005, 0.3), (0.009, 0.3), (0.0123, 0.31)])
+    u = PiecewiseLinear.make("u", 1e-3, [(0.002, 1.1e-3)])
+    for duration in (0.001, 0.005, 0.0101, 0.02):
+        assert ramp_holds(duration, [mu, u]) == len(_holds([mu, u], duration, 2e-6))
+
+
+async def test_long_ramps_and_long_runs_are_422_before_any_work(tmp_path: Path, no_work: list[Any]) -> None:
+    settings = Settings(
+        database_url=sqlite_url(tmp_path), runner="inline", max_transient_ramp_holds=2500, max_transient_duration_ms=50
+    )
+    async with running_api(settings) as a, a.client() as c:
+        r = await c.post("/v1/transients", json={"mu": 0.25, "duration_ms": 20, "mu_ramp": [[6, 0.3]]})
+        assert r.status_code == 422, r.text
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["body", "mu_ramp"] and "over 3001 intervals" in error["msg"], error
+        assert "SQUEAL_MAX_TRANSIENT_RAMP_HOLDS" in error["msg"]
+        # stopping at the first peak solves every hold's equilibrium: 24 times the cost
+        ramp = {"mu": 0.25, "duration_ms": 0.5, "mu_ramp": [[0.5, 0.3]]}
+        r = await c.post("/v1/transients", json={**ramp, "stop_at_first_peak": True})
+        assert r.status_code == 422, r.text
+        assert "251 intervals" in r.text and "x 24 (stop_at_first_peak" in r.text and "= 6024" in r.text, r.text
+        r = await c.post("/v1/transients", json={"mu": 0.25, "duration_ms": 60})
+        assert r.status_code == 422, r.text
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["body", "duration_ms"] and "SQUEAL_MAX_TRANSIENT_DURATION_MS" in error["msg"], error
+    assert no_work == []
+
+
+async def test_the_branch_sweep_counts_against_the_sweep_points(tmp_path: Path, no_work: list[Any]) -> None:
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="inline", max_sweep_points=101)
+    async with running_api(settings) as a, a.client() as c:
+        r = await c.post("/v1/transients", json={"mu": 0.6, "duration_ms": 1, "params": SMALL})
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "name_branch"] and "121 friction coefficients" in error["msg"], error
+    assert no_work == []

@@ -621,6 +621,76 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     assert text(page, "#analysis-patch-error") == "" and text(page, "#analysis-form-error") == ""
 
 
+def test_a_transient_from_the_analysis_view_and_a_transient_studys_audible_fraction(
+    site: Site, page: WebDriver
+) -> None:
+    sign_in(page, site)
+    page.find_element(By.CSS_SELECTOR, "nav a[data-view='analysis']").click()
+    wait_visible(page, "#analysis-form")
+    fill(page, "#analysis-mu", "0.3")
+    fill(page, "#analysis-params", "nx = 60\nnz = 40")
+    page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    wait_visible(page, "#transient-form")
+    fill(page, "#transient-duration", "30")
+    page.find_element(By.CSS_SELECTOR, "#transient-submit").click()
+    wait_visible(page, "#transient-result")
+    wait(
+        page, lambda d: d.execute_script("return (document.getElementById('transient-contact-plot').data || []).length")
+    )
+    body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "duration_ms": 30, "perturbation_m": 1e-9, "series_points": 2000}
+    expected = site.api.post("/v1/transients", json=body).json()
+    drawn = page.execute_script(
+        "const a = document.getElementById('transient-plot').data,"
+        " c = document.getElementById('transient-contact-plot').data;"
+        " return {x: a[0].x, y: a[0].y, env_x: a[1].x, env: a[1].y, contact: c[0].y}"
+    )
+    y0 = expected["summary"]["equilibrium_disc_displacement_m"]
+    ser, env = expected["series"], expected["envelope"]
+    assert drawn["x"] == pytest.approx([t * 1e3 for t in ser["t_s"]], rel=1e-12)
+    assert drawn["y"] == pytest.approx([y - y0 for y in ser["disc_displacement_m"]], rel=1e-9, abs=1e-18)
+    assert drawn["env"] == env["envelope_m"] and drawn["env_x"] == pytest.approx([t * 1e3 for t in env["t_s"]])
+    assert drawn["contact"] == pytest.approx([v * 1e3 for v in ser["contact_length_m"]])
+    peak = expected["summary"]["first_peak_disc_displacement_m"]
+    mantissa, exponent = f"{peak:.3e}".split("e")  # the page's toExponential(3)
+    assert f"{mantissa}e{int(exponent)} m at" in text(page, "#transient-facts")
+    shot(page, site, "web-transient")
+    page.set_window_size(1280, 1000)
+    # a new analysis hides the transient of the old one
+    page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    wait(page, lambda d: not d.find_element(By.CSS_SELECTOR, "#transient-result").is_displayed())
+
+    # a transient study: the audible fraction beside the unstable fraction, one dashed curve per group
+    r = site.api.post(
+        "/v1/studies",
+        json={
+            "params": SMALL,
+            "grid": {"mu": [0.25, 0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
+            "samples": 16,
+            "seed": 3,
+            "transient_max_ms": 20,
+        },
+    )
+    assert r.status_code == 202, r.text
+    sid = r.json()["id"]
+    api_wait(site, sid, "succeeded")
+    result = site.api.get(f"/v1/studies/{sid}/result").json()["points"]
+    page.get(f"{site.url}/#/studies/{sid}")
+    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#study-result").is_displayed(), what="result")
+    Select(page.find_element(By.CSS_SELECTOR, "#plot-x")).select_by_value("mu")
+    plot = page.execute_script(
+        "return document.getElementById('study-plot').data.map(t => ({name: t.name, y: t.y, dash: t.line.dash}))"
+    )
+    assert [(t["name"], t["dash"]) for t in plot] == [
+        ("σ = 300 MPa, patch 2 mm, unstable", "solid"),
+        ("σ = 300 MPa, patch 2 mm, audible", "dash"),
+    ], plot
+    assert plot[0]["y"] == [p["unstable_fraction"] for p in result]
+    assert plot[1]["y"] == [p["transient"]["audible_fraction"] for p in result]
+    assert text(page, "#study-plot-title") == "Unstable and audible fractions (95 % intervals)"
+    assert "audible above 0.001 m/s" in text(page, "#study-facts")
+    shot(page, site, "web-transient-study")
+
+
 def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) -> None:
     sign_in(page, site)
     page.find_element(By.CSS_SELECTOR, "nav a[data-view='sweep']").click()

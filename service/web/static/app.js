@@ -526,6 +526,9 @@ function studyBody() {
     samples: integerToken(f.samples.value),
     seed: integerToken(f.seed.value),
     tolerance: token(f.tolerance.value),
+    // a transient study (spec section 15) when a maximum duration is given
+    transient_max_ms: token(f.transient_max_ms.value),
+    audible_velocity_m_per_s: token(f.audible_velocity_m_per_s.value),
   });
 }
 
@@ -590,6 +593,9 @@ function renderStudyStatus(study, mode) {
     ["grid", gridText(study.grid)],
     ["samples per point", String(study.samples)],
     ["seed", String(study.seed)],
+    ...(study.transient_max_ms == null ? [] : [
+      ["transient", `each sample to its first peak or ${fmt(study.transient_max_ms)} ms; audible above ` +
+        `${fmt(study.audible_velocity_m_per_s)} m/s`]]),
     ["preset", `${study.preset}${Object.keys(study.params).length ? ` + ${JSON.stringify(study.params)}` : ""}`],
     ["created", study.created_at],
     ["finished", study.finished_at || "—"],
@@ -663,27 +669,39 @@ function drawStudyPlot() {
     if (!groups.has(key)) groups.set(key, { name: others.map((k) => AXES[k].label(p[k])).join(", "), pts: [] });
     groups.get(key).pts.push(p);
   }
-  const traces = Array.from(groups.values(), (g) => {
+  // a transient study (spec section 15): the audible fraction beside the unstable one, same colour, dashed
+  const audible = resultPoints.length > 0 && resultPoints.every((p) => p.transient);
+  const traces = Array.from(groups.values(), (g, i) => {
     const pts = g.pts.sort((a, b) => a[x] - b[x]);
-    return {
+    const color = PALETTE[i % PALETTE.length];
+    const trace = (what, frac, ci, dash) => ({
       type: "scatter",
       mode: "lines+markers",
-      name: g.name,
+      name: audible ? `${g.name}${g.name ? ", " : ""}${what}` : g.name,
+      legendgroup: g.name,
+      line: { color, dash },
+      marker: { color },
       x: pts.map((p) => p[x]),
-      y: pts.map((p) => p.unstable_fraction),
+      y: pts.map(frac),
       error_y: {
         type: "data",
         symmetric: false,
-        array: pts.map((p) => p.ci95[1] - p.unstable_fraction),
-        arrayminus: pts.map((p) => p.unstable_fraction - p.ci95[0]),
+        array: pts.map((p) => ci(p)[1] - frac(p)),
+        arrayminus: pts.map((p) => frac(p) - ci(p)[0]),
+        color,
       },
-      hovertemplate: `${AXES[x].title}: %{x}<br>unstable fraction: %{y:.4f}<extra>%{fullData.name}</extra>`,
-    };
-  });
+      hovertemplate: `${AXES[x].title}: %{x}<br>${what} fraction: %{y:.4f}<extra>%{fullData.name}</extra>`,
+    });
+    const unstable = trace("unstable", (p) => p.unstable_fraction, (p) => p.ci95, "solid");
+    if (!audible) return [unstable];
+    return [unstable, trace("audible", (p) => p.transient.audible_fraction, (p) => p.transient.audible_ci95, "dash")];
+  }).flat();
+  $("#study-plot-title").textContent = audible
+    ? "Unstable and audible fractions (95 % intervals)" : "Unstable fraction (95 % interval)";
   const layout = {
     margin: { t: 20, r: 10, b: 50, l: 60 },
     xaxis: { title: { text: AXES[x].title }, type: $("#plot-logx").checked ? "log" : "linear" },
-    yaxis: { title: { text: "unstable fraction" }, range: [0, 1.02] },
+    yaxis: { title: { text: audible ? "fraction of samples" : "unstable fraction" }, range: [0, 1.02] },
     legend: { orientation: "h", y: -0.25 },
     showlegend: true,
   };
@@ -691,6 +709,9 @@ function drawStudyPlot() {
 }
 
 const STATS = ["min", "p05", "p50", "mean", "p95", "max"];
+// Plotly's default colours (one per curve group; the audible curve takes its group's)
+const PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+  "#17becf"];
 
 function renderFreqTable(points) {
   const head = [...plotAxes.map((k) => `${AXES[k].short}${AXES[k].unit ? ` (${AXES[k].unit.trim()})` : ""}`),
@@ -784,9 +805,70 @@ function submitAnalysis(event) {
   return runForm(f, $("#analysis-submit"), "/ui/api/analysis", body, renderAnalysis);
 }
 
+function analysisModel() {
+  const f = $("#analysis-form");
+  return omitUndefined({
+    mu: token(f.mu.value),
+    preset: f.preset.value,
+    params: parseParams(f.params.value),
+    field: fieldPart(f),
+  });
+}
+
+function submitTransient(event) {
+  event.preventDefault();
+  const f = $("#transient-form");
+  const body = () => omitUndefined({
+    ...analysisModel(),
+    duration_ms: token(f.duration_ms.value),
+    perturbation_m: token(f.perturbation_m.value),
+    series_points: 2000,
+  });
+  return runForm(f, $("#transient-submit"), "/v1/transients", body, renderTransient);
+}
+
+// The transient (spec section 15): disc displacement about its equilibrium with the envelope, contact length.
+function renderTransient(data) {
+  const s = data.summary;
+  const y0 = s.equilibrium_disc_displacement_m;
+  $("#transient-result").hidden = false;
+  renderFacts($("#transient-facts"), [
+    ["modes' growth rate", `${fmt(s.cea_growth_rate_per_s)} 1/s`],
+    ["fitted envelope growth", s.growth_rate_fit_per_s == null ? "—" : `${fmt(s.growth_rate_fit_per_s)} 1/s`],
+    ["first peak", `${fmt(s.first_peak_disc_displacement_m)} m at ${fmt(s.first_peak_time_s * 1e3)} ms`],
+    ["peak disc velocity", `${fmt(s.peak_disc_velocity_m_per_s)} m/s`],
+    ["RMS disc velocity (last half)", `${fmt(s.rms_disc_velocity_m_per_s)} m/s`],
+    ["columns in contact", `${s.equilibrium_contact_columns} at rest, at least ${s.min_contact_columns}` +
+      `${s.separated ? " (the pad separated)" : ""}`],
+    ["dominant frequency", s.dominant_frequency_hz == null ? "—"
+      : `${fmt(s.dominant_frequency_hz, 6)} Hz${s.dominant_branch ? ` (${s.dominant_branch.replace(/_/g, " ")})` : ""}`],
+  ]);
+  const ms = (t) => t.map((v) => v * 1e3);
+  const ser = data.series;
+  const env = data.envelope;
+  const layout = (title) => ({
+    margin: { t: 20, r: 10, b: 50, l: 80 },
+    xaxis: { title: { text: "time (ms)" } },
+    yaxis: { title: { text: title }, exponentformat: "e" },
+    legend: { orientation: "h", y: -0.25 },
+  });
+  plot("transient-plot", [
+    { type: "scatter", mode: "lines", name: "disc displacement − equilibrium", x: ms(ser.t_s),
+      y: ser.disc_displacement_m.map((v) => v - y0), line: { width: 1 } },
+    { type: "scatter", mode: "lines", name: "envelope", x: ms(env.t_s), y: env.envelope_m, line: { color: "#a4161a" } },
+    { type: "scatter", mode: "lines", name: "−envelope", x: ms(env.t_s), y: env.envelope_m.map((v) => -v),
+      line: { color: "#a4161a" }, showlegend: false },
+  ], layout("disc displacement (m)"));
+  plot("transient-contact-plot", [
+    { type: "scatter", mode: "lines", name: "contact length", x: ms(ser.t_s),
+      y: ser.contact_length_m.map((v) => v * 1e3), line: { shape: "hv" } },
+  ], layout("contact length (mm)"));
+}
+
 function renderAnalysis(data) {
   const a = data.analysis;
   $("#analysis-result").hidden = false;
+  $("#transient-result").hidden = true; // a transient belongs to the analysis it was run from
   renderFacts($("#analysis-facts"), [
     ["friction coefficient μ", fmt(a.mu)],
     ["unstable", a.unstable ? "yes" : "no"],
@@ -938,6 +1020,7 @@ function init() {
   // a new Idempotency-Key for every new submission: when the form's content changes
   $("#study-form").addEventListener("input", () => { studyIdempotencyKey = idempotencyKey(); });
   $("#analysis-form").addEventListener("submit", submitAnalysis);
+  $("#transient-form").addEventListener("submit", submitTransient);
   $("#sweep-form").addEventListener("submit", submitSweep);
   for (const f of [$("#analysis-form"), $("#sweep-form")]) {
     f.random.addEventListener("change", () => syncRandom(f));
