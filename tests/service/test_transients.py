@@ -283,3 +283,20 @@ async def test_the_branch_sweep_counts_against_the_sweep_points(tmp_path: Path, 
     (error,) = r.json()["detail"]
     assert error["loc"] == ["body", "name_branch"] and "121 friction coefficients" in error["msg"], error
     assert no_work == []
+
+
+def test_a_transient_points_chunks_compose_to_the_cores_study() -> None:
+    # the service's chunks at multiples of the batch, encoded and summarised as the workers do
+    from service.jobs.transient_tasks import encode_transient_batch, summarise_transient_chunks
+    from squeal_model.montecarlo import transient_sample_range
+
+    params = make_params("paper", SMALL)
+    point = StudyPoint(mu=0.3, sigma_pa=300e6, patch_m=2e-3, n_samples=10, seed=8)
+    options = {"max_duration_s": 0.02, "perturbation_m": 1e-9}
+    chunks = [
+        (a, b, encode_transient_batch(transient_sample_range(params, point, a, b, batch_size=4, **options)))
+        for a, b in ((4, 8), (0, 4), (8, 10))
+    ]
+    got = summarise_transient_chunks(chunks, audible_velocity_m_per_s=1e-3, **options)
+    want = run_transient_study(params, point, max_duration_s=0.02, batch_size=4).to_dict()
+    assert got == want

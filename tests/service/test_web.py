@@ -659,22 +659,27 @@ def test_a_transient_from_the_analysis_view_and_a_transient_studys_audible_fract
     page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
     wait(page, lambda d: not d.find_element(By.CSS_SELECTOR, "#transient-result").is_displayed())
 
-    # a transient study: the audible fraction beside the unstable fraction, one dashed curve per group
-    r = site.api.post(
-        "/v1/studies",
-        json={
-            "params": SMALL,
-            "grid": {"mu": [0.25, 0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
-            "samples": 16,
-            "seed": 3,
-            "transient_max_ms": 20,
+    # a transient study from the form: the audible fraction beside the unstable fraction, dashed, per group
+    page.get(f"{site.url}/#/new")
+    wait_visible(page, "#study-form")
+    fill_all(
+        page,
+        {
+            "#study-params": "nx = 30\nnz = 20",
+            "#study-mu": "0.25 0.3",
+            "#study-sigma": "300",
+            "#study-patch": "2",
+            "#study-samples": "16",
+            "#study-seed": "3",
+            "#study-transient": "20",
         },
     )
-    assert r.status_code == 202, r.text
-    sid = r.json()["id"]
-    api_wait(site, sid, "succeeded")
+    page.find_element(By.CSS_SELECTOR, "#study-submit").click()
+    wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
+    sid = page.current_url.rsplit("/", 1)[1]
+    study = api_wait(site, sid, "succeeded")
+    assert (study["transient_max_ms"], study["audible_velocity_m_per_s"]) == (20, 1e-3)
     result = site.api.get(f"/v1/studies/{sid}/result").json()["points"]
-    page.get(f"{site.url}/#/studies/{sid}")
     wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#study-result").is_displayed(), what="result")
     Select(page.find_element(By.CSS_SELECTOR, "#plot-x")).select_by_value("mu")
     plot = page.execute_script(

@@ -655,7 +655,7 @@ async function loadResult(study) {
     `PNG: vs ${g.correlation_mm ? "correlation length" : "patch"}`;
   drawStudyPlot();
   renderFreqTable(resultPoints);
-  for (const name of ["unstable-vs-sigma", "unstable-vs-patch"]) loadFigure(study.id, name);
+  loadFigures(study.id, ["unstable-vs-sigma", "unstable-vs-patch"]);
 }
 
 let plotAxes = [];
@@ -674,13 +674,13 @@ function drawStudyPlot() {
   const traces = Array.from(groups.values(), (g, i) => {
     const pts = g.pts.sort((a, b) => a[x] - b[x]);
     const color = PALETTE[i % PALETTE.length];
-    const trace = (what, frac, ci, dash) => ({
+    const trace = (what, frac, ci, dash, symbol) => ({
       type: "scatter",
       mode: "lines+markers",
       name: audible ? `${g.name}${g.name ? ", " : ""}${what}` : g.name,
       legendgroup: g.name,
       line: { color, dash },
-      marker: { color },
+      marker: { color, symbol, size: symbol === "circle" ? 6 : 10 },
       x: pts.map((p) => p[x]),
       y: pts.map(frac),
       error_y: {
@@ -692,9 +692,12 @@ function drawStudyPlot() {
       },
       hovertemplate: `${AXES[x].title}: %{x}<br>${what} fraction: %{y:.4f}<extra>%{fullData.name}</extra>`,
     });
-    const unstable = trace("unstable", (p) => p.unstable_fraction, (p) => p.ci95, "solid");
+    const unstable = trace("unstable", (p) => p.unstable_fraction, (p) => p.ci95, "solid", "circle");
     if (!audible) return [unstable];
-    return [unstable, trace("audible", (p) => p.transient.audible_fraction, (p) => p.transient.audible_ci95, "dash")];
+    // open diamonds: visible where the audible fraction equals the unstable one
+    const heard = trace("audible", (p) => p.transient.audible_fraction, (p) => p.transient.audible_ci95, "dash",
+      "diamond-open");
+    return [unstable, heard];
   }).flat();
   $("#study-plot-title").textContent = audible
     ? "Unstable and audible fractions (95 % intervals)" : "Unstable fraction (95 % interval)";
@@ -733,15 +736,29 @@ function renderFreqTable(points) {
   }
 }
 
+// A figure is rendered by a worker under the synchronous requests' cap: 429 while it is full, so the
+// page asks for one figure at a time and retries a 429 a few times (1, 2, 4, 8 s apart).
 async function loadFigure(id, name) {
   const img = $(`#fig-${name}`);
   img.removeAttribute("src");
-  try {
-    const blob = await (await api(studyUrl(id, `/figures/${name}.png`))).blob();
-    img.src = URL.createObjectURL(blob);
-  } catch (err) {
-    img.alt = `${name}: ${err.message}`;
+  for (let attempt = 0; ; attempt++) {
+    try {
+      const blob = await (await api(studyUrl(id, `/figures/${name}.png`))).blob();
+      img.src = URL.createObjectURL(blob);
+      return;
+    } catch (err) {
+      if (err.status === 429 && attempt < 4 && currentStudy && currentStudy.id === id) {
+        await new Promise((resolve) => { setTimeout(resolve, 1000 * 2 ** attempt); });
+        continue;
+      }
+      img.alt = `${name}: ${err.message}`;
+      return;
+    }
   }
+}
+
+async function loadFigures(id, names) {
+  for (const name of names) await loadFigure(id, name);
 }
 
 async function download(kind) {
