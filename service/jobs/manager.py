@@ -40,6 +40,7 @@ from .runners import Runner
 from .specs import study_point
 from .sync import SyncWork
 from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
+from .transient_tasks import summarise_transient_chunk_file, summarise_transient_chunks, transient_sample_chunk
 
 __all__ = ["JobManager", "error_message"]
 
@@ -394,7 +395,9 @@ class JobManager:
                     if not started:
                         started = await self._start(study_id)
                     group.create_task(
-                        self._finish_point(study_id, index, (mu, sigma_mpa, patch_mm), n, owner, (params, point))
+                        self._finish_point(
+                            study_id, index, (mu, sigma_mpa, patch_mm), n, owner, (params, point), study.transient
+                        )
                     )
                     continue
                 for a in missing:
@@ -451,7 +454,14 @@ class JobManager:
         owner: str,
     ) -> None:
         try:
-            fut = self.runner.submit_for(owner, sample_chunk, params, point, a, b, tolerance=study.tolerance)
+            if study.transient is not None:  # spec section 15: each sample's transient too
+                opts = study.transient
+                fut = self.runner.submit_for(
+                    owner, transient_sample_chunk, params, point, a, b, tolerance=study.tolerance,
+                    max_duration_s=opts["max_duration_s"], perturbation_m=opts["perturbation_m"],
+                )  # fmt: skip
+            else:
+                fut = self.runner.submit_for(owner, sample_chunk, params, point, a, b, tolerance=study.tolerance)
             data: bytes = await self._outcome_or_stop(fut)
         finally:
             release()
@@ -461,7 +471,7 @@ class JobManager:
         self.rate.add(b - a)
         state["remaining"] -= 1
         if state["remaining"] == 0:
-            await self._finish_point(study_id, index, coords, point.n_samples, owner, (params, point))
+            await self._finish_point(study_id, index, coords, point.n_samples, owner, (params, point), study.transient)
 
     async def _outcome_or_stop(self, fut: concurrent.futures.Future[T]) -> T:
         """:func:`_outcome`; when the study is cancelled meanwhile, its task is stopped in its worker.
@@ -484,6 +494,7 @@ class JobManager:
         n_samples: int,
         owner: str,
         field: tuple[Any, StudyPoint] | None = None,
+        transient: dict[str, float] | None = None,
     ) -> None:
         chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
         if sum(c.stop - c.start for c in chunks) != n_samples:
@@ -497,12 +508,20 @@ class JobManager:
             try:
                 layout = await asyncio.to_thread(write_chunk_file, path, encoded)
                 del encoded
-                result = await self._outcome_or_stop(self.runner.submit_for(owner, summarise_chunk_file, path, layout))
+                if transient is not None:
+                    fut = self.runner.submit_for(owner, summarise_transient_chunk_file, path, layout, **transient)
+                else:
+                    fut = self.runner.submit_for(owner, summarise_chunk_file, path, layout)
+                result = await self._outcome_or_stop(fut)
             finally:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
-            result = await self._outcome_or_stop(self.runner.submit_for(owner, summarise_chunks, encoded))
+            if transient is not None:
+                fut = self.runner.submit_for(owner, summarise_transient_chunks, encoded, **transient)
+            else:
+                fut = self.runner.submit_for(owner, summarise_chunks, encoded)
+            result = await self._outcome_or_stop(fut)
         if field is not None and field[1].field_tolerance:  # the point names its tolerance and bound (spec 11)
             params, point = field
             bound = await self._outcome_or_stop(self.runner.submit_for(owner, point.covariance_error_bound, params))

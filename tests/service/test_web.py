@@ -621,6 +621,81 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     assert text(page, "#analysis-patch-error") == "" and text(page, "#analysis-form-error") == ""
 
 
+def test_a_transient_from_the_analysis_view_and_a_transient_studys_audible_fraction(
+    site: Site, page: WebDriver
+) -> None:
+    sign_in(page, site)
+    page.find_element(By.CSS_SELECTOR, "nav a[data-view='analysis']").click()
+    wait_visible(page, "#analysis-form")
+    fill(page, "#analysis-mu", "0.3")
+    fill(page, "#analysis-params", "nx = 60\nnz = 40")
+    page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    wait_visible(page, "#transient-form")
+    fill(page, "#transient-duration", "30")
+    page.find_element(By.CSS_SELECTOR, "#transient-submit").click()
+    wait_visible(page, "#transient-result")
+    wait(
+        page, lambda d: d.execute_script("return (document.getElementById('transient-contact-plot').data || []).length")
+    )
+    body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "duration_ms": 30, "perturbation_m": 1e-9, "series_points": 2000}
+    expected = site.api.post("/v1/transients", json=body).json()
+    drawn = page.execute_script(
+        "const a = document.getElementById('transient-plot').data,"
+        " c = document.getElementById('transient-contact-plot').data;"
+        " return {x: a[0].x, y: a[0].y, env_x: a[1].x, env: a[1].y, contact: c[0].y}"
+    )
+    y0 = expected["summary"]["equilibrium_disc_displacement_m"]
+    ser, env = expected["series"], expected["envelope"]
+    assert drawn["x"] == pytest.approx([t * 1e3 for t in ser["t_s"]], rel=1e-12)
+    assert drawn["y"] == pytest.approx([y - y0 for y in ser["disc_displacement_m"]], rel=1e-9, abs=1e-18)
+    assert drawn["env"] == env["envelope_m"] and drawn["env_x"] == pytest.approx([t * 1e3 for t in env["t_s"]])
+    assert drawn["contact"] == pytest.approx([v * 1e3 for v in ser["contact_length_m"]])
+    peak = expected["summary"]["first_peak_disc_displacement_m"]
+    mantissa, exponent = f"{peak:.3e}".split("e")  # the page's toExponential(3)
+    assert f"{mantissa}e{int(exponent)} m at" in text(page, "#transient-facts")
+    shot(page, site, "web-transient")
+    page.set_window_size(1280, 1000)
+    # a new analysis hides the transient of the old one
+    page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
+    wait(page, lambda d: not d.find_element(By.CSS_SELECTOR, "#transient-result").is_displayed())
+
+    # a transient study from the form: the audible fraction beside the unstable fraction, dashed, per group
+    page.get(f"{site.url}/#/new")
+    wait_visible(page, "#study-form")
+    fill_all(
+        page,
+        {
+            "#study-params": "nx = 30\nnz = 20",
+            "#study-mu": "0.25 0.3",
+            "#study-sigma": "300",
+            "#study-patch": "2",
+            "#study-samples": "16",
+            "#study-seed": "3",
+            "#study-transient": "20",
+        },
+    )
+    page.find_element(By.CSS_SELECTOR, "#study-submit").click()
+    wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
+    sid = page.current_url.rsplit("/", 1)[1]
+    study = api_wait(site, sid, "succeeded")
+    assert (study["transient_max_ms"], study["audible_velocity_m_per_s"]) == (20, 1e-3)
+    result = site.api.get(f"/v1/studies/{sid}/result").json()["points"]
+    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#study-result").is_displayed(), what="result")
+    Select(page.find_element(By.CSS_SELECTOR, "#plot-x")).select_by_value("mu")
+    plot = page.execute_script(
+        "return document.getElementById('study-plot').data.map(t => ({name: t.name, y: t.y, dash: t.line.dash}))"
+    )
+    assert [(t["name"], t["dash"]) for t in plot] == [
+        ("σ = 300 MPa, patch 2 mm, unstable", "solid"),
+        ("σ = 300 MPa, patch 2 mm, audible", "dash"),
+    ], plot
+    assert plot[0]["y"] == [p["unstable_fraction"] for p in result]
+    assert plot[1]["y"] == [p["transient"]["audible_fraction"] for p in result]
+    assert text(page, "#study-plot-title") == "Unstable and audible fractions (95 % intervals)"
+    assert "audible above 0.001 m/s" in text(page, "#study-facts")
+    shot(page, site, "web-transient-study")
+
+
 def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) -> None:
     sign_in(page, site)
     page.find_element(By.CSS_SELECTOR, "nav a[data-view='sweep']").click()
