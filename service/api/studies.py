@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
+import json
 import threading
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
@@ -15,7 +16,7 @@ from sqlalchemy import func, select
 from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
-from ..errors import ApiError, RequestInvalidError
+from ..errors import DATABASE_ERRORS, ApiError, RequestInvalidError
 from ..figures import FIGURES, FigureCache, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
@@ -30,6 +31,9 @@ from ..schemas import (
     StudyResultPublic,
 )
 from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep, request_key
+
+#: How often an open event stream checks that its key is still valid (s).
+KEY_RECHECK_S = 1.0
 
 __all__ = ["router", "study_public"]
 
@@ -279,16 +283,28 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, reads: 
 
     A ``progress`` event (data: the study status JSON) whenever the progress changes, then one
     ``end`` event with the final status, or a ``stopping`` event (the status then) when the server
-    shuts down first: reconnect after the restart, the study resumes.
+    shuts down first: reconnect after the restart, the study resumes. A stream whose key is
+    revoked meanwhile ends with a ``revoked`` event within :data:`KEY_RECHECK_S` seconds.
     """
     await _owned(reads, study_id, key.id)
 
     stopping: threading.Event = request.app.state.stopping
+    sessions: store.Sessions = request.app.state.sessions
 
     async def events() -> AsyncIterator[str]:
         last: tuple[str, int] | None = None
         idle = 0.0
+        since_check = 0.0
         while True:
+            if since_check >= KEY_RECHECK_S:
+                since_check = 0.0
+                try:
+                    valid = await run_in_threadpool(store.key_is_valid, sessions, key.id)
+                except DATABASE_ERRORS:
+                    valid = True  # a database hiccup is not a revocation; the next check decides
+                if not valid:
+                    yield f"event: revoked\ndata: {json.dumps({'id': study_id, 'detail': UNKNOWN_KEY})}\n\n"
+                    return
             study = await reads.get(study_id)
             if study is None or study.key_id != key.id:
                 return
@@ -310,6 +326,7 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, reads: 
                 return
             await asyncio.sleep(0.25)
             idle += 0.25
+            since_check += 0.25
 
     return StreamingResponse(
         events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}

@@ -43,6 +43,7 @@ __all__ = [
     "get_study",
     "grid_points",
     "grid_sizes",
+    "key_is_valid",
     "list_keys",
     "list_studies",
     "load_chunks",
@@ -176,6 +177,12 @@ def find_key(sessions: Sessions, key: str) -> ApiKey | None:
     """The valid (not revoked) key row whose hash matches ``key``, or ``None``."""
     with sessions() as s:
         return s.scalars(select(ApiKey).where(ApiKey.key_hash == _hash_key(key), ApiKey.revoked_at.is_(None))).first()
+
+
+def key_is_valid(sessions: Sessions, key_id: int) -> bool:
+    """Whether the key ``key_id`` exists and is not revoked."""
+    with sessions() as s:
+        return s.scalar(select(ApiKey.id).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None))) is not None
 
 
 def revoke_key(sessions: Sessions, key_id: int) -> ApiKey | None:
