@@ -26,7 +26,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import squeal_model
 
-from .api import analyses, bodies, health, sensitivity, studies
+from .api import analyses, bodies, health, sensitivity, studies, uq
 from .api.deps import KeyCache, authenticate
 from .db import make_engine, make_sessionmaker, migrate
 from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
@@ -35,6 +35,7 @@ from .jobs import store
 from .jobs.manager import JobManager
 from .jobs.reads import StudyReads
 from .jobs.runners import open_runner
+from .jobs.uq import UQDriver
 from .metrics import ServiceMetrics
 from .settings import Settings
 from .web import router as web_router
@@ -368,13 +369,16 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
             app.state.manager = manager
             app.state.reads = reads
             app.state.metrics = metrics
+            app.state.uq = UQDriver(sessions, runner)
             await manager.start()
+            await app.state.uq.start()
             if freeze_gc:
                 gc.collect()
                 gc.freeze()
             try:
                 yield
             finally:
+                await app.state.uq.stop()
                 await manager.stop()
                 await asyncio.to_thread(stack.close)
                 engine.dispose()
@@ -393,6 +397,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
     app.include_router(studies.router)
     app.include_router(analyses.router)
     app.include_router(sensitivity.router)
+    app.include_router(uq.router)
     app.include_router(web_router)
 
     @app.exception_handler(ApiError)

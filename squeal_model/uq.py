@@ -199,7 +199,7 @@ class UQSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     preset: str = "paper"
-    params: dict[str, float] = Field(default_factory=dict)
+    params: dict[str, int | float] = Field(default_factory=dict)  # int first: nx, nz stay whole numbers
     inputs: dict[str, Distribution] = Field(default_factory=dict)
     field: FieldOptions = Field(default_factory=FieldOptions)
     quantity: Literal["unstable", "max_growth_rate", "peak_disc_velocity"] = "unstable"

@@ -35,7 +35,7 @@ enabled = false
 # such requests are 422 naming the field and the reason. Only these operations' acceptance of
 # valid data is not checked; their rejection of invalid data is.
 include-method = "POST"
-include-path-regex = "^/v1/(studies|analyses|analyses/upload|sweeps|sensitivity)$"
+include-path-regex = "^/v1/(studies|analyses|analyses/upload|sweeps|sensitivity|uq)$"
 checks.positive_data_acceptance.enabled = false
 """
 
@@ -48,6 +48,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProc
         "SQUEAL_RUNNER": "inline",
         "SQUEAL_MAX_SAMPLES_PER_POINT": "64",
         "SQUEAL_MAX_GRID_POINTS": "4",
+        "SQUEAL_MAX_TOTAL_SAMPLES": "4096",  # bounds a generated /v1/uq job too (its model runs)
         "SQUEAL_MAX_CELLS": "60000",
         "SQUEAL_MAX_RUNNING_PER_KEY": "1000000",
         "SQUEAL_MAX_SWEEP_POINTS": "101",  # the default pair of /v1/sensitivity sweeps 101 points

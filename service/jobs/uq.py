@@ -1,0 +1,374 @@
+"""Uncertainty-propagation jobs (``POST /v1/uq``): their rows, their worker task and their driver.
+
+A job is one :func:`squeal_model.uq.run_uq` call, run as a single task on the service's runner
+(the studies' :class:`.pool.WorkerPool`, in the submitting key's lane, so keys share the workers
+with their studies), never in the API process. The row holds the request and, once the task
+returns, the result (``UQResult.to_dict``) and the per-sample CSV. A job found queued or running
+at start runs again from the beginning (its task had died with the previous process; run_uq is
+deterministic in its seed, so the result is the same). Progress: on a runner on this host the
+task writes its ``(done, total)`` model runs to a file that the driver reads every half second
+and stores; elsewhere (Dask) the progress jumps from 0 to the total at the end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import tempfile
+import uuid
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import func, select, update
+
+from squeal_model.uq import SUBSET_REPLICATES, UQModel, run_uq
+
+from ..models import ApiKey, utcnow
+from ..uq_models import UQJob
+from . import store
+from .manager import error_message
+from .runners import Runner
+
+__all__ = [
+    "UQDriver",
+    "UQRequest",
+    "cancel_job",
+    "create_job",
+    "get_job",
+    "model_evaluations",
+    "uq_task",
+]
+
+log = logging.getLogger("squeal.service.uq")
+
+
+@dataclass(frozen=True, slots=True)
+class UQRequest:
+    """A validated request: what to store."""
+
+    spec: dict[str, Any]
+    method: str
+    samples: int
+    seed: int
+    evaluations: int
+
+
+def model_evaluations(model: UQModel, method: str, samples: int) -> int:
+    """Model runs of ``method`` with ``samples`` (as :func:`squeal_model.uq.run_uq` counts them).
+
+    ``mc`` and ``pce``: ``N``; ``qmc``: ``R * 2**m`` scrambled points (at most ``N``); ``sobol``:
+    ``N (d + 2)``, plus ``N`` with a random field (its own group); ``subset``: its budget,
+    ``10 replicates x 6 levels x N`` (the most it may run).
+    """
+    d = len(model.names)
+    if method == "sobol":
+        return samples * (d + 2 + (1 if model.random_field else 0))
+    if method == "qmc":
+        m = max(0, math.floor(math.log2(max(samples / 8, 1))))
+        return int(max(2, samples // 2**m) * 2**m)
+    if method == "subset":
+        return SUBSET_REPLICATES * 6 * samples
+    return samples
+
+
+def request_hash(body: Mapping[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of a request (for ``Idempotency-Key``)."""
+    canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
+
+# -- the worker task --------------------------------------------------------------------------
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float as ``None`` (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _write_progress(path: str, done: int, total: int) -> None:
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", encoding="ascii") as f:
+        f.write(f"{done} {total}")
+    os.replace(tmp, path)
+
+
+def uq_task(
+    spec: dict[str, Any],
+    method: str,
+    samples: int,
+    seed: int,
+    progress_path: str | None = None,
+    stop_path: str | None = None,
+) -> bytes:
+    """Run the propagation; return JSON ``{"result": to_dict(), "csv": per-sample CSV or null}``.
+
+    ``progress_path``: a file the task writes ``done total`` to; ``stop_path``: a file whose
+    removal stops the task between batches (a cancelled job on a runner that cannot kill it).
+
+    The CSV has one row per model run (``run``, the uncertain inputs, the quantity) when the
+    method keeps its runs (``mc``, ``qmc``, ``sobol``: the Saltelli design, ``pce``), else ``null``.
+    """
+
+    def progress(done: int, total: int) -> None:
+        if progress_path is not None:
+            with contextlib.suppress(OSError):
+                _write_progress(progress_path, done, total)
+
+    def cancelled() -> bool:
+        return stop_path is not None and not os.path.exists(stop_path)
+
+    result = run_uq(spec, method=method, samples=samples, seed=seed, threads=1, progress=progress, cancelled=cancelled)
+    table: str | None = None
+    if result.X is not None and result.Y is not None:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(["run", *result.inputs, result.quantity])
+        for i, (x, y) in enumerate(zip(result.X.tolist(), result.Y.tolist(), strict=True)):
+            writer.writerow([i, *(repr(float(v)) for v in x), repr(float(y))])
+        table = buf.getvalue()
+    return json.dumps({"result": _finite(result.to_dict()), "csv": table}, allow_nan=False).encode("utf-8")
+
+
+def _read_progress(path: str) -> tuple[int, int] | None:
+    try:
+        with open(path, encoding="ascii") as f:
+            done, total = f.read().split()
+        return int(done), int(total)
+    except (OSError, ValueError):
+        return None
+
+
+# -- rows -------------------------------------------------------------------------------------
+
+
+def create_job(
+    sessions: store.Sessions,
+    key_id: int,
+    req: UQRequest,
+    *,
+    request_hash: str,
+    idempotency_key: str | None,
+    max_active: int,
+) -> tuple[UQJob, bool]:
+    """Store a queued job (as :func:`.store.create_study`: the same idempotency and per-key quota)."""
+    with sessions.begin() as s:
+        locked = s.execute(
+            update(ApiKey).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None)).values(prefix=ApiKey.prefix)
+        )
+        if locked.rowcount != 1:  # type: ignore[attr-defined]
+            raise store.KeyRevokedError(f"API key {key_id} was revoked")
+        if idempotency_key is not None:
+            old = s.scalar(select(UQJob).where(UQJob.key_id == key_id, UQJob.idempotency_key == idempotency_key))
+            if old is not None:
+                if old.request_hash != request_hash:
+                    raise store.IdempotencyConflictError(
+                        f"Idempotency-Key {idempotency_key!r} was used with another request body"
+                    )
+                s.expunge(old)
+                return old, False
+        active = s.scalar(
+            select(func.count()).select_from(UQJob).where(UQJob.key_id == key_id, UQJob.status.in_(store.ACTIVE))
+        )
+        if (active or 0) >= max_active:
+            raise store.StudyLimitError(
+                f"this key already has {active} unfinished uncertainty jobs (limit {max_active}, "
+                "SQUEAL_MAX_RUNNING_PER_KEY); wait for one to finish or cancel one"
+            )
+        job = UQJob(
+            id=uuid.uuid4().hex,
+            key_id=key_id,
+            status="queued",
+            method=req.method,
+            samples=req.samples,
+            seed=req.seed,
+            spec=req.spec,
+            evaluations=req.evaluations,
+            done_evaluations=0,
+            idempotency_key=idempotency_key,
+            request_hash=request_hash,
+            created_at=utcnow(),
+        )
+        s.add(job)
+        s.flush()
+        s.expunge(job)
+    return job, True
+
+
+def get_job(sessions: store.Sessions, job_id: str) -> UQJob | None:
+    """The job ``job_id`` (detached), or ``None``."""
+    with sessions() as s:
+        job = s.scalar(select(UQJob).where(UQJob.id == job_id))
+        if job is not None:
+            s.expunge(job)
+        return job
+
+
+def cancel_job(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob | None:
+    """Mark a queued or running job cancelled; return it (``None`` if not the key's)."""
+    with sessions.begin() as s:
+        s.execute(
+            update(UQJob)
+            .where(UQJob.id == job_id, UQJob.key_id == key_id, UQJob.status.in_(store.ACTIVE))
+            .values(status="cancelled", finished_at=utcnow())
+        )
+    job = get_job(sessions, job_id)
+    return job if job is not None and job.key_id == key_id else None
+
+
+def _unfinished(sessions: store.Sessions) -> list[str]:
+    with sessions() as s:
+        return list(s.scalars(select(UQJob.id).where(UQJob.status.in_(store.ACTIVE)).order_by(UQJob.seq)))
+
+
+def _start(sessions: store.Sessions, job_id: str) -> bool:
+    with sessions.begin() as s:
+        done = s.execute(
+            update(UQJob)
+            .where(UQJob.id == job_id, UQJob.status.in_(store.ACTIVE))
+            .values(status="running", started_at=utcnow(), done_evaluations=0)
+        )
+        return bool(done.rowcount)  # type: ignore[attr-defined]
+
+
+def _progress(sessions: store.Sessions, job_id: str, done: int) -> None:
+    with sessions.begin() as s:
+        s.execute(update(UQJob).where(UQJob.id == job_id, UQJob.status == "running").values(done_evaluations=done))
+
+
+def _finish(sessions: store.Sessions, job_id: str, payload: bytes) -> None:
+    data = json.loads(payload)
+    result = data["result"]
+    with sessions.begin() as s:
+        s.execute(
+            update(UQJob)
+            .where(UQJob.id == job_id, UQJob.status == "running")
+            .values(
+                status="succeeded",
+                result=result,
+                samples_csv=data["csv"],
+                done_evaluations=int(result["model_evaluations"]),
+                evaluations=int(result["model_evaluations"]),
+                finished_at=utcnow(),
+            )
+        )
+
+
+def _fail(sessions: store.Sessions, job_id: str, message: str) -> None:
+    with sessions.begin() as s:
+        s.execute(
+            update(UQJob)
+            .where(UQJob.id == job_id, UQJob.status.in_(store.ACTIVE))
+            .values(status="failed", error=message, finished_at=utcnow())
+        )
+
+
+# -- the driver -------------------------------------------------------------------------------
+
+
+class UQDriver:
+    """Run the service's uncertainty jobs on ``runner``, one task each, in the key's lane."""
+
+    def __init__(self, sessions: store.Sessions, runner: Runner, poll_s: float = 0.5) -> None:
+        self._sessions = sessions
+        self.runner = runner
+        self._poll_s = poll_s
+        self._tasks: dict[str, asyncio.Task[None]] = {}
+        self._stopping = False
+
+    async def _db(self, fn: Callable[..., Any], /, *args: Any) -> Any:
+        return await asyncio.to_thread(fn, self._sessions, *args)
+
+    async def start(self) -> None:
+        """Run again every job found queued or running (its task died with the previous process)."""
+        for job_id in await self._db(_unfinished):
+            log.info("running uncertainty job %s again", job_id)
+            self.launch(job_id)
+
+    def launch(self, job_id: str) -> None:
+        """Start driving job ``job_id`` (no-op if it already runs)."""
+        if job_id not in self._tasks:
+            self._tasks[job_id] = asyncio.create_task(self._run(job_id), name=f"uq-{job_id}")
+
+    async def cancel(self, job_id: str) -> None:
+        """Stop driving ``job_id`` and stop its task in its worker (its status is set by the caller)."""
+        task = self._tasks.get(job_id)
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+
+    async def stop(self) -> None:
+        """Stop every job; they stay unfinished in the database and run again at the next start."""
+        self._stopping = True
+        tasks = list(self._tasks.values())
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
+    async def _run(self, job_id: str) -> None:
+        try:
+            await self._execute(job_id)
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            log.warning("uncertainty job %s failed: %s", job_id, error_message(exc))
+            await self._db(_fail, job_id, error_message(exc))
+        finally:
+            self._tasks.pop(job_id, None)
+
+    async def _execute(self, job_id: str) -> None:
+        job = await self._db(get_job, job_id)
+        if job is None or job.status not in store.ACTIVE:
+            return
+        if not await self._db(_start, job_id):
+            return
+        path = stop = None
+        if self.runner.same_host:
+            fd, path = tempfile.mkstemp(prefix="squeal-uq-", suffix=".progress")
+            os.close(fd)
+            fd, stop = tempfile.mkstemp(prefix="squeal-uq-", suffix=".run")
+            os.close(fd)
+        try:
+            fut = self.runner.submit_for(
+                f"key:{job.key_id}", uq_task, job.spec, job.method, int(job.samples), int(job.seed), path, stop
+            )
+            payload = await self._follow(job_id, fut, path)
+        finally:
+            for p in (path, stop, None if path is None else f"{path}.tmp"):
+                if p is not None:
+                    with contextlib.suppress(OSError):
+                        os.unlink(p)
+        await self._db(_finish, job_id, payload)
+
+    async def _follow(self, job_id: str, fut: concurrent.futures.Future[bytes], path: str | None) -> bytes:
+        """Wait for the task, storing its progress; stop it in its worker when cancelled (not at shutdown)."""
+        wrapped = asyncio.wrap_future(fut)
+        last = 0
+        try:
+            while True:
+                done, _ = await asyncio.wait({wrapped}, timeout=self._poll_s)
+                if done:
+                    return wrapped.result()
+                seen = _read_progress(path) if path is not None else None
+                if seen is not None and seen[0] != last:
+                    last = seen[0]
+                    await self._db(_progress, job_id, last)
+        except asyncio.CancelledError:
+            if not self._stopping:
+                self.runner.stop(fut)
+            raise
