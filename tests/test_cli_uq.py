@@ -41,6 +41,14 @@ def test_mc_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert d["interval"][0] <= d["probability"] <= d["interval"][1]
 
 
+def test_a_smaller_spring_grid_in_params(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # params were floats: nx 30 became 30.0, which the parameters refuse (not a whole number)
+    spec = write(tmp_path, {"params": {"nx": 30, "nz": 20}, "inputs": {"mu": MU}})
+    code, out, err = run(capsys, "uq", "--spec", str(spec), "--samples", "20", "--seed", "1", "--json")
+    assert code == 0, err
+    assert json.loads(out)["model_evaluations"] == 20
+
+
 def test_sobol_json_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     spec = write(
         tmp_path,

@@ -38,6 +38,13 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorPublic, "description": "missing or unknown API key"},
     404: {"model": ErrorPublic, "description": "no such uncertainty job for this key"},
 }
+_LINKS = {
+    "GetUq": ("get_uq", "its status and progress"),
+    "FollowUq": ("follow_uq", "its progress as Server-Sent Events"),
+    "GetUqResult": ("get_uq_result", "its result once it has succeeded"),
+    "GetUqResultCsv": ("get_uq_result_csv", "its model runs as CSV once it has succeeded"),
+    "CancelUq": ("cancel_uq", "cancel it"),
+}
 _EXAMPLE_SPEC: dict[str, Any] = {
     "preset": "paper",
     "params": {"nx": 30, "nz": 20},
@@ -51,6 +58,7 @@ class UQCreate(BaseModel):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,  # as the other requests: no coercion (true is not a seed, "64" not a sample count)
         json_schema_extra={
             "examples": [
                 {"spec": _EXAMPLE_SPEC, "method": "mc", "samples": 200, "seed": 1},
@@ -174,7 +182,19 @@ async def _owned(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob:
     status_code=202,
     response_model=UQJobPublic,
     summary="Submit an uncertainty propagation",
+    operation_id="create_uq",
     responses={
+        202: {
+            "description": "the job, queued",
+            "links": {
+                name: {
+                    "operationId": op,
+                    "parameters": {"job_id": "$response.body#/id"},
+                    "description": f"the `id` of the answer is the `job_id` of {op}: {what}",
+                }
+                for name, (op, what) in _LINKS.items()
+            },
+        },
         **_ERRORS,
         413: {"model": ErrorPublic, "description": "request body too large"},
         429: {"model": ErrorPublic, "description": "too many unfinished jobs for this key (see Retry-After)"},
@@ -218,7 +238,13 @@ async def create_uq(
     return job_public(job)
 
 
-@router.get("/{job_id}", response_model=UQJobPublic, summary="Status of an uncertainty job", responses=_ERRORS)
+@router.get(
+    "/{job_id}",
+    response_model=UQJobPublic,
+    summary="Status of an uncertainty job",
+    responses=_ERRORS,
+    operation_id="get_uq",
+)
 async def get_uq(job_id: str, key: CurrentKey, sessions: SessionsDep) -> UQJobPublic:
     """Status, progress (model runs) and timestamps."""
     return job_public(await _owned(sessions, job_id, key.id))
@@ -228,6 +254,7 @@ async def get_uq(job_id: str, key: CurrentKey, sessions: SessionsDep) -> UQJobPu
     "/{job_id}",
     response_model=UQJobPublic,
     summary="Cancel an uncertainty job",
+    operation_id="cancel_uq",
     responses={**_ERRORS, 409: {"model": ErrorPublic, "description": "the job has already ended"}},
 )
 async def cancel_uq(job_id: str, request: Request, key: CurrentKey, sessions: SessionsDep) -> UQJobPublic:
@@ -245,6 +272,7 @@ async def cancel_uq(job_id: str, request: Request, key: CurrentKey, sessions: Se
 @router.get(
     "/{job_id}/events",
     summary="Follow an uncertainty job (Server-Sent Events)",
+    operation_id="follow_uq",
     responses={
         **_ERRORS,
         200: {
@@ -324,6 +352,7 @@ def _succeeded(job: UQJob) -> None:
 @router.get(
     "/{job_id}/result",
     summary="Result",
+    operation_id="get_uq_result",
     responses={
         **_RESULT_ERRORS,
         200: {
@@ -344,6 +373,7 @@ async def uq_result(job_id: str, key: CurrentKey, sessions: SessionsDep) -> dict
 @router.get(
     "/{job_id}/result.csv",
     summary="Model runs as CSV",
+    operation_id="get_uq_result_csv",
     response_class=Response,
     responses={**_RESULT_ERRORS, 200: {"content": {"text/csv": {"schema": {"type": "string"}}}}},
 )
