@@ -222,7 +222,7 @@ async def create_uq(
             sessions,
             key.id,
             req,
-            request_hash=jobs.request_hash(body.model_dump(mode="json")),
+            request_hash=jobs.request_hash(req),
             idempotency_key=idempotency_key,
             max_active=settings.max_running_per_key,
         )

@@ -24,7 +24,7 @@ import math
 import os
 import tempfile
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,9 +80,14 @@ def model_evaluations(model: UQModel, method: str, samples: int) -> int:
     return samples
 
 
-def request_hash(body: Mapping[str, Any]) -> str:
-    """SHA-256 of the canonical JSON of a request (for ``Idempotency-Key``)."""
-    canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
+def request_hash(req: UQRequest) -> str:
+    """SHA-256 of a validated request (for ``Idempotency-Key``).
+
+    Its JSON as validated (the spec's keys in the core's order) with the inputs in the order
+    given: that order is the order of the draws, so two orders are two requests.
+    """
+    body = {"spec": req.spec, "method": req.method, "samples": req.samples, "seed": req.seed}
+    canonical = json.dumps(body, separators=(",", ":"))
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 

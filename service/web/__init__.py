@@ -41,6 +41,7 @@ _STATIC = Path(__file__).parent / "static"
 _PLOTLY = Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
 _ASSETS: dict[str, tuple[Path, str]] = {
     "app.js": (_STATIC / "app.js", "text/javascript"),
+    "uq.js": (_STATIC / "uq.js", "text/javascript"),
     "style.css": (_STATIC / "style.css", "text/css"),
     "plotly.min.js": (_PLOTLY, "text/javascript"),
 }

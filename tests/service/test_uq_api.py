@@ -73,6 +73,13 @@ async def test_idempotency_key_returns_the_same_job_and_refuses_another_body(api
         assert a.status_code == b.status_code == 202 and a.json()["id"] == b.json()["id"]
         other = await c.post("/v1/uq", json={**body, "seed": 2}, headers={"Idempotency-Key": "k1"})
         assert other.status_code == 422 and other.json()["detail"][0]["loc"] == ["header", "Idempotency-Key"]
+        # the inputs' order is the draws' order: another order is another request
+        two = {"mu": SPEC["inputs"]["mu"], "disc_damping_ratio": {"dist": "uniform", "low": 0.0, "high": 0.01}}
+        first = {**body, "spec": {**SPEC, "inputs": two}}
+        swapped = {**body, "spec": {**SPEC, "inputs": dict(reversed(two.items()))}}
+        assert (await c.post("/v1/uq", json=first, headers={"Idempotency-Key": "k2"})).status_code == 202
+        again = await c.post("/v1/uq", json=swapped, headers={"Idempotency-Key": "k2"})
+        assert again.status_code == 422, again.text
         await wait_uq(c, a.json()["id"], ("succeeded",))
     async with api.client(api.other_key) as c:
         assert (await c.get(f"/v1/uq/{a.json()['id']}")).status_code == 404

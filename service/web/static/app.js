@@ -898,7 +898,7 @@ function route() {
     stopFollowing();
     showView("new");
     studyIdempotencyKey = idempotencyKey();
-  } else if (view === "analysis" || view === "sweep") {
+  } else if (view === "analysis" || view === "sweep" || view === "uq") {
     stopFollowing();
     showView(view);
   } else {
