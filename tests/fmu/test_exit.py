@@ -73,7 +73,10 @@ def test_c_importer_under_valgrind_has_no_invalid_access(
     ]
     # memcheck without a leak report (an embedded CPython never frees everything)
     wrapper = [valgrind, "--leak-check=no", "--num-callers=30"]
-    result = run_harness(c_harness, fmu, script, wrapper=wrapper, env={"PYTHONMALLOC": "malloc"}, timeout=900)
+    # the nonlinear response's numba kernel runs as plain Python here: compiling it with LLVM under
+    # memcheck took most of the 900 s (the wrapper's memory accesses, not LLVM's, are what this checks)
+    env = {"PYTHONMALLOC": "malloc", "NUMBA_DISABLE_JIT": "1"}
+    result = run_harness(c_harness, fmu, script, wrapper=wrapper, env=env, timeout=900)
     assert result.ok, result.describe()
     assert "ERROR SUMMARY" in result.stderr, result.stderr[-2000:]
     invalid = [e for e in _valgrind_errors(result.stderr) if e[0].startswith(("Invalid read", "Invalid write"))]
