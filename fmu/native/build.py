@@ -1,7 +1,11 @@
 """Build the native (C) FMUs: ``SquealPinOnDisc-native.fmu`` (FMI 2.0 CS) and ``-native-fmi3.fmu`` (FMI 3.0 CS).
 
-One C99 source, ``squeal_fmu.c``, holds the physics (spec sections 2-4) and the FMI entry
-points of both versions. Everything that names a variable is generated here from
+The C99 sources in this folder are laid out as the Modelica Reference-FMUs: ``model.c`` (the
+physics of spec sections 2-4, 10, 12; ``model.h``), ``field.c`` (the field reader), ``instance.c``
+(the instance layer both FMI versions share) and the entry points ``fmi2.c`` / ``fmi3.c``. A build
+compiles every ``*.c`` of the folder except the other FMI version's entry points
+(:func:`source_files`), so a new source file joins the build by being here. Everything that names a
+variable is generated here from
 :mod:`fmu.variables`: the header ``squeal_fmu_vars.h`` (value references, typed slots, start
 values, the presets of :data:`squeal_model.PRESETS`) and ``modelDescription.xml``, so the C
 code, the description and the pythonfmu FMUs cannot drift apart (a renamed variable fails the
@@ -43,12 +47,15 @@ __all__ = [
     "generate_header",
     "model_description",
     "native_variables",
+    "source_files",
 ]
 
 FMI2_NATIVE_NAME = "SquealPinOnDisc-native.fmu"
 FMI3_NATIVE_NAME = "SquealPinOnDisc-native-fmi3.fmu"
 MODEL_IDENTIFIER = "SquealPinOnDiscNative"
-SOURCE = Path(__file__).resolve().parent / "squeal_fmu.c"
+NATIVE_DIR = Path(__file__).resolve().parent
+#: The generated header (never a file of NATIVE_DIR: :func:`generate_header` writes it into each build).
+GENERATED_HEADER = "squeal_fmu_vars.h"
 
 _CFLAGS = ["-std=c99", "-O2", "-shared", "-fvisibility=hidden", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
 _LINUX_CC = ("gcc", "cc")
@@ -147,13 +154,35 @@ def _c_string(value: str) -> str:
     return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _source_digest() -> str:
-    return hashlib.sha256(SOURCE.read_bytes()).hexdigest()
+def source_files(version: int) -> list[Path]:
+    """The C sources of the native FMU of FMI ``version``, by name.
+
+    Every ``*.c`` of ``fmu/native/`` but the other version's entry points (``fmi3.c`` for FMI 2.0,
+    ``fmi2.c`` for FMI 3.0): a source file added to the folder (``transient.c``) is compiled into
+    both FMUs and shipped in their ``sources/`` without a change here.
+    """
+    if version not in (2, 3):
+        raise ValueError(f"FMI version must be 2 or 3, got {version}")
+    other = f"fmi{5 - version}.c"
+    return sorted(p for p in NATIVE_DIR.glob("*.c") if p.name != other)
+
+
+def _own_headers() -> list[Path]:
+    """The hand-written headers of ``fmu/native/`` (``model.h``, ``instance.h``, ...), by name."""
+    return sorted(p for p in NATIVE_DIR.glob("*.h") if p.name != GENERATED_HEADER)
+
+
+def _source_digest(version: int) -> str:
+    digest = hashlib.sha256()
+    for path in [*source_files(version), *_own_headers()]:
+        digest.update(f"{path.name}\n{len(path.read_bytes())}\n".encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def _token(version: int, header_body: str) -> str:
-    """The GUID / instantiation token: a UUID of the source and the variable table."""
-    digest = hashlib.sha256(f"{version}\n{_source_digest()}\n{header_body}".encode()).hexdigest()
+    """The GUID / instantiation token: a UUID of the sources and the variable table."""
+    digest = hashlib.sha256(f"{version}\n{_source_digest(version)}\n{header_body}".encode()).hexdigest()
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "squeal-native:" + digest)) + "}"
 
 
@@ -303,7 +332,7 @@ def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
         'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
         'canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" '
         'canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">',
-        '    <SourceFiles><File name="squeal_fmu.c"/></SourceFiles>',
+        "    <SourceFiles>" + "".join(f'<File name="{p.name}"/>' for p in source_files(2)) + "</SourceFiles>",
         "  </CoSimulation>",
         *_units(variables),
         "  <LogCategories>",
@@ -437,15 +466,15 @@ def model_description(version: int, token: str) -> str:
     return _fmi2_description(variables, token) if version == 2 else _fmi3_description(variables, token)
 
 
-def _build_description() -> str:
+def _build_description(version: int) -> str:
     return "\n".join(
         [
             '<?xml version="1.0" encoding="UTF-8"?>',
             '<fmiBuildDescription fmiVersion="3.0">',
             f'  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}" '
-            'description="one C99 file; squeal_fmu_vars.h selects the FMI version; needs only libc and libm">',
+            'description="C99 sources; squeal_fmu_vars.h selects the FMI version; needs only libc and libm">',
             '    <SourceFileSet language="C99" compilerOptions="-ffp-contract=off">',
-            '      <SourceFile name="squeal_fmu.c"/>',
+            *(f'      <SourceFile name="{p.name}"/>' for p in source_files(version)),
             '      <IncludeDirectory name="."/>',
             "    </SourceFileSet>",
             '    <Library name="m"/>',
@@ -493,8 +522,9 @@ def windows_compiler() -> str | None:
     return shutil.which(_WINDOWS_CC)
 
 
-def _compile(cc: str, sources: Path, output: Path, extra: list[str]) -> None:
-    command = [cc, *_CFLAGS, *extra, f"-I{sources}", str(sources / "squeal_fmu.c"), "-o", str(output), "-lm"]
+def _compile(cc: str, sources: Path, version: int, output: Path, extra: list[str]) -> None:
+    files = [str(sources / p.name) for p in source_files(version)]
+    command = [cc, *_CFLAGS, *extra, f"-I{sources}", *files, "-o", str(output), "-lm"]
     try:
         result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
     except OSError as exc:
@@ -504,15 +534,16 @@ def _compile(cc: str, sources: Path, output: Path, extra: list[str]) -> None:
 
 
 def _stage_sources(folder: Path, version: int) -> str:
-    """Write ``sources/`` (C source, generated header, FMI headers); return the token."""
+    """Write ``sources/`` (C sources and headers, generated header, FMI headers); return the token."""
     folder.mkdir(parents=True)
     header, token = generate_header(version)
-    shutil.copy2(SOURCE, folder / "squeal_fmu.c")
-    (folder / "squeal_fmu_vars.h").write_text(header)
+    for path in [*source_files(version), *_own_headers()]:
+        shutil.copy2(path, folder / path.name)
+    (folder / GENERATED_HEADER).write_text(header)
     for path in _header_files(version):
         shutil.copy2(path, folder / path.name)
     if version == 3:
-        (folder / "buildDescription.xml").write_text(_build_description())
+        (folder / "buildDescription.xml").write_text(_build_description(version))
     return token
 
 
@@ -524,7 +555,7 @@ def compile_test_library(dest: Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="squeal-native-") as tmp:
         sources = Path(tmp) / "sources"
         _stage_sources(sources, 2)
-        _compile(cc, sources, dest, ["-fPIC", "-DSQUEAL_NATIVE_TEST_API"])
+        _compile(cc, sources, 2, dest, ["-fPIC", "-DSQUEAL_NATIVE_TEST_API"])
     return dest
 
 
@@ -534,18 +565,20 @@ def _build_one(version: int, dest: Path, work: Path, *, windows: bool) -> Path:
     token = _stage_sources(sources, version)
     (root / "modelDescription.xml").write_text(model_description(version, token), encoding="utf-8")
     if version == 2:
-        (sources / "buildDescription.xml").write_text(_build_description())
+        (sources / "buildDescription.xml").write_text(_build_description(version))
     cc = linux_compiler()
     if cc is None:
         raise NativeBuildError("building the native FMU needs a C compiler (gcc or cc) on PATH; install gcc")
     linux = root / "binaries" / _PLATFORMS[version][0]
     linux.mkdir(parents=True)
-    _compile(cc, sources, linux / f"{MODEL_IDENTIFIER}.so", ["-fPIC"])
+    _compile(cc, sources, version, linux / f"{MODEL_IDENTIFIER}.so", ["-fPIC"])
     mingw = windows_compiler() if windows else None
     if mingw is not None:
         win = root / "binaries" / _PLATFORMS[version][1]
         win.mkdir(parents=True)
-        _compile(mingw, sources, win / f"{MODEL_IDENTIFIER}.dll", ["-static-libgcc", "-D__USE_MINGW_ANSI_STDIO=1"])
+        _compile(
+            mingw, sources, version, win / f"{MODEL_IDENTIFIER}.dll", ["-static-libgcc", "-D__USE_MINGW_ANSI_STDIO=1"]
+        )
     try:
         with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(root.rglob("*")):

@@ -49,7 +49,7 @@ class NativeAnalysis:
 
 
 class NativePhysics:
-    """The C physics of fmu/native/squeal_fmu.c, compiled with its test entry points."""
+    """The C physics of fmu/native/ (model.c, field.c), compiled with its test entry points (test_api.c)."""
 
     def __init__(self, library: Path) -> None:
         self.lib = ctypes.CDLL(str(library))

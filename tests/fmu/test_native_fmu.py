@@ -24,7 +24,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu.adapter import SquealUnit
-from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
+from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler, source_files
 from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, value_references
 from squeal_model import SquealError, column_stiffness, make_params
 
@@ -109,19 +109,27 @@ def test_linux_binary_needs_no_python(native_unzipped: dict[int, Path], version:
 
 def test_fmu_carries_sources_and_build_description(native_paths: dict[int, Path], version: int, tmp_path: Path) -> None:
     names = set(zipfile.ZipFile(native_paths[version]).namelist())
-    sources = {"sources/squeal_fmu.c", "sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
+    # the Reference-FMUs layout: the physics, the field reader, the shared instance layer, this version's entry points
+    layout = {"model.c", "model.h", "field.c", "field.h", "instance.c", "instance.h", f"fmi{version}.c"}
+    sources = {f"sources/{n}" for n in layout} | {"sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
     headers = {f"sources/fmi{version}Functions.h", f"sources/fmi{version}FunctionTypes.h"}
     assert sources | headers <= names
+    assert f"sources/fmi{5 - version}.c" not in names
     # a tool can rebuild the binary from sources/ alone, with the flags of buildDescription.xml
     zipfile.ZipFile(native_paths[version]).extractall(tmp_path)
     build = ElementTree.parse(tmp_path / "sources" / "buildDescription.xml").getroot()
     files = [f.attrib["name"] for f in build.iter("SourceFile")]
-    assert files == ["squeal_fmu.c"]
+    assert files == [p.name for p in source_files(version)]
+    assert {n for n in layout if n.endswith(".c")} <= set(files)
+    assert sorted(n.removeprefix("sources/") for n in names if n.startswith("sources/") and n.endswith(".c")) == files
+    if version == 2:
+        description = ElementTree.parse(tmp_path / "modelDescription.xml").getroot()
+        assert [f.attrib["name"] for f in description.iter("File")] == files
     out = tmp_path / "rebuilt.so"
     cc = linux_compiler()
     assert cc is not None
     cmd = [cc, "-std=c99", "-shared", "-fPIC", "-ffp-contract=off", "-I", str(tmp_path / "sources")]
-    subprocess.run([*cmd, str(tmp_path / "sources" / files[0]), "-o", str(out), "-lm"], check=True)
+    subprocess.run([*cmd, *(str(tmp_path / "sources" / f) for f in files), "-o", str(out), "-lm"], check=True)
     assert out.stat().st_size > 0
 
 
