@@ -7,6 +7,7 @@ relative. Marker ``fmu``.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import shutil
 import subprocess
@@ -131,6 +132,33 @@ def test_fmu_carries_sources_and_build_description(native_paths: dict[int, Path]
     cmd = [cc, "-std=c99", "-shared", "-fPIC", "-ffp-contract=off", "-I", str(tmp_path / "sources")]
     subprocess.run([*cmd, *(str(tmp_path / "sources" / f) for f in files), "-o", str(out), "-lm"], check=True)
     assert out.stat().st_size > 0
+
+
+def test_a_source_file_added_to_the_folder_joins_the_build(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the native transient comes as fmu/native/transient.c: every .c of the folder is compiled, with no build change
+    from fmu.native import build
+
+    folder = tmp_path / "native"
+    folder.mkdir()
+    for path in [*build.NATIVE_DIR.glob("*.c"), *build.NATIVE_DIR.glob("*.h")]:
+        shutil.copy2(path, folder / path.name)
+    (folder / "probe.c").write_text(
+        '#include "model.h"\n#ifdef SQUEAL_NATIVE_TEST_API\n'
+        "SQ_TEST_EXPORT int squeal_native_probe(void) {\n"
+        "    double K[9] = {0};\n    return sq_singular(K);\n}\n#endif\n"
+    )
+    monkeypatch.setattr(build, "NATIVE_DIR", folder)
+    assert {p.name for p in build.source_files(2)} >= {"probe.c", "model.c", "fmi2.c"}
+    assert "fmi3.c" not in {p.name for p in build.source_files(2)}
+    assert {p.name for p in build.source_files(3)} >= {"probe.c", "model.c", "fmi3.c"}
+    assert "fmi2.c" not in {p.name for p in build.source_files(3)}
+    library = ctypes.CDLL(str(build.compile_test_library(tmp_path / "probe.so")))
+    assert library.squeal_native_probe() == 1  # compiled and linked against model.c
+    for version, path in zip((2, 3), build.build_native_fmus(tmp_path / "fmus", windows=False), strict=True):
+        with zipfile.ZipFile(path) as zf:
+            assert "sources/probe.c" in zf.namelist()
+            described = ElementTree.fromstring(zf.read("sources/buildDescription.xml"))
+        assert "probe.c" in [f.attrib["name"] for f in described.iter("SourceFile")], version
 
 
 def test_validate_fmu_reports_no_problem(native_paths: dict[int, Path], version: int) -> None:
