@@ -10,8 +10,9 @@ clears the Python error and then uses the missing module: a segmentation fault).
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 __all__ = [
     "STOCK_WINDOWS_REASON",
@@ -20,6 +21,7 @@ __all__ = [
     "WRAPPER_MARKER",
     "FmuCallError",
     "Lifecycle",
+    "SlaveGuards",
     "StepFailure",
     "classify",
     "describe",
@@ -98,6 +100,109 @@ class Lifecycle:
     def advance(self, call: str) -> None:
         """Move to the phase after a successful ``call``."""
         self.phase = self._NEXT.get(call, self.phase)
+
+
+class SlaveGuards:
+    """The FMI state machine and error reporting both slaves share (mixed in before ``Fmi2Slave``/``Fmi3Slave``).
+
+    A slave sets :attr:`FMI_PREFIX`, :attr:`ERROR_STATUS` and :attr:`SET_STATE_FUNCTION` and, in
+    ``__init__``, the attributes ``unit`` (:class:`fmu.adapter.SquealUnit`), ``raises_errors``
+    (:func:`has_squeal_wrapper`) and ``lifecycle`` (:class:`Lifecycle`). This class gives the
+    call guards (:meth:`_fail`, :meth:`_allowed`, :meth:`_guard`, :meth:`_guarded_set`), the
+    initialisation and termination calls, and the FMU state get/set of both versions; the
+    version's own calls (``setupExperiment``, ``doStep``, the typed getters and setters) stay in
+    the slave.
+    """
+
+    #: ``fmi2`` or ``fmi3``: the prefix of the FMI function names in messages.
+    FMI_PREFIX: ClassVar[str]
+    #: The version's Error status (``Fmi2Status.error`` or ``Fmi3Status.error``), for the log.
+    ERROR_STATUS: ClassVar[Any]
+    #: The version's name of the function that restores a state (``fmi2SetFMUstate``, ``fmi3SetFMUState``).
+    SET_STATE_FUNCTION: ClassVar[str]
+
+    unit: Any
+    raises_errors: bool
+    lifecycle: Lifecycle
+
+    if TYPE_CHECKING:  # pythonfmu's Fmi2Slave / pythonfmu3's Fmi3Slave provide these
+        instance_name: str
+
+        def log(self, msg: str, status: Any = ..., category: str | None = None, debug: bool = False) -> None:
+            """Log ``msg`` with ``status`` through the importer's callback."""
+
+    def _fail(self, message: str) -> None:
+        """Report an error: as the Error status (squeal's wrapper), or only in the log (stock wrapper)."""
+        if self.raises_errors:
+            raise FmuCallError(f"{self.instance_name}: {message}")
+        self.log(f"{self.instance_name}: {message}", self.ERROR_STATUS)
+
+    def _allowed(self, call: str) -> bool:
+        """Whether ``call`` is allowed in the instance's FMI state; the Error status with the reason when not."""
+        problem = self.lifecycle.check(call)
+        if problem is not None:
+            self._fail(f"{self.FMI_PREFIX}{call[0].upper()}{call[1:]}: {problem}")
+            return False
+        return True
+
+    def _guard(self, function: str, call: Callable[..., Any], default: Any = None) -> Any:
+        """``call()``, with an exception (unknown value reference, wrong type) as the Error status.
+
+        Never a raise into the stock wrapper (which would make it Fatal): there it is logged and
+        ``default`` returned.
+        """
+        try:
+            return call()
+        except FmuCallError:
+            raise
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"{function}: {describe(exc)}")
+            return default
+
+    def _guarded_set(self, function: str, store: Callable[[], Any]) -> None:
+        """``store()`` (pythonfmu's setter) guarded by :meth:`_guard`, unless values may not be set now."""
+        if self._allowed("set"):
+            self._guard(function, store)
+
+    def enter_initialization_mode(self) -> None:
+        """Only once, after instantiation (or reset)."""
+        if self._allowed("enterInitializationMode"):
+            self.lifecycle.advance("enterInitializationMode")
+
+    def exit_initialization_mode(self) -> None:
+        """Build the model from the parameters and analyse the initial inputs; the Error status for a bad parameter."""
+        if not self._allowed("exitInitializationMode"):
+            return
+        self.lifecycle.advance("exitInitializationMode")  # a failed initialisation leaves every doStep an Error
+        try:
+            self.unit.initialise()
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"initialisation failed: {describe(exc)}")
+
+    def terminate(self) -> None:
+        """End of the simulation: only from step mode; nothing may be set or stepped afterwards."""
+        if self._allowed("terminate"):
+            self.lifecycle.advance("terminate")
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})
+        return state
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        """Restore a state of :meth:`_get_fmu_state`; Error (instance unchanged) for a corrupted or foreign one."""
+        if "squeal_unreadable" in state:
+            self._fail(f"{self.SET_STATE_FUNCTION}: {state['squeal_unreadable']}")
+            return
+        try:
+            extra = self.unit.restore(state)
+        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
+            self._fail(f"{self.SET_STATE_FUNCTION}: {describe(exc)}")
+            return
+        self.lifecycle.phase = str(extra.get("phase", "step"))
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        return state_from_bytes(data)
 
 
 def state_from_bytes(data: bytes) -> dict[str, Any]:

@@ -27,23 +27,29 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from fmu.slave_support import (
-    FmuCallError,
     Lifecycle,
+    SlaveGuards,
     StepFailure,
     classify,
     describe,
     has_squeal_wrapper,
     load_unit,
     model_version,
-    state_from_bytes,
 )
 from fmu.variables import VARIABLES, VariableSpec
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 
-class SquealPinOnDisc(Fmi2Slave):
-    """Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014): complex modes, lock-in, time response."""
+class SquealPinOnDisc(SlaveGuards, Fmi2Slave):
+    """Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014): complex modes, lock-in, time response.
+
+    The state-machine guards, initialisation, termination and FMU state are :class:`fmu.slave_support.SlaveGuards`.
+    """
+
+    FMI_PREFIX = "fmi2"
+    ERROR_STATUS = Fmi2Status.error
+    SET_STATE_FUNCTION = "fmi2SetFMUstate"
 
     author = "squeal project"
     description = (
@@ -60,20 +66,6 @@ class SquealPinOnDisc(Fmi2Slave):
         self.lifecycle = Lifecycle()
         for spec in VARIABLES:
             self.register_variable(self._variable(spec), nested=False)
-
-    def _fail(self, message: str) -> None:
-        """Report an error: as fmi2Error (squeal's wrapper), or only in the log (stock wrapper)."""
-        if self.raises_errors:
-            raise FmuCallError(f"{self.instance_name}: {message}")
-        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
-
-    def _allowed(self, call: str) -> bool:
-        """Whether ``call`` is allowed in the instance's FMI state; fmi2Error with the reason when not."""
-        problem = self.lifecycle.check(call)
-        if problem is not None:
-            self._fail(f"fmi2{call[0].upper()}{call[1:]}: {problem}")
-            return False
-        return True
 
     def _variable(self, spec: VariableSpec) -> Any:
         unit = self.unit
@@ -134,21 +126,6 @@ class SquealPinOnDisc(Fmi2Slave):
         if self._allowed("setupExperiment"):
             self.unit.start_at(start_time)
 
-    def enter_initialization_mode(self) -> None:
-        """Only once, after instantiation (or reset)."""
-        if self._allowed("enterInitializationMode"):
-            self.lifecycle.advance("enterInitializationMode")
-
-    def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs; fmi2Error for a bad parameter."""
-        if not self._allowed("exitInitializationMode"):
-            return
-        self.lifecycle.advance("exitInitializationMode")  # a failed initialisation leaves every doStep an Error
-        try:
-            self.unit.initialise()
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"initialisation failed: {describe(exc)}")
-
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard, reason logged) or fmi2Error when it fails."""
         if not self._allowed("doStep"):
@@ -165,44 +142,21 @@ class SquealPinOnDisc(Fmi2Slave):
             return False
         return True
 
-    def terminate(self) -> None:
-        """End of the simulation: only from step mode; nothing may be set or stepped afterwards."""
-        if self._allowed("terminate"):
-            self.lifecycle.advance("terminate")
-
-    def _guard(self, function: str, call: Any, default: Any = None) -> Any:
-        """``call()``, with an exception (unknown value reference, wrong type) as fmi2Error.
-
-        Never a raise into the stock wrapper (which would make it Fatal): there it is logged and
-        ``default`` returned.
-        """
-        try:
-            return call()
-        except FmuCallError:
-            raise
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"{function}: {describe(exc)}")
-            return default
-
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
-        if self._allowed("set"):
-            self._guard("fmi2SetReal", lambda: super(SquealPinOnDisc, self).set_real(vrs, values))
+        self._guarded_set("fmi2SetReal", lambda: super(SquealPinOnDisc, self).set_real(vrs, values))
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
-        if self._allowed("set"):
-            self._guard("fmi2SetInteger", lambda: super(SquealPinOnDisc, self).set_integer(vrs, values))
+        self._guarded_set("fmi2SetInteger", lambda: super(SquealPinOnDisc, self).set_integer(vrs, values))
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
-        if self._allowed("set"):
-            self._guard("fmi2SetBoolean", lambda: super(SquealPinOnDisc, self).set_boolean(vrs, values))
+        self._guarded_set("fmi2SetBoolean", lambda: super(SquealPinOnDisc, self).set_boolean(vrs, values))
 
     def set_string(self, vrs: list[int], values: list[str]) -> None:
         """Store values, unless the instance is terminated (pythonfmu)."""
-        if self._allowed("set"):
-            self._guard("fmi2SetString", lambda: super(SquealPinOnDisc, self).set_string(vrs, values))
+        self._guarded_set("fmi2SetString", lambda: super(SquealPinOnDisc, self).set_string(vrs, values))
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """pythonfmu's, guarded (:meth:`_guard`)."""
@@ -231,21 +185,3 @@ class SquealPinOnDisc(Fmi2Slave):
             "fmi2GetString", lambda: super(SquealPinOnDisc, self).get_string(vrs), [""] * len(vrs)
         )
         return values
-
-    def _get_fmu_state(self) -> dict[str, Any]:
-        state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})
-        return state
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        """Restore a state of :meth:`_get_fmu_state`; fmi2Error (instance unchanged) for a corrupted or foreign one."""
-        if "squeal_unreadable" in state:
-            self._fail(f"fmi2SetFMUstate: {state['squeal_unreadable']}")
-            return
-        try:
-            extra = self.unit.restore(state)
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"fmi2SetFMUstate: {describe(exc)}")
-            return
-        self.lifecycle.phase = str(extra.get("phase", "step"))
-
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)

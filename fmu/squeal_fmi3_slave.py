@@ -37,15 +37,14 @@ from pythonfmu3 import (
 )
 
 from fmu.slave_support import (
-    FmuCallError,
     Lifecycle,
+    SlaveGuards,
     StepFailure,
     classify,
     describe,
     has_squeal_wrapper,
     load_unit,
     model_version,
-    state_from_bytes,
 )
 from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, TRANSIENT_VARIABLES, VariableSpec
 
@@ -71,8 +70,15 @@ class _WholeStartFloat64(Float64):
         return str(formatter(value))
 
 
-class SquealPinOnDisc(Fmi3Slave):
-    """Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014): complex modes, lock-in, time response."""
+class SquealPinOnDisc(SlaveGuards, Fmi3Slave):
+    """Pin-on-disc squeal model (Magnier, Brunel & Dufrénoy 2014): complex modes, lock-in, time response.
+
+    The state-machine guards, initialisation, termination and FMU state are :class:`fmu.slave_support.SlaveGuards`.
+    """
+
+    FMI_PREFIX = "fmi3"
+    ERROR_STATUS = Fmi3Status.error
+    SET_STATE_FUNCTION = "fmi3SetFMUState"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -129,20 +135,6 @@ class SquealPinOnDisc(Fmi3Slave):
         )
         for spec in TRANSIENT_VARIABLES:  # after the arrays: the earlier value references stay
             self.register_variable(self._variable(spec), nested=False)
-
-    def _fail(self, message: str) -> None:
-        """Report an error: as fmi3Error (squeal's wrapper), or only in the log (stock wrapper)."""
-        if self.raises_errors:
-            raise FmuCallError(f"{self.instance_name}: {message}")
-        self.log(f"{self.instance_name}: {message}", Fmi3Status.error)
-
-    def _allowed(self, call: str) -> bool:
-        """Whether ``call`` is allowed in the instance's FMI state; fmi3Error with the reason when not."""
-        problem = self.lifecycle.check(call)
-        if problem is not None:
-            self._fail(f"fmi3{call[0].upper()}{call[1:]}: {problem}")
-            return False
-        return True
 
     def _setter(self, name: str, store: Any) -> Any:
         def setter(value: Any) -> None:
@@ -221,20 +213,6 @@ class SquealPinOnDisc(Fmi3Slave):
             return False  # stock wrapper: logged, nothing stored
         return True
 
-    def _guard(self, function: str, call: Any, default: Any = None) -> Any:
-        """``call()``, with an exception (unknown value reference, wrong type) as fmi3Error.
-
-        Never a raise into the stock wrapper (which would make it Fatal): there it is logged and
-        ``default`` returned.
-        """
-        try:
-            return call()
-        except FmuCallError:
-            raise
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"{function}: {describe(exc)}")
-            return default
-
     def _zeros(self, vrs: Sequence[int], zero: Any) -> list[Any]:
         """As many ``zero`` values as the variables ``vrs`` hold (unknown references count 1)."""
         count = 0
@@ -311,21 +289,6 @@ class SquealPinOnDisc(Fmi3Slave):
         if self.lifecycle.check("setupExperiment") is None:
             self.unit.start_at(start_time)
 
-    def enter_initialization_mode(self) -> None:
-        """Only once, after instantiation (or reset)."""
-        if self._allowed("enterInitializationMode"):
-            self.lifecycle.advance("enterInitializationMode")
-
-    def exit_initialization_mode(self) -> None:
-        """Build the model from the parameters and analyse the initial inputs; fmi3Error for a bad parameter."""
-        if not self._allowed("exitInitializationMode"):
-            return
-        self.lifecycle.advance("exitInitializationMode")  # a failed initialisation leaves every doStep an Error
-        try:
-            self.unit.initialise()
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"initialisation failed: {describe(exc)}")
-
     def _step_failed(self, status: int, message: str) -> StepResult:
         self.log(f"{self.instance_name}: {message}", status)
         return StepResult(status=status, lastSuccessfulTime=self.unit.time)
@@ -345,26 +308,3 @@ class SquealPinOnDisc(Fmi3Slave):
             status = Fmi3Status.error if kind == StepFailure.ERROR else Fmi3Status.discard
             return self._step_failed(status, f"doStep at t = {current_time:g} s failed: {message}")
         return StepResult(lastSuccessfulTime=self.unit.time)
-
-    def terminate(self) -> None:
-        """End of the simulation: only from step mode; nothing may be set or stepped afterwards."""
-        if self._allowed("terminate"):
-            self.lifecycle.advance("terminate")
-
-    def _get_fmu_state(self) -> dict[str, Any]:
-        state: dict[str, Any] = self.unit.snapshot({"phase": self.lifecycle.phase})
-        return state
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        """Restore a state of :meth:`_get_fmu_state`; fmi3Error (instance unchanged) for a corrupted or foreign one."""
-        if "squeal_unreadable" in state:
-            self._fail(f"fmi3SetFMUState: {state['squeal_unreadable']}")
-            return
-        try:
-            extra = self.unit.restore(state)
-        except Exception as exc:  # every failure must reach the importer as a status, never as a crash
-            self._fail(f"fmi3SetFMUState: {describe(exc)}")
-            return
-        self.lifecycle.phase = str(extra.get("phase", "step"))
-
-    _fmu_state_from_bytes = staticmethod(state_from_bytes)
