@@ -7,6 +7,7 @@ relative. Marker ``fmu``.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import shutil
 import subprocess
@@ -24,7 +25,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu.adapter import SquealUnit
-from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
+from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler, source_files
 from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, value_references
 from squeal_model import SquealError, column_stiffness, make_params
 
@@ -109,20 +110,55 @@ def test_linux_binary_needs_no_python(native_unzipped: dict[int, Path], version:
 
 def test_fmu_carries_sources_and_build_description(native_paths: dict[int, Path], version: int, tmp_path: Path) -> None:
     names = set(zipfile.ZipFile(native_paths[version]).namelist())
-    sources = {"sources/squeal_fmu.c", "sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
+    # the Reference-FMUs layout: the physics, the field reader, the shared instance layer, this version's entry points
+    layout = {"model.c", "model.h", "field.c", "field.h", "instance.c", "instance.h", f"fmi{version}.c"}
+    sources = {f"sources/{n}" for n in layout} | {"sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
     headers = {f"sources/fmi{version}Functions.h", f"sources/fmi{version}FunctionTypes.h"}
     assert sources | headers <= names
+    assert f"sources/fmi{5 - version}.c" not in names
     # a tool can rebuild the binary from sources/ alone, with the flags of buildDescription.xml
     zipfile.ZipFile(native_paths[version]).extractall(tmp_path)
     build = ElementTree.parse(tmp_path / "sources" / "buildDescription.xml").getroot()
     files = [f.attrib["name"] for f in build.iter("SourceFile")]
-    assert files == ["squeal_fmu.c"]
+    assert files == [p.name for p in source_files(version)]
+    assert {n for n in layout if n.endswith(".c")} <= set(files)
+    assert sorted(n.removeprefix("sources/") for n in names if n.startswith("sources/") and n.endswith(".c")) == files
+    if version == 2:
+        description = ElementTree.parse(tmp_path / "modelDescription.xml").getroot()
+        assert [f.attrib["name"] for f in description.iter("File")] == files
     out = tmp_path / "rebuilt.so"
     cc = linux_compiler()
     assert cc is not None
     cmd = [cc, "-std=c99", "-shared", "-fPIC", "-ffp-contract=off", "-I", str(tmp_path / "sources")]
-    subprocess.run([*cmd, str(tmp_path / "sources" / files[0]), "-o", str(out), "-lm"], check=True)
+    subprocess.run([*cmd, *(str(tmp_path / "sources" / f) for f in files), "-o", str(out), "-lm"], check=True)
     assert out.stat().st_size > 0
+
+
+def test_a_source_file_added_to_the_folder_joins_the_build(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the native transient comes as fmu/native/transient.c: every .c of the folder is compiled, with no build change
+    from fmu.native import build
+
+    folder = tmp_path / "native"
+    folder.mkdir()
+    for path in [*build.NATIVE_DIR.glob("*.c"), *build.NATIVE_DIR.glob("*.h")]:
+        shutil.copy2(path, folder / path.name)
+    (folder / "probe.c").write_text(
+        '#include "model.h"\n#ifdef SQUEAL_NATIVE_TEST_API\n'
+        "SQ_TEST_EXPORT int squeal_native_probe(void) {\n"
+        "    double K[9] = {0};\n    return sq_singular(K);\n}\n#endif\n"
+    )
+    monkeypatch.setattr(build, "NATIVE_DIR", folder)
+    assert {p.name for p in build.source_files(2)} >= {"probe.c", "model.c", "fmi2.c"}
+    assert "fmi3.c" not in {p.name for p in build.source_files(2)}
+    assert {p.name for p in build.source_files(3)} >= {"probe.c", "model.c", "fmi3.c"}
+    assert "fmi2.c" not in {p.name for p in build.source_files(3)}
+    library = ctypes.CDLL(str(build.compile_test_library(tmp_path / "probe.so")))
+    assert library.squeal_native_probe() == 1  # compiled and linked against model.c
+    for version, path in zip((2, 3), build.build_native_fmus(tmp_path / "fmus", windows=False), strict=True):
+        with zipfile.ZipFile(path) as zf:
+            assert "sources/probe.c" in zf.namelist()
+            described = ElementTree.fromstring(zf.read("sources/buildDescription.xml"))
+        assert "probe.c" in [f.attrib["name"] for f in described.iter("SourceFile")], version
 
 
 def test_validate_fmu_reports_no_problem(native_paths: dict[int, Path], version: int) -> None:
