@@ -33,7 +33,16 @@ from xml.sax.saxutils import quoteattr
 from squeal_model import PRESETS, ModelParams, SquealError
 
 from ..slave_support import model_version
-from ..variables import BASE_VARIABLES, DEFAULT_EXPERIMENT, FMI3_ARRAYS, MAX_CELLS, UNIT_DEFINITIONS, VariableSpec
+from ..variables import (
+    BASE_VARIABLES,
+    DEFAULT_EXPERIMENT,
+    FMI3_ARRAYS,
+    MAX_CELLS,
+    TRANSIENT_VARIABLES,
+    UNIT_DEFINITIONS,
+    VARIABLES,
+    VariableSpec,
+)
 
 __all__ = [
     "FMI2_NATIVE_NAME",
@@ -109,13 +118,12 @@ _TIME = VariableSpec("time", "input", "Real", "s", "simulation time (s)")
 def native_variables(version: int) -> list[NativeVariable]:
     """The variables of the native FMU of FMI ``version`` (2 or 3), in value-reference order.
 
-    The native FMUs have the linearised time response only, so far: the nonlinear transient's
-    variables (:data:`fmu.variables.TRANSIENT_VARIABLES`, which follow every other in value-reference
-    order) are not theirs yet, and the value references of the rest are the pythonfmu FMUs'.
+    The value references are the pythonfmu FMUs': the nonlinear transient's variables
+    (:data:`fmu.variables.TRANSIENT_VARIABLES`) follow every other, in FMI 3.0 after the arrays too.
     """
     out: list[NativeVariable] = []
     if version == 2:
-        for spec in BASE_VARIABLES:
+        for spec in (*BASE_VARIABLES, *TRANSIENT_VARIABLES):
             out.append(NativeVariable(len(out), spec, spec.kind, spec.causality, 0))
         return out
     if version != 3:
@@ -129,6 +137,8 @@ def native_variables(version: int) -> list[NativeVariable]:
     field, columns = FMI3_ARRAYS
     out.append(NativeVariable(len(out), field, "Real", field.causality, 2))
     out.append(NativeVariable(len(out), columns, "Real", columns.causality, 1))
+    for spec in TRANSIENT_VARIABLES:
+        out.append(NativeVariable(len(out), spec, spec.kind, spec.causality, 0))
     return out
 
 
@@ -138,7 +148,7 @@ def _start_values() -> dict[str, object]:
 
     unit = SquealUnit(fmi3=False)
     starts: dict[str, object] = {}
-    for spec in BASE_VARIABLES:
+    for spec in VARIABLES:
         if spec.causality != "output":
             starts[spec.name] = unit.get(spec.name)
     return starts
@@ -349,7 +359,7 @@ def _fmi2_description(variables: list[NativeVariable], token: str) -> str:
         s = v.spec
         attrs = f'name="{s.name}" valueReference="{v.vr}" description={quoteattr(s.description)}'
         if v.causality == "output":
-            variability = "discrete" if s.kind == "Boolean" else "continuous"
+            variability = "discrete" if s.kind in ("Boolean", "Integer") else "continuous"
             attrs += f' causality="output" variability="{variability}" initial="calculated"'
             outputs.append(v.vr + 1)
             start = ""
@@ -418,7 +428,7 @@ def _fmi3_description(variables: list[NativeVariable], token: str) -> str:
             attrs += ' causality="independent" variability="continuous"'
             start = ""
         elif v.causality == "output":
-            variability = "discrete" if s.kind == "Boolean" else "continuous"
+            variability = "discrete" if s.kind in ("Boolean", "Integer") else "continuous"
             attrs += f' causality="output" variability="{variability}" initial="calculated"'
             outputs.append(v.vr)
             initial.append(v.vr)

@@ -48,8 +48,12 @@ void sq_defaults(sq_instance *in) {
     in->built = 0;
     in->failure[0] = '\0';
     sq_model_free(&in->model);
+    sq_transient_free(&in->tr);
     in->have_key = 0;
     in->have_phi = 0;
+    in->nonlinear = 1;
+    memset(&in->st, 0, sizeof in->st);
+    memset(in->q_eq, 0, sizeof in->q_eq);
 }
 
 void sq_free_instance(sq_instance *in) {
@@ -58,6 +62,7 @@ void sq_free_instance(sq_instance *in) {
     for (k = 0; k < SQ_N_STRING; k++) free(in->s[k]);
     free(in->field);
     sq_model_free(&in->model);
+    sq_transient_free(&in->tr);
     free(in->name);
     free(in);
 }
@@ -209,10 +214,31 @@ static void sq_write_analysis(sq_instance *in, const sq_analysis *a) {
     r[SQ_SLOT_max_pressure_pa] = a->max_pressure_pa;
 }
 
+/* The time response's outputs (adapter._write_response). */
 static void sq_write_response(sq_instance *in) {
-    in->r[SQ_SLOT_disc_displacement_m] = in->x[0];
-    in->r[SQ_SLOT_pad_displacement_m] = in->x[1];
-    in->r[SQ_SLOT_pad_rotation_rad] = in->x[2];
+    sq_transient_outputs o;
+    if (in->nonlinear) { /* the absolute state, shown about the current equilibrium */
+        sq_transient_output(&in->tr, &in->st, in->q_eq, in->model.dx, &o);
+    } else { /* linear: about the equilibrium, whose active set it keeps */
+        sq_transient_state lin;
+        int k;
+        for (k = 0; k < 3; k++) {
+            lin.z[k] = in->q_eq[k] + in->x[k];
+            lin.z[3 + k] = in->x[3 + k];
+        }
+        sq_transient_run_of(&in->tr, in->q_eq, &lin.lo, &lin.hi);
+        sq_transient_output(&in->tr, &lin, in->q_eq, in->model.dx, &o);
+        o.disc_displacement_m = in->x[0];
+        o.pad_displacement_m = in->x[1];
+        o.pad_rotation_rad = in->x[2];
+    }
+    in->r[SQ_SLOT_disc_displacement_m] = o.disc_displacement_m;
+    in->r[SQ_SLOT_pad_displacement_m] = o.pad_displacement_m;
+    in->r[SQ_SLOT_pad_rotation_rad] = o.pad_rotation_rad;
+    in->r[SQ_SLOT_disc_velocity_m_per_s] = o.disc_velocity_m_per_s;
+    in->r[SQ_SLOT_dynamic_normal_force_n] = o.normal_force_n;
+    in->i[SQ_SLOT_contact_columns] = o.contact_columns;
+    in->r[SQ_SLOT_dynamic_contact_length_m] = o.contact_length_m;
 }
 
 /* Analyse the current inputs when they changed since the last analysis (adapter._relinearise). */
@@ -242,6 +268,7 @@ static int sq_relinearise(sq_instance *in, char *msg) {
     }
     in->params.support_displacement_m = u;
     memcpy(in->K, a.K, sizeof in->K);
+    memcpy(in->q_eq, a.q, sizeof in->q_eq);
     in->key_mu = mu;
     in->key_u = u;
     in->have_key = 1;
@@ -256,6 +283,7 @@ static int sq_build(sq_instance *in, char *msg) {
     int m, pi = sq_preset_index(in), rc;
     sq_params p;
     double values[SQ_N_MODEL], sigma, d0, tol, limit;
+    int nonlinear;
     const char *path = in->s[SQ_SLOT_field_file];
     char stripped[4096];
     const char *sources[4];
@@ -321,6 +349,16 @@ static int sq_build(sq_instance *in, char *msg) {
         snprintf(msg, SQ_MSG, "initial_disc_displacement_m: %g m exceeds response_limit_m = %g m", d0, limit);
         return SQ_EPARAM;
     }
+    if (strcmp(in->s[SQ_SLOT_response_model], "nonlinear") == 0) {
+        nonlinear = 1;
+    } else if (strcmp(in->s[SQ_SLOT_response_model], "linear") == 0) {
+        nonlinear = 0;
+    } else {
+        char shown[64];
+        snprintf(shown, sizeof shown, "%.60s", in->s[SQ_SLOT_response_model]);
+        snprintf(msg, SQ_MSG, "response_model: must be one of 'linear', 'nonlinear', got '%s'", shown);
+        return SQ_EPARAM;
+    }
     sigma = in->r[SQ_SLOT_field_sigma_pa];
     while (*path == ' ' || (*path >= '\t' && *path <= '\r')) path++; /* str.strip() of the adapter */
     {
@@ -377,9 +415,12 @@ static int sq_build(sq_instance *in, char *msg) {
     rc = sq_model_build(&in->model, &p, E, msg);
     if (E != NULL && E != in->field) free(E);
     if (rc != SQ_OK) return rc;
+    rc = sq_transient_init(&in->tr, &in->model, &p, msg); /* both responses: the outputs need its columns */
+    if (rc != SQ_OK) return rc;
     in->params = p;
     in->tolerance = tol;
     in->limit = limit;
+    in->nonlinear = nonlinear;
     in->built = 1;
     in->have_key = 0;
     in->have_phi = 0;
@@ -397,12 +438,34 @@ int sq_initialise(sq_instance *in) {
         in->x[0] = in->r[SQ_SLOT_initial_disc_displacement_m];
         in->b[SQ_SLOT_response_saturated] = 0;
         rc = sq_relinearise(in, in->msg);
+        /* the nonlinear transient starts at the equilibrium plus the disc displacement, at rest */
+        if (rc == SQ_OK && in->nonlinear) rc = sq_transient_start(&in->tr, in->q_eq, in->x[0], &in->st, in->msg);
     }
     if (rc != SQ_OK) {
         memcpy(in->failure, in->msg, SQ_MSG);
         return rc;
     }
     in->initialised = 1;
+    sq_write_response(in);
+    return SQ_OK;
+}
+
+/* One step of the nonlinear transient with the current inputs held (adapter._step_nonlinear, spec section
+ * 15); a step that fails changes nothing (the outputs of the analysis included). */
+static int sq_step_nonlinear(sq_instance *in, double current_time, double step_size) {
+    double r[SQ_N_REAL];
+    int b[SQ_N_BOOL], rc;
+    memcpy(r, in->r, sizeof r);
+    memcpy(b, in->b, sizeof b);
+    rc = sq_relinearise(in, in->msg);
+    if (rc == SQ_OK)
+        rc = sq_transient_advance(&in->tr, &in->st, in->key_mu, in->key_u, step_size, in->msg);
+    if (rc != SQ_OK) {
+        memcpy(in->r, r, sizeof r);
+        memcpy(in->b, b, sizeof b);
+        return rc;
+    }
+    in->time = current_time + step_size;
     sq_write_response(in);
     return SQ_OK;
 }
@@ -431,6 +494,7 @@ int sq_step(sq_instance *in, double current_time, double step_size) {
                  current_time, in->time);
         return SQ_ECALL;
     }
+    if (in->nonlinear) return sq_step_nonlinear(in, current_time, step_size);
     rc = sq_relinearise(in, in->msg);
     if (rc != SQ_OK) return rc;
     if (!in->have_phi || in->phi_dt != step_size) {
@@ -479,7 +543,7 @@ int sq_step(sq_instance *in, double current_time, double step_size) {
 /* Layout: magic, format version, FMI version, number of variables, the fields below, and last a 64-bit
  * FNV-1a checksum of every byte before it: a corrupted, truncated or foreign state is refused. */
 #define SQ_STATE_MAGIC 0x53514e31u /* "SQN1" */
-#define SQ_STATE_VERSION 2u
+#define SQ_STATE_VERSION 3u /* 3: the nonlinear transient's state */
 #define SQ_CHECKSUM_SIZE 8
 
 static unsigned long long sq_fnv1a(const unsigned char *p, size_t n) {
@@ -561,6 +625,10 @@ static unsigned char *sq_serialize(const sq_instance *in, size_t *size) {
     sq_put(&b, &in->phase, sizeof in->phase);
     sq_put(&b, &in->initialised, sizeof in->initialised);
     sq_put(&b, in->failure, sizeof in->failure);
+    sq_put(&b, &in->st.t, sizeof in->st.t); /* the nonlinear transient's state (format version 3) */
+    sq_put(&b, in->st.z, sizeof in->st.z);
+    sq_put(&b, &in->st.lo, sizeof in->st.lo);
+    sq_put(&b, &in->st.hi, sizeof in->st.hi);
     if (!b.fail) {
         sum = sq_fnv1a(b.p, b.n);
         sq_put(&b, &sum, sizeof sum);
@@ -621,6 +689,21 @@ static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size
     bad |= sq_get(src, size, &pos, &tmp.phase, sizeof tmp.phase);
     bad |= sq_get(src, size, &pos, &tmp.initialised, sizeof tmp.initialised);
     bad |= sq_get(src, size, &pos, tmp.failure, sizeof tmp.failure);
+    bad |= sq_get(src, size, &pos, &tmp.st.t, sizeof tmp.st.t);
+    bad |= sq_get(src, size, &pos, tmp.st.z, sizeof tmp.st.z);
+    bad |= sq_get(src, size, &pos, &tmp.st.lo, sizeof tmp.st.lo);
+    bad |= sq_get(src, size, &pos, &tmp.st.hi, sizeof tmp.st.hi);
+    if (!bad) { /* a transient state that is not finite or not a run from one edge is never restored */
+        int finite = isfinite(tmp.st.t);
+        for (k = 0; k < 6; k++) finite = finite && isfinite(tmp.st.z[k]);
+        if (!finite) {
+            for (k = 0; k < SQ_N_STRING; k++) free(strings[k]);
+            free(field);
+            snprintf(msg, SQ_MSG, "the state is corrupt (the nonlinear transient's state is not finite)");
+            return SQ_EPARAM;
+        }
+        if (tmp.st.lo < 0 || tmp.st.hi < tmp.st.lo || (tmp.st.lo == tmp.st.hi && tmp.st.lo != 0)) bad = 1;
+    }
     if (bad || pos != size || tmp.phase < SQ_PHASE_INSTANTIATED || tmp.phase > SQ_PHASE_CONFIGURATION ||
         (tmp.initialised != 0 && tmp.initialised != 1)) {
         for (k = 0; k < SQ_N_STRING; k++) free(strings[k]);
@@ -644,6 +727,7 @@ static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size
     in->phase = tmp.phase;
     in->initialised = tmp.initialised;
     memcpy(in->failure, tmp.failure, sizeof tmp.failure);
+    in->st = tmp.st;
     in->failure[SQ_MSG - 1] = '\0';
     in->have_key = 0;
     in->have_phi = 0;
@@ -653,6 +737,11 @@ static int sq_deserialize(sq_instance *in, const unsigned char *src, size_t size
         memcpy(outputs, in->r, sizeof outputs);
         memcpy(bools, in->b, sizeof bools);
         rc = sq_build(in, msg);
+        if (rc == SQ_OK && in->nonlinear && (in->st.hi > in->tr.m || (in->st.lo != 0 && in->st.hi != in->tr.m))) {
+            snprintf(msg, SQ_MSG, "the state is corrupt (its columns in contact %d..%d are not a run of the %d)",
+                     in->st.lo, in->st.hi, in->tr.m);
+            rc = SQ_EPARAM;
+        }
         if (rc != SQ_OK) {
             in->initialised = 0;
             memcpy(in->failure, msg, SQ_MSG);

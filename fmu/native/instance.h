@@ -13,6 +13,7 @@
 
 #include "model.h"
 #include "squeal_fmu_vars.h"
+#include "transient.h"
 
 #ifndef SQ_FMI_VERSION
 #error "squeal_fmu_vars.h must define SQ_FMI_VERSION (2 or 3)"
@@ -52,6 +53,11 @@ typedef struct {
     int have_phi;
     double phi_dt;
     double Phi[36];
+    /* the time response of response_model 'nonlinear' (spec section 15, transient.c) */
+    int nonlinear;
+    sq_transient tr;       /* the pad's spring columns and the linear pieces of the current hold */
+    sq_transient_state st; /* absolute q and q', the run of columns in contact, the transient's own clock */
+    double q_eq[3];        /* static equilibrium of the current inputs: the outputs are shown about it */
     /* FMI */
     char *name;
     int logging_on;

@@ -470,7 +470,8 @@ int sq_eig6(const double A[36], double lam_re[6], double lam_im[6], double V_re[
     }
     for (k = 0; k < N6; k++) { /* unit columns, as LAPACK's */
         double norm = 0.0;
-        for (i = 0; i < N6; i++) norm = hypot(norm, hypot(V_re[N6 * i + k], V_im[N6 * i + k]));
+        for (i = 0; i < N6; i++) norm += V_re[N6 * i + k] * V_re[N6 * i + k] + V_im[N6 * i + k] * V_im[N6 * i + k];
+        norm = sqrt(norm);
         if (!(norm > 0.0) || !isfinite(norm)) return 1;
         for (i = 0; i < N6; i++) {
             V_re[N6 * i + k] /= norm;
@@ -480,22 +481,22 @@ int sq_eig6(const double A[36], double lam_re[6], double lam_im[6], double V_re[
     return 0;
 }
 
-/* Inverse of a complex 6 x 6 matrix (Gauss-Jordan, partial pivoting); non-zero when singular. */
-static int sq_tr_cinv6(const double *Ar, const double *Ai, double *Xr, double *Xi) {
+/* Inverse of a complex n x n matrix, n <= 6 (row-major, Gauss-Jordan, partial pivoting); non-zero when singular. */
+static int sq_tr_cinv(int n, const double *Ar, const double *Ai, double *Xr, double *Xi) {
     double ar[N6][2 * N6], ai[N6][2 * N6];
     int r, c, i;
-    for (r = 0; r < N6; r++)
-        for (c = 0; c < N6; c++) {
-            ar[r][c] = Ar[N6 * r + c];
-            ai[r][c] = Ai[N6 * r + c];
-            ar[r][N6 + c] = (r == c) ? 1.0 : 0.0;
-            ai[r][N6 + c] = 0.0;
+    for (r = 0; r < n; r++)
+        for (c = 0; c < n; c++) {
+            ar[r][c] = Ar[n * r + c];
+            ai[r][c] = Ai[n * r + c];
+            ar[r][n + c] = (r == c) ? 1.0 : 0.0;
+            ai[r][n + c] = 0.0;
         }
-    for (c = 0; c < N6; c++) {
-        int piv = c;
-        double best = hypot(ar[c][c], ai[c][c]), pr, pi;
-        for (r = c + 1; r < N6; r++) {
-            double v = hypot(ar[r][c], ai[r][c]);
+    for (c = 0; c < n; c++) {
+        int piv = c; /* pivots by |re| + |im|: within a factor sqrt(2) of the modulus, without hypot's cost */
+        double best = fabs(ar[c][c]) + fabs(ai[c][c]), pr, pi;
+        for (r = c + 1; r < n; r++) {
+            double v = fabs(ar[r][c]) + fabs(ai[r][c]);
             if (v > best) {
                 best = v;
                 piv = r;
@@ -503,7 +504,7 @@ static int sq_tr_cinv6(const double *Ar, const double *Ai, double *Xr, double *X
         }
         if (!(best > 0.0)) return 1;
         if (piv != c)
-            for (i = 0; i < 2 * N6; i++) {
+            for (i = 0; i < 2 * n; i++) {
                 double tr = ar[c][i], ti = ai[c][i];
                 ar[c][i] = ar[piv][i];
                 ai[c][i] = ai[piv][i];
@@ -512,34 +513,100 @@ static int sq_tr_cinv6(const double *Ar, const double *Ai, double *Xr, double *X
             }
         pr = ar[c][c];
         pi = ai[c][c];
-        for (i = 0; i < 2 * N6; i++) sq_tr_cdiv(ar[c][i], ai[c][i], pr, pi, &ar[c][i], &ai[c][i]);
-        for (r = 0; r < N6; r++) {
+        for (i = 0; i < 2 * n; i++) sq_tr_cdiv(ar[c][i], ai[c][i], pr, pi, &ar[c][i], &ai[c][i]);
+        for (r = 0; r < n; r++) {
             double lr, li;
             if (r == c) continue;
             lr = ar[r][c];
             li = ai[r][c];
             if (lr == 0.0 && li == 0.0) continue;
-            for (i = 0; i < 2 * N6; i++) {
+            for (i = 0; i < 2 * n; i++) {
                 ar[r][i] -= lr * ar[c][i] - li * ai[c][i];
                 ai[r][i] -= lr * ai[c][i] + li * ar[c][i];
             }
         }
     }
-    for (r = 0; r < N6; r++)
-        for (c = 0; c < N6; c++) {
-            Xr[N6 * r + c] = ar[r][N6 + c];
-            Xi[N6 * r + c] = ai[r][N6 + c];
+    for (r = 0; r < n; r++)
+        for (c = 0; c < n; c++) {
+            Xr[n * r + c] = ar[r][n + c];
+            Xi[n * r + c] = ai[r][n + c];
         }
     return 0;
 }
 
-/* max column sum of |A| (complex, row-major) */
+/* The modes of an undamped piece (F = [[0, I], [-A, 0]], A = M^-1 K) from the 3 x 3 A: for each eigenvalue
+ * mu_k of A (sq_eig3, in closed form) the pair lambda = +-sqrt(-mu_k) with the eigenvectors (w_k, lambda w_k),
+ * A w_k = mu_k w_k (sq_eigvec3), and V^-1 in closed form from W^-1 (rows 1/2 (W^-1_k, +-W^-1_k / lambda)).
+ * Non-zero when it cannot or when F V = V diag(lambda) does not hold to round-off (the general path decides). */
+static int sq_tr_undamped_modes(const double A[9], sq_piece *P) {
+    sq_complex mu[3], w[3][3], s[3];
+    double Wr[9], Wi[9], Xr[9], Xi[9], cn[3];
+    int k, i, j;
+    sq_eig3(A, mu);
+    for (k = 0; k < 3; k++) {
+        double norm = 0.0;
+        s[k] = sq_csqrt(sq_c(-mu[k].re, -mu[k].im));
+        if (!(fabs(s[k].re) + fabs(s[k].im) > 0.0)) return 1;
+        sq_eigvec3(A, mu[k], w[k]);
+        for (i = 0; i < 3; i++) norm += w[k][i].re * w[k][i].re + w[k][i].im * w[k][i].im;
+        norm = sqrt(norm);
+        if (!(norm > 0.0) || !isfinite(norm)) return 1;
+        for (i = 0; i < 3; i++) {
+            w[k][i].re /= norm;
+            w[k][i].im /= norm;
+            Wr[3 * i + k] = w[k][i].re;
+            Wi[3 * i + k] = w[k][i].im;
+        }
+        cn[k] = 1.0 / sqrt(1.0 + s[k].re * s[k].re + s[k].im * s[k].im); /* unit columns of V */
+    }
+    if (sq_tr_cinv(3, Wr, Wi, Xr, Xi)) return 1;
+    for (k = 0; k < 3; k++) {
+        double ir, ii; /* 1 / s_k */
+        sq_tr_cdiv(1.0, 0.0, s[k].re, s[k].im, &ir, &ii);
+        for (j = 0; j < 2; j++) {
+            int col = 2 * k + j;
+            double sg = j == 0 ? 1.0 : -1.0, half = 0.5 / cn[k];
+            P->lam_re[col] = sg * s[k].re;
+            P->lam_im[col] = sg * s[k].im;
+            for (i = 0; i < 3; i++) {
+                double xr = Xr[3 * k + i], xi = Xi[3 * k + i];
+                P->V_re[N6 * i + col] = cn[k] * w[k][i].re;
+                P->V_im[N6 * i + col] = cn[k] * w[k][i].im;
+                P->V_re[N6 * (3 + i) + col] = sg * cn[k] * (s[k].re * w[k][i].re - s[k].im * w[k][i].im);
+                P->V_im[N6 * (3 + i) + col] = sg * cn[k] * (s[k].re * w[k][i].im + s[k].im * w[k][i].re);
+                P->Vi_re[N6 * col + i] = half * xr;
+                P->Vi_im[N6 * col + i] = half * xi;
+                P->Vi_re[N6 * col + 3 + i] = sg * half * (xr * ir - xi * ii);
+                P->Vi_im[N6 * col + 3 + i] = sg * half * (xr * ii + xi * ir);
+            }
+        }
+    }
+    /* F V = V diag(lambda): v_high = lambda v_low and -A v_low = lambda v_high, to round-off of |F v| = |lambda| */
+    for (j = 0; j < N6; j++) {
+        double res = 0.0;
+        for (i = 0; i < 3; i++) {
+            double ar = 0.0, ai = 0.0, lr = P->lam_re[j], li = P->lam_im[j];
+            double vr = P->V_re[N6 * i + j], vi = P->V_im[N6 * i + j];
+            double hr = P->V_re[N6 * (3 + i) + j], hi = P->V_im[N6 * (3 + i) + j];
+            res += fabs(hr - (lr * vr - li * vi)) + fabs(hi - (lr * vi + li * vr));
+            for (k = 0; k < 3; k++) {
+                ar -= A[3 * i + k] * P->V_re[N6 * k + j];
+                ai -= A[3 * i + k] * P->V_im[N6 * k + j];
+            }
+            res += fabs(ar - (lr * hr - li * hi)) + fabs(ai - (lr * hi + li * hr));
+        }
+        if (!(res <= 1e-10 * hypot(P->lam_re[j], P->lam_im[j]))) return 1;
+    }
+    return 0;
+}
+
+/* max column sum of |re| + |im| (complex, row-major): the 1-norm within a factor sqrt(2) */
 static double sq_tr_norm1(const double *Ar, const double *Ai) {
     double best = 0.0;
     int r, c;
     for (c = 0; c < N6; c++) {
         double s = 0.0;
-        for (r = 0; r < N6; r++) s += hypot(Ar[N6 * r + c], Ai[N6 * r + c]);
+        for (r = 0; r < N6; r++) s += fabs(Ar[N6 * r + c]) + fabs(Ai[N6 * r + c]);
         if (s > best) best = s;
     }
     return best;
@@ -686,7 +753,7 @@ int sq_transient_start(const sq_transient *tr, const double q_eq[3], double pert
 /* _build: the piece of run lo..hi at (mu, u) into P; non-zero when it is singular or defective. */
 static int sq_tr_build(const sq_transient *tr, long idx, int lo, int hi, double mu, double u, sq_piece *P) {
     double s0 = tr->c0[hi] - tr->c0[lo], s1 = tr->c1[hi] - tr->c1[lo], s2 = tr->c2[hi] - tr->c2[lo];
-    double muh = mu * tr->harm, K[9], f[3], qp[3], cond, F[36], big = 0.0;
+    double muh = mu * tr->harm, K[9], A[9], f[3], qp[3], cond, F[36], big = 0.0;
     int r, c, k;
     K[0] = tr->kd + s0;
     K[1] = -s0;
@@ -704,11 +771,16 @@ static int sq_tr_build(const sq_transient *tr, long idx, int lo, int hi, double 
     memset(F, 0, sizeof F);
     for (r = 0; r < 3; r++) {
         F[6 * r + 3 + r] = 1.0;
-        for (c = 0; c < 3; c++) F[6 * (3 + r) + c] = -K[3 * r + c] / tr->mass[r];
+        for (c = 0; c < 3; c++) {
+            A[3 * r + c] = K[3 * r + c] / tr->mass[r];
+            F[6 * (3 + r) + c] = -A[3 * r + c];
+        }
         F[6 * (3 + r) + 3 + r] = -tr->damping[r] / tr->mass[r];
     }
-    if (sq_eig6(F, P->lam_re, P->lam_im, P->V_re, P->V_im)) return 1;
-    if (sq_tr_cinv6(P->V_re, P->V_im, P->Vi_re, P->Vi_im)) return 1;
+    if (tr->damping[0] != 0.0 || tr->damping[1] != 0.0 || tr->damping[2] != 0.0 || sq_tr_undamped_modes(A, P)) {
+        if (sq_eig6(F, P->lam_re, P->lam_im, P->V_re, P->V_im)) return 1;
+        if (sq_tr_cinv(N6, P->V_re, P->V_im, P->Vi_re, P->Vi_im)) return 1;
+    }
     cond = sq_tr_norm1(P->V_re, P->V_im) * sq_tr_norm1(P->Vi_re, P->Vi_im);
     if (!(cond <= 1e12)) return 1;
     for (r = 0; r < 3; r++) {
@@ -1053,6 +1125,16 @@ int sq_transient_advance(sq_transient *tr, sq_transient_state *st, double mu, do
     }
     *st = next;
     return SQ_OK;
+}
+
+void sq_transient_run_of(const sq_transient *tr, const double q[3], int *lo, int *hi) {
+    int j;
+    *lo = *hi = 0;
+    for (j = 0; j < tr->m; j++)
+        if (q[0] - q[1] - tr->x[j] * q[2] > 0) {
+            if (*hi == 0) *lo = j;
+            *hi = j + 1;
+        }
 }
 
 void sq_transient_output(const sq_transient *tr, const sq_transient_state *st, const double q_eq[3], double dx,

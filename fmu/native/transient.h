@@ -10,14 +10,12 @@
  * first root of those switching functions (a grid of 1/32 of the fastest period brackets it, a
  * bracketing Newton iteration finds it). The pieces of one hold (mu and u fixed) are cached.
  *
- * Needs the physics types of the model layer (sq_params, sq_model, SQ_MSG, the SQ_ error codes).
+ * On the physics types of the model layer (model.h: sq_params, sq_model, SQ_MSG, the SQ_ error codes).
  */
 #ifndef SQUEAL_TRANSIENT_H
 #define SQUEAL_TRANSIENT_H
 
-#ifndef SQ_MSG /* the one-file build of the test harness has the model layer already */
 #include "model.h"
-#endif
 
 /* What one hold ended with (the kernel's DONE, STOPPED, FULL, SINGULAR, STUCK; the FMU's holds
  * record nothing, so only DONE, SINGULAR and STUCK occur here). */
@@ -82,6 +80,9 @@ int sq_transient_hold(sq_transient *tr, sq_transient_state *st, double mu, doubl
  * (a singular piece, a stuck column) or SQ_EOVERFLOW (a state that is not finite), each with a message
  * and st unchanged. */
 int sq_transient_advance(sq_transient *tr, sq_transient_state *st, double mu, double u, double dt, char *msg);
+
+/* The run [lo, hi) of spring columns compressed (delta_j > 0) at q (lo == hi == 0 when none is). */
+void sq_transient_run_of(const sq_transient *tr, const double q[3], int *lo, int *hi);
 
 /* The outputs of st about q_eq, dx the column width (m). */
 void sq_transient_output(const sq_transient *tr, const sq_transient_state *st, const double q_eq[3], double dx,

@@ -71,12 +71,8 @@ def errors(d: Driver) -> list[str]:
     return [m for s, m in d.messages if s == ERROR]
 
 
-def linear(kind: tuple[str, int]) -> dict[str, str]:
-    """The linearised time response (the one whose long steps overflow): the pythonfmu FMUs' parameter.
-
-    The native FMUs have only that response so far (docs/fmu-native.md).
-    """
-    return {"response_model": "linear"} if kind[0] == "python" else {}
+#: The linearised time response (the one whose long steps overflow), on all four FMUs.
+LINEAR = {"response_model": "linear"}
 
 
 def unit_response(values: dict[str, Any], steps: list[tuple[float, float]]) -> list[dict[str, float]]:
@@ -103,7 +99,7 @@ RETRY = [(0.0, 1e-5), (1e-5, 10.0), (1e-5, 1e-5), (2e-5, 1e-5)]
 
 def test_a_shorter_step_after_a_discarded_long_one_succeeds(kind: tuple[str, int], inst: Driver) -> None:
     """init, doStep(0, 1e-5) OK, doStep(1e-5, 10) Discard, doStep(1e-5, 1e-5) OK and the response goes on."""
-    inst.start(**SMALL, **linear(kind))  # mu = 0.3: lock-in, the response grows at ~450 1/s
+    inst.start(**SMALL, **LINEAR)  # mu = 0.3: lock-in, the response grows at ~450 1/s
     want = unit_response(SMALL, RETRY)
     inst.step(0.0, 1e-5)
     assert status_of(inst.step, 1e-5, 10.0) == DISCARD
@@ -155,7 +151,8 @@ def test_native_recovers_after_discard_in_a_c_importer(
     windows = platform == "windows"
     harness = request.getfixturevalue("win_harness") if windows else c_harness
     fmu = ExtractedFmu(native_dirs[version], windows=windows)
-    script = ["instantiate", *(_set(fmu, n, v) for n, v in SMALL.items()), "enter_init", "exit_init"]
+    script = ["instantiate", *(_set(fmu, n, v) for n, v in SMALL.items())]
+    script += [f"set_string {fmu.vr('response_model')} linear", "enter_init", "exit_init"]
     script += ["do_step 0 1e-5", "do_step 1e-5 10.0 => discard", "do_step 1e-5 1e-5", _get(fmu, RESPONSE)]
     script += ["do_step 2e-5 1e-5", _get(fmu, RESPONSE), "terminate", "free"]
     wrapper = ["wine"] if windows else []
@@ -167,6 +164,57 @@ def test_native_recovers_after_discard_in_a_c_importer(
     for call, row in zip(gets, want[2:], strict=True):
         for name, value in zip(RESPONSE, call.values, strict=True):
             assert close(float(value), row[name]), (name, value, row[name])
+
+
+NONLINEAR = (*RESPONSE, "disc_velocity_m_per_s", "dynamic_normal_force_n", "dynamic_contact_length_m")
+
+
+@pytest.mark.parametrize("platform", ["linux", "windows"])
+@pytest.mark.parametrize("version", [2, 3])
+def test_native_nonlinear_response_in_a_c_importer(
+    native_dirs: dict[int, Path],
+    c_harness: Path,
+    request: pytest.FixtureRequest,
+    tmp_path_factory: pytest.TempPathFactory,
+    version: int,
+    platform: str,
+) -> None:
+    """The default nonlinear transient in the C importer on Linux and under wine on Windows, as the unit's.
+
+    300 steps of 10 us at mu = 0.3 from the default 1e-6 m: columns open and close, the pad separates at
+    times; every 50 steps the outputs must equal the pythonfmu FMUs' unit to 1e-9 of each one's range.
+    """
+    windows = platform == "windows"
+    harness = request.getfixturevalue("win_harness") if windows else c_harness
+    fmu = ExtractedFmu(native_dirs[version], windows=windows)
+    get_int = f"{'get_int' if version == 2 else 'get_int32'} {fmu.vr('contact_columns')}"
+    script = ["instantiate", *(_set(fmu, n, v) for n, v in SMALL.items()), "enter_init", "exit_init"]
+    for k in range(300):
+        script.append(f"do_step {k * 1e-5!r} 1e-5")
+        if k % 50 == 49:
+            script += [_get(fmu, NONLINEAR), get_int]
+    script += ["terminate", "free"]
+    wrapper = ["wine"] if windows else []
+    env = wine_env(tmp_path_factory) if windows else None
+    result = run_harness(harness, fmu, script, preload=None, wrapper=wrapper, env=env, timeout=600)
+    assert result.ok, result.describe()
+    unit = SquealUnit(fmi3=version == 3)
+    for name, value in SMALL.items():
+        unit.set(name, value)
+    unit.initialise()
+    want = []
+    for k in range(300):
+        unit.step(k * 1e-5, 1e-5)
+        want.append({n: unit.get(n) for n in (*NONLINEAR, "contact_columns")})
+    scale = {n: max(abs(float(r[n])) for r in want) for n in NONLINEAR}
+    gets = [c for c in result.calls if c.call.startswith("get_")]
+    rows = want[49::50]
+    assert len(gets) == 2 * len(rows)
+    for (reals, ints), row in zip(zip(gets[::2], gets[1::2], strict=True), rows, strict=True):
+        for name, value in zip(NONLINEAR, reals.values, strict=True):
+            assert abs(float(value) - row[name]) <= 1e-9 * scale[name], (name, value, row[name])
+        assert int(ints.values[0]) == row["contact_columns"]
+    assert len({r["contact_columns"] for r in want}) > 2  # the run crossed kinks
 
 
 # -- 3. time and step checks ------------------------------------------------------------------------
@@ -200,7 +248,7 @@ def test_last_successful_time_after_ok_discard_and_error(kind: tuple[str, int], 
     version = kind[1]
     d = Driver(version, fmu_dir)
     try:
-        d.start(**SMALL, **linear(kind))
+        d.start(**SMALL, **LINEAR)
 
         def step(t: float, dt: float) -> tuple[int, float]:
             if version == 2:

@@ -7,7 +7,6 @@ relative. Marker ``fmu``.
 
 from __future__ import annotations
 
-import ctypes
 import json
 import shutil
 import subprocess
@@ -26,7 +25,7 @@ from fmpy.validation import validate_fmu
 
 from fmu.adapter import SquealUnit
 from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler, source_files
-from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, value_references
+from fmu.variables import ALL_OUTPUTS, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, VARIABLES
 from squeal_model import SquealError, column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
@@ -44,8 +43,8 @@ SMALL = {"nx": 30, "nz": 20}
 ANALYSIS = [v.name for v in OUTPUTS if v.kind == "Real" and not v.name.endswith(("_m", "_rad"))]
 ANALYSIS += ["contact_length_m"]
 RESPONSE = ("disc_displacement_m", "pad_displacement_m", "pad_rotation_rad")
-REAL_OUTPUTS = [v.name for v in OUTPUTS if v.kind == "Real"]
-_TRANSIENT = frozenset(v.name for v in TRANSIENT_VARIABLES)
+REAL_OUTPUTS = [v.name for v in ALL_OUTPUTS if v.kind == "Real"]
+INT_OUTPUTS = [v.name for v in ALL_OUTPUTS if v.kind == "Integer"]
 
 
 @pytest.fixture(scope="module")
@@ -134,33 +133,6 @@ def test_fmu_carries_sources_and_build_description(native_paths: dict[int, Path]
     assert out.stat().st_size > 0
 
 
-def test_a_source_file_added_to_the_folder_joins_the_build(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # the native transient comes as fmu/native/transient.c: every .c of the folder is compiled, with no build change
-    from fmu.native import build
-
-    folder = tmp_path / "native"
-    folder.mkdir()
-    for path in [*build.NATIVE_DIR.glob("*.c"), *build.NATIVE_DIR.glob("*.h")]:
-        shutil.copy2(path, folder / path.name)
-    (folder / "probe.c").write_text(
-        '#include "model.h"\n#ifdef SQUEAL_NATIVE_TEST_API\n'
-        "SQ_TEST_EXPORT int squeal_native_probe(void) {\n"
-        "    double K[9] = {0};\n    return sq_singular(K);\n}\n#endif\n"
-    )
-    monkeypatch.setattr(build, "NATIVE_DIR", folder)
-    assert {p.name for p in build.source_files(2)} >= {"probe.c", "model.c", "fmi2.c"}
-    assert "fmi3.c" not in {p.name for p in build.source_files(2)}
-    assert {p.name for p in build.source_files(3)} >= {"probe.c", "model.c", "fmi3.c"}
-    assert "fmi2.c" not in {p.name for p in build.source_files(3)}
-    library = ctypes.CDLL(str(build.compile_test_library(tmp_path / "probe.so")))
-    assert library.squeal_native_probe() == 1  # compiled and linked against model.c
-    for version, path in zip((2, 3), build.build_native_fmus(tmp_path / "fmus", windows=False), strict=True):
-        with zipfile.ZipFile(path) as zf:
-            assert "sources/probe.c" in zf.namelist()
-            described = ElementTree.fromstring(zf.read("sources/buildDescription.xml"))
-        assert "probe.c" in [f.attrib["name"] for f in described.iter("SourceFile")], version
-
-
 def test_validate_fmu_reports_no_problem(native_paths: dict[int, Path], version: int) -> None:
     assert validate_fmu(str(native_paths[version])) == []
 
@@ -185,14 +157,12 @@ def test_variables_are_those_of_the_pythonfmu_fmu(
 ) -> None:
     """Same names, value references, causalities, variabilities, types (and dimensions) as pythonfmu's."""
     native, python = _variables(native_unzipped[version]), _variables(unzipped[version])
-    # the native FMUs have the linearised response only: the nonlinear transient's variables are not theirs yet
-    python = {n: a for n, a in python.items() if n not in _TRANSIENT}
     assert list(native) == list(python)
     keys = ("valueReference", "causality", "variability", "type", "dims")
     for name, attrs in python.items():
         assert {k: native[name].get(k) for k in keys} == {k: attrs.get(k) for k in keys}, name
     # units and limits from fmu/variables.py on every variable that has them
-    specs = {v.name: v for v in (*BASE_VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
+    specs = {v.name: v for v in (*VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
     for name, spec in specs.items():
         attrs = native[name]
         if spec.unit and spec.kind == "Real":
@@ -219,14 +189,11 @@ def test_units_experiment_and_structure_are_those_of_the_pythonfmu_fmu(
     native_unzipped: dict[int, Path], unzipped: dict[int, Path], version: int
 ) -> None:
     native, python = _structure(native_unzipped[version]), _structure(unzipped[version])
-    transient_units = {v.unit for v in TRANSIENT_VARIABLES} - {v.unit for v in BASE_VARIABLES}
-    assert native["units"] == {u: d for u, d in python["units"].items() if u not in transient_units}
+    assert native["units"] == python["units"]
     assert {k: float(v) for k, v in native["experiment"].items()} == {
         k: float(v) for k, v in python["experiment"].items()
     }
-    vr = value_references(version)
-    transient = {str(vr[n] + (1 if version == 2 else 0)) for n in _TRANSIENT}  # FMI 2.0: 1-based indices
-    assert native["outputs"] == {o for o in python["outputs"] if o[1] not in transient}
+    assert native["outputs"] == python["outputs"]
 
 
 def test_model_description_has_units_experiment_and_no_feedthrough(
@@ -234,7 +201,7 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
 ) -> None:
     root = ElementTree.parse(native_unzipped[version] / "modelDescription.xml").getroot()
     units = {u.attrib["name"] for u in root.iter("Unit")}
-    assert {v.unit for v in BASE_VARIABLES if v.unit} <= units
+    assert {v.unit for v in VARIABLES if v.unit} <= units
     assert root.find("DefaultExperiment") is not None
     cs = root.find("CoSimulation")
     assert cs is not None and cs.attrib["modelIdentifier"] == MODEL_IDENTIFIER
@@ -244,7 +211,7 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
     outputs = root.find("ModelStructure/Outputs") if version == 2 else root.find("ModelStructure")
     assert outputs is not None
     deps = [e.attrib.get("dependencies") for e in outputs.iter(tag)]
-    assert len(deps) == len(OUTPUTS) and all(d == "" for d in deps)
+    assert len(deps) == len(ALL_OUTPUTS) and all(d == "" for d in deps)
 
 
 # -- outputs and time response against the core -------------------------------------------------
@@ -262,9 +229,12 @@ def test_outputs_follow_mu_and_u_as_the_core(native: Driver, geometry: dict[str,
         assert_outputs(native, expected(params.with_displacement(u), mu), f"mu = {mu}, u = {u}")
 
 
+TRANSIENT_OUTPUTS = tuple(v.name for v in TRANSIENT_VARIABLES if v.causality == "output")
+
+
 def _adapter_run(values: dict[str, Any], schedule: list[tuple[float, float]], fmi3: bool) -> list[dict[str, Any]]:
     unit = SquealUnit(fmi3=fmi3)
-    for name, value in {**values, "response_model": "linear"}.items():  # the native FMUs' response so far
+    for name, value in values.items():
         unit.set(name, value)
     unit.initialise()
     rows, t = [], 0.0
@@ -272,13 +242,14 @@ def _adapter_run(values: dict[str, Any], schedule: list[tuple[float, float]], fm
         unit.set("mu", mu)
         unit.step(t, dt)
         t += dt
-        rows.append({n: unit.get(n) for n in (*RESPONSE, "response_saturated")})
+        rows.append({n: unit.get(n) for n in (*RESPONSE, *TRANSIENT_OUTPUTS, "response_saturated")})
     return rows
 
 
 SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.6, 2e-5)] * 30
 
 
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
 @pytest.mark.parametrize(
     "values",
     [
@@ -289,18 +260,30 @@ SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.
     ],
     ids=["undamped", "saturated", "damped", "chamfer-slot"],
 )
-def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any]) -> None:
+def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any], model: str) -> None:
+    """Both responses, step by step: the linear one to 1e-9 relative, the nonlinear one to 1e-9 of its amplitude.
+
+    From the default 1e-6 m the nonlinear response opens columns and separates the pad at times.
+    """
+    values = {**values, "response_model": model}
     want = _adapter_run(values, SCHEDULE, native.version == 3)
     native.start(**values)
+    scale = {n: 1e-300 for n in (*RESPONSE, *TRANSIENT_OUTPUTS)}
+    if model == "nonlinear":  # kinks: each quantity judged on the size of its own motion
+        scale = {n: max(abs(float(r[n])) for r in want) for n in scale}
     t = 0.0
     for (mu, dt), row in zip(SCHEDULE, want, strict=True):
         native.set("mu", mu)
         native.step(t, dt)
         t += dt
-        for name in RESPONSE:
-            assert close(native.get(name), row[name], scale=1e-300), (t, name, native.get(name), row[name])
+        for name in (*RESPONSE, *TRANSIENT_OUTPUTS):
+            got = native.get(name)
+            assert close(got, row[name], scale=scale[name]), (t, name, got, row[name])
         assert native.get("response_saturated") == row["response_saturated"]
-    assert want[-1]["response_saturated"] == ("response_limit_m" in values)
+    assert want[-1]["response_saturated"] == ("response_limit_m" in values and model == "linear")
+    if model == "nonlinear":
+        columns = {r["contact_columns"] for r in want}
+        assert len(columns) > 2 and min(columns) < SMALL["nx"]  # columns opened and closed
 
 
 def test_fmi3_cell_field_array_matches_the_core(native_unzipped: dict[int, Path]) -> None:
@@ -483,7 +466,7 @@ def _trace(d: Driver, t0: float, n: int) -> list[list[float]]:
     for i in range(n):
         d.set("mu", 0.25 + 0.01 * (i % 7))
         d.step(t0 + i * 1e-5, 1e-5)
-        rows.append([d.get(name) for name in REAL_OUTPUTS])
+        rows.append([d.get(name) for name in (*REAL_OUTPUTS, *INT_OUTPUTS)])
     return rows
 
 

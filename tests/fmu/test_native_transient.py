@@ -1,6 +1,6 @@
 """The native FMU's nonlinear transient (fmu/native/transient.c) against the core's (spec section 15).
 
-The C transient is compiled with test entry points (tests/fmu/native_transient_harness.c) and
+The C transient is compiled with the test entry points (fmu/native/test_api.c) and
 stepped hold by hold through ctypes, 10 µs per hold as an FMU master steps it; the core runs the
 same 25 ms at once (``squeal_model.transient``). The disc displacement must agree within 1e-6 of
 the first envelope peak at every output point (the spec's accuracy bound), and the run of columns
@@ -9,21 +9,26 @@ in contact must be the same.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
-import shutil
-import subprocess
+import math
+import struct
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
 
-from fmu.native import build
-from fmu.native.build import linux_compiler
-from squeal_model import ModelParams, PatchField, make_params
+from fmu.native.build import compile_test_library, linux_compiler
+from fmu.variables import TRANSIENT_VARIABLES
+from squeal_model import ModelParams, PatchField, make_params, sweep
 from squeal_model.fields import column_stiffness
 from squeal_model.transient import TransientSystem, advance_transient, transient
 
+from .conftest import Driver
 from .native_support import NAMES, missing
 
 pytestmark = [
@@ -31,8 +36,6 @@ pytestmark = [
     pytest.mark.skipif(missing(linux_compiler() is None), reason="no C compiler (gcc/cc) to build the native physics"),
 ]
 
-HERE = Path(__file__).resolve().parent
-NATIVE = Path(build.__file__).resolve().parent
 PAPER = make_params("paper")
 STEP_S = 1e-5
 STEPS = 2500  # 25 ms
@@ -40,6 +43,7 @@ AGREEMENT = 1e-6  # of the first peak (spec section 15)
 ROW = 10  # t, z[6], lo, hi, contact force
 
 SQ_OK, SQ_EPARAM, SQ_EOVERFLOW = 0, 1, 6
+DISCARD, ERROR = 2, 3
 
 
 class NativeTransient:
@@ -51,8 +55,8 @@ class NativeTransient:
         self.lib.squeal_native_eig6.argtypes = [dbl, dbl, dbl, dbl, dbl]
         self.lib.squeal_native_eig6.restype = ctypes.c_int
         self.lib.squeal_native_transient.argtypes = [
-            dbl, dbl, dbl, ctypes.c_double, ctypes.c_double, ctypes.c_int, dbl, ctypes.POINTER(ctypes.c_int),
-            ctypes.c_char_p,
+            dbl, dbl, dbl, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, dbl,
+            ctypes.POINTER(ctypes.c_int), ctypes.c_char_p,
         ]  # fmt: skip
         self.lib.squeal_native_transient.restype = ctypes.c_int
 
@@ -74,6 +78,7 @@ class NativeTransient:
         *,
         dt: float = STEP_S,
         perturbation_m: float = 1e-9,
+        disc_velocity_m_per_s: float = 0.0,
         field: np.ndarray | None = None,
     ) -> tuple[int, str, np.ndarray]:
         """``(code, message, rows)``: the state after each of ``steps`` holds of ``dt`` (row 0: the start)."""
@@ -84,8 +89,8 @@ class NativeTransient:
         msg = ctypes.create_string_buffer(512)
         E = None if field is None else np.ascontiguousarray(field, dtype=float)
         rc = self.lib.squeal_native_transient(
-            self._ptr(values), None if E is None else self._ptr(E), self._ptr(mus), perturbation_m, dt, steps,
-            self._ptr(out), ctypes.byref(done), msg,
+            self._ptr(values), None if E is None else self._ptr(E), self._ptr(mus), perturbation_m,
+            disc_velocity_m_per_s, dt, steps, self._ptr(out), ctypes.byref(done), msg,
         )  # fmt: skip
         rows = out.reshape(steps + 1, ROW)[: done.value + 1] if rc == SQ_OK or done.value else out[:0]
         return int(rc), msg.value.decode(), rows
@@ -93,19 +98,7 @@ class NativeTransient:
 
 @pytest.fixture(scope="module")
 def native(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NativeTransient]:
-    cc = linux_compiler()
-    assert cc is not None
-    folder = tmp_path_factory.mktemp("native_transient")
-    sources = folder / "sources"
-    build._stage_sources(sources, 2)
-    for path in (NATIVE / "transient.c", NATIVE / "transient.h", HERE / "native_transient_harness.c"):
-        shutil.copy2(path, sources / path.name)
-    library = folder / "squeal_native_transient.so"
-    command = [cc, *build._CFLAGS, "-fPIC", "-DSQUEAL_NATIVE_TEST_API", f"-I{sources}"]
-    command += [str(sources / "native_transient_harness.c"), "-o", str(library), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0, result.stderr
-    yield NativeTransient(library)
+    yield NativeTransient(compile_test_library(tmp_path_factory.mktemp("native") / "squeal_native_transient.so"))
 
 
 def test_eigen_decomposition_of_state_matrices_matches_numpy(native: NativeTransient) -> None:
@@ -198,7 +191,203 @@ def test_a_bad_step_is_refused_with_its_name(native: NativeTransient, dt: float)
     assert "dt_s" in msg
 
 
+def test_a_state_that_is_not_finite_fails_the_step_and_is_kept(native: NativeTransient) -> None:
+    rc, msg, rows = native.run(PAPER, 0.3, 3, disc_velocity_m_per_s=float("nan"))
+    assert rc == SQ_EOVERFLOW
+    assert "not finite" in msg and "discarded" in msg
+    assert rows.shape[0] == 0  # not one step made
+
+
 def test_a_non_finite_friction_is_refused(native: NativeTransient) -> None:
     rc, msg, _ = native.run(PAPER, np.array([0.3, np.nan]), 2)
     assert rc == SQ_EPARAM
     assert "mu" in msg
+
+
+# -- the nonlinear response of the native FMUs (fmpy), beside the pythonfmu FMUs' ----------------
+OUTPUTS = ["disc_displacement_m", "disc_velocity_m_per_s", "contact_columns", "dynamic_contact_length_m"]
+OUTPUTS += ["dynamic_normal_force_n"]
+
+
+@pytest.fixture(scope="module")
+def core_run() -> Any:
+    """``squeal transient``'s run: paper, mu = 0.3, the default 1e-9 m perturbation, 25 ms at 100 kHz."""
+    return transient(PAPER, mu=0.3, duration_s=STEPS * STEP_S, output_rate_hz=1 / STEP_S, name_branch=False)
+
+
+def test_four_fmus_agree_with_squeal_transient_and_with_each_other(
+    fmu_paths: dict[int, Path], native_dirs: dict[int, Path], core_run: Any
+) -> None:
+    """pythonfmu FMI 2.0/3.0 and native FMI 2.0/3.0, 25 ms at mu = 0.3 in 10 us steps: within 1e-6 of the first peak."""
+    fmus = {"py-fmi2": fmu_paths[2], "py-fmi3": fmu_paths[3], "native-fmi2": native_dirs[2]}
+    fmus["native-fmi3"] = native_dirs[3]
+    n = core_run.t_s.size  # the core's series may stop a sample short of 25 ms
+    peak = core_run.first_peak_disc_displacement_m
+    assert 1.5e-7 < peak < 2.2e-7  # section 15's reference: 1.858e-7 m at 19.59 ms
+    runs = {}
+    for name, path in fmus.items():
+        result = simulate_fmu(
+            str(path),
+            stop_time=STEPS * STEP_S,
+            step_size=STEP_S,
+            output_interval=STEP_S,
+            start_values={"mu": 0.3, "initial_disc_displacement_m": core_run.perturbation_m},
+            output=OUTPUTS,
+        )
+        assert result.size >= n >= STEPS - 1, name
+        result = result[:n]
+        np.testing.assert_allclose(result["time"], core_run.t_s, rtol=0, atol=1e-12)
+        error = np.abs(result["disc_displacement_m"] - (core_run.q[:, 0] - core_run.y_d_eq_m))
+        assert error.max() <= AGREEMENT * peak, (name, error.max() / peak)
+        assert np.array_equal(result["contact_columns"], core_run.contact_columns), name
+        np.testing.assert_allclose(result["dynamic_contact_length_m"], core_run.contact_length_m, rtol=1e-12)
+        np.testing.assert_allclose(result["dynamic_normal_force_n"], core_run.normal_force_n, rtol=1e-9)
+        np.testing.assert_allclose(result["disc_velocity_m_per_s"], core_run.q_dot[:, 0], rtol=0, atol=1e-6 * 5e-3)
+        runs[name] = result
+    assert runs["native-fmi2"]["contact_columns"].min() < core_run.equilibrium_contact_columns  # columns opened
+    names = list(runs)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            gap = np.abs(runs[a]["disc_displacement_m"] - runs[b]["disc_displacement_m"]).max()
+            assert gap <= AGREEMENT * peak, (a, b, gap / peak)
+            assert np.array_equal(runs[a]["contact_columns"], runs[b]["contact_columns"]), (a, b)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_native_growth_under_a_friction_ramp_starts_where_the_modes_say(
+    native_dirs: dict[int, Path], version: int
+) -> None:
+    mu_a, mu_b, t_ramp = 0.25, 0.32, 0.05
+    (window,) = sweep(PAPER, np.round(np.arange(mu_a, mu_b + 1e-9, 1e-3), 6)).lock_in
+    u = PAPER.support_displacement_m
+    signal = np.array(
+        [(0.0, mu_a, u), (t_ramp, mu_b, u)], dtype=[("time", float), ("mu", float), ("support_displacement_m", float)]
+    )
+    result = simulate_fmu(
+        str(native_dirs[version]),
+        stop_time=t_ramp,
+        step_size=STEP_S,
+        output_interval=STEP_S,
+        input=signal,
+        start_values={"initial_disc_displacement_m": 1e-9},
+        output=["mu", "disc_displacement_m", "unstable", "contact_columns"],
+    )
+    t, mu, y = result["time"], result["mu"], np.abs(result["disc_displacement_m"])
+    before = mu < window.mu_start
+    quiet = y[before].max()
+    assert quiet < 1e-8  # stable: the 1e-9 m perturbation and the ramp's own small excitation
+    assert y[-500:].max() > 30 * quiet  # it grew inside the window (to about 1e-7 m, where columns open)
+    onset = int(np.argmax(y > 10 * quiet))  # the first time the response left its stable level
+    assert mu[onset] > window.mu_start, (mu[onset], window.mu_start)
+    assert result["unstable"][onset] and not result["unstable"][mu < window.mu_start - 2e-4].any()
+    assert t[onset] > t[np.argmax(~before)]  # slow at first: the growth rate rises from 0 at the window's start
+
+
+@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+def native_fmu(request: pytest.FixtureRequest, native_dirs: dict[int, Path]) -> Iterator[Driver]:
+    d = Driver(int(request.param), native_dirs[int(request.param)])
+    yield d
+    with contextlib.suppress(FMICallException):
+        d.close()
+
+
+def test_native_nonlinear_state_restarts_exactly(native_fmu: Driver) -> None:
+    driver = native_fmu
+    driver.start(mu=0.3, initial_disc_displacement_m=1e-9)
+    for k in range(50):
+        driver.step(k * STEP_S, STEP_S)
+    fmu, v2 = driver.fmu, driver.version == 2
+    state = fmu.getFMUstate() if v2 else fmu.getFMUState()
+    blob = fmu.serializeFMUstate(state) if v2 else fmu.serializeFMUState(state)
+    names = [v.name for v in TRANSIENT_VARIABLES if v.causality == "output"] + ["disc_displacement_m"]
+
+    def run() -> list[dict[str, Any]]:
+        rows = []
+        for k in range(50, 120):
+            driver.set("mu", 0.3 + 1e-4 * (k - 50))
+            driver.step(k * STEP_S, STEP_S)
+            rows.append({n: driver.get(n) for n in names})
+        return rows
+
+    reference = run()
+    assert len({r["contact_columns"] for r in reference}) > 1  # the run crosses kinks after the restart
+    (fmu.setFMUstate if v2 else fmu.setFMUState)(state)
+    assert run() == reference
+    restored = fmu.deSerializeFMUstate(blob) if v2 else fmu.deserializeFMUState(blob)
+    (fmu.setFMUstate if v2 else fmu.setFMUState)(restored)
+    assert run() == reference
+
+
+def _fnv1a(data: bytes) -> int:
+    h = 1469598103934665603
+    for byte in data:
+        h = ((h ^ byte) * 1099511628211) % 2**64
+    return h
+
+
+def test_a_state_whose_transient_is_not_finite_is_refused(native_fmu: Driver) -> None:
+    """A serialised state with a NaN in the transient (and a matching checksum) is an Error; the instance goes on."""
+    driver = native_fmu
+    driver.start(nx=30, nz=20)
+    driver.step(0.0, STEP_S)
+    fmu, v2 = driver.fmu, driver.version == 2
+    state = fmu.getFMUstate() if v2 else fmu.getFMUState()
+    blob = bytearray(fmu.serializeFMUstate(state) if v2 else fmu.serializeFMUState(state))
+    # the layout ends with the transient's t, z[6], lo, hi and the 64-bit checksum
+    z0 = len(blob) - 8 - 8 - 4 - 4 - 6 * 8
+    blob[z0 : z0 + 8] = struct.pack("<d", math.nan)
+    blob[-8:] = struct.pack("<Q", _fnv1a(bytes(blob[:-8])))
+    before = driver.get("disc_displacement_m")
+    with pytest.raises(FMICallException) as info:
+        bad = fmu.deSerializeFMUstate(bytes(blob)) if v2 else fmu.deserializeFMUState(bytes(blob))
+        (fmu.setFMUstate if v2 else fmu.setFMUState)(bad)
+    assert info.value.status == ERROR
+    assert "not finite" in driver.log_text()
+    assert driver.get("disc_displacement_m") == before
+    driver.step(STEP_S, STEP_S)
+    assert math.isfinite(driver.get("disc_displacement_m"))
+
+
+def test_native_mu_beyond_the_transients_range_is_discarded(native_fmu: Driver) -> None:
+    driver = native_fmu
+    driver.start(nx=30, nz=20)
+    driver.step(0.0, STEP_S)
+    before = {n: driver.get(n) for n in OUTPUTS}
+    driver.set("mu", 2.5)
+    with pytest.raises(FMICallException) as info:
+        driver.step(STEP_S, STEP_S)
+    assert info.value.status == DISCARD
+    assert "mu" in driver.log_text()
+    assert {n: driver.get(n) for n in OUTPUTS} == before
+    driver.set("mu", 0.3)
+    driver.step(STEP_S, STEP_S)
+
+
+def test_native_initialisation_checks_the_response_model_and_the_perturbation(native_fmu: Driver) -> None:
+    driver = native_fmu
+    driver.setup(response_model="quadratic")
+    with pytest.raises(FMICallException) as info:
+        driver.fmu.exitInitializationMode()
+    assert info.value.status == ERROR
+    assert "response_model: must be one of 'linear', 'nonlinear', got 'quadratic'" in driver.log_text()
+    driver.fmu.reset()
+    driver.messages.clear()
+    driver.setup(initial_disc_displacement_m=-1e-3)
+    with pytest.raises(FMICallException) as info:
+        driver.fmu.exitInitializationMode()
+    assert info.value.status == ERROR
+    assert "opens every column" in driver.log_text()
+
+
+def test_native_linear_response_keeps_the_equilibriums_contact(native_fmu: Driver) -> None:
+    driver = native_fmu
+    driver.start(nx=30, nz=20, response_model="linear", initial_disc_displacement_m=1e-9)
+    assert driver.get("response_model") in ("linear", b"linear")  # fmpy's FMI 2.0 getString gives bytes
+    columns = driver.get("contact_columns")
+    for k in range(20):
+        driver.step(k * STEP_S, STEP_S)
+    assert driver.get("contact_columns") == columns
+    assert driver.get("dynamic_contact_length_m") == pytest.approx(driver.get("contact_length_m"), rel=1e-12)
+    assert driver.get("disc_velocity_m_per_s") != 0.0
+    force, static = driver.get("dynamic_normal_force_n"), driver.get("normal_force_n")
+    assert force != static and force == pytest.approx(static, rel=1e-2)
