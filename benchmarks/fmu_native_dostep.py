@@ -9,8 +9,10 @@ in three cases, every FMU in one run so the ratios are measured on the same mach
   section 15 advanced over the step, kink to kink) at ``mu = 0.3`` from a 1e-9 m perturbation,
   every FMU over the same ``--steps`` steps (50 ms by default: the growth, then the contact's
   chatter, with the steps that meet a new linear piece and build its modes);
-- ``nonlinear, mu changes``: the same with a new ``mu`` every step (0.25 to 0.32: a new
-  equilibrium, eigen-analysis and a new set of linear pieces each step);
+- ``nonlinear, mu changes``: the same with a new ``mu`` every step, 0.25 to 0.32 over the
+  ``--steps`` steps on every FMU (a new equilibrium and eigen-analysis each step, and every linear
+  piece the run meets is new: inside the lock-in window the contact front crosses several columns
+  per step, each a new piece whose modes are computed);
 - ``linear, mu changes``: ``response_model = linear``, a new ``mu`` every step (0.1 to 0.6:
   a new equilibrium, eigen-analysis and matrix exponential each step).
 
@@ -79,7 +81,7 @@ def _time(fmu: Any, version: int, mu_vr: int, mus: list[float], t: float) -> tup
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="native steps per case (default 5000)")
-    parser.add_argument("--python-steps", type=int, default=300, help="pythonfmu steps per case (default 300)")
+    parser.add_argument("--python-steps", type=int, default=300, help="pythonfmu steps, linear case (default 300)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
@@ -94,7 +96,7 @@ def main() -> None:
         # (case, response_model, mu of step k of n, whether the pythonfmu FMU runs as many steps as the native)
         cases: list[tuple[str, str, Callable[[int, int], float], bool]] = [
             ("nonlinear, mu constant", "nonlinear", lambda k, n: 0.3, True),
-            ("nonlinear, mu changes", "nonlinear", lambda k, n: 0.25 + 0.07 * k / n, False),
+            ("nonlinear, mu changes", "nonlinear", lambda k, n: 0.25 + 0.07 * k / n, True),
             ("linear, mu changes", "linear", lambda k, n: 0.1 + 0.5 * k / n, False),
         ]
         print(f"doStep of {DT * 1e6:g} us, paper preset (nx x nz = 300 x 200); load {os.getloadavg()[0]:.1f}")
