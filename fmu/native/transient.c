@@ -1091,8 +1091,10 @@ int sq_transient_advance(sq_transient *tr, sq_transient_state *st, double mu, do
         if (msg) snprintf(msg, SQ_MSG, "dt_s: time step must be finite and >= 0, got %g", dt);
         return SQ_EPARAM;
     }
-    if (!isfinite(mu) || mu < 0 || mu > 2.0) {
-        if (msg) snprintf(msg, SQ_MSG, "mu: friction coefficient must be finite and in [0, 2], got %g", mu);
+    if (!isfinite(mu) || mu < 0 || mu > 2.0) { /* squeal_model._checks.real's words, MAX_MU = 2 */
+        if (msg)
+            snprintf(msg, SQ_MSG, "mu: friction coefficient must be %s>= 0 and <= 2, got %g",
+                     isfinite(mu) ? "" : "finite and ", mu);
         return SQ_EPARAM;
     }
     if (!isfinite(u)) {

@@ -198,10 +198,21 @@ def test_a_state_that_is_not_finite_fails_the_step_and_is_kept(native: NativeTra
     assert rows.shape[0] == 0  # not one step made
 
 
-def test_a_non_finite_friction_is_refused(native: NativeTransient) -> None:
-    rc, msg, _ = native.run(PAPER, np.array([0.3, np.nan]), 2)
+@pytest.mark.parametrize(
+    ("mu", "message"),
+    [
+        (math.nan, "mu: friction coefficient must be finite and >= 0 and <= 2, got nan"),
+        (2.5, "mu: friction coefficient must be >= 0 and <= 2, got 2.5"),
+        (-0.1, "mu: friction coefficient must be >= 0 and <= 2, got -0.1"),
+    ],
+)
+def test_a_friction_outside_the_transients_range_is_refused_in_the_cores_words(
+    native: NativeTransient, mu: float, message: str
+) -> None:
+    rc, msg, rows = native.run(PAPER, np.array([0.3, mu]), 2)
     assert rc == SQ_EPARAM
-    assert "mu" in msg
+    assert msg == message
+    assert rows.shape[0] == 2  # the first hold was made, the second refused
 
 
 # -- the nonlinear response of the native FMUs (fmpy), beside the pythonfmu FMUs' ----------------
