@@ -257,8 +257,9 @@ SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.
         {**SMALL, "response_limit_m": 2e-6},
         {**SMALL, "disc_damping_ratio": 0.01, "pad_damping_ratio": 0.005},
         {**SMALL, "chamfer_leading_m": 3e-3, "slot_width_m": 2e-3, "slot_position_m": 4e-3},
+        {**SMALL, "initial_disc_displacement_m": 5e-6},
     ],
-    ids=["undamped", "saturated", "damped", "chamfer-slot"],
+    ids=["undamped", "saturated", "damped", "chamfer-slot", "separating"],
 )
 def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any], model: str) -> None:
     """Both responses, step by step: the linear one to 1e-9 relative, the nonlinear one to 1e-9 of its amplitude.
@@ -284,6 +285,8 @@ def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[s
     if model == "nonlinear":
         columns = {r["contact_columns"] for r in want}
         assert len(columns) > 2 and min(columns) < SMALL["nx"]  # columns opened and closed
+        if "initial_disc_displacement_m" in values:
+            assert 0 in columns  # the pad left the disc: no column in contact, then contact again
 
 
 def test_fmi3_cell_field_array_matches_the_core(native_unzipped: dict[int, Path]) -> None:
