@@ -135,24 +135,26 @@ class Uniform(_Dist):
     high: float
 
 
-class Normal(_Dist):
+class _MeanStd(_Dist):
+    """A law given by its mean and standard deviation, optionally truncated to ``[low, high]``."""
+
+    dist: str  # each law narrows it to its name (kept first: the fields' order is the JSON's)
+    mean: float
+    std: float
+    low: float | None = None
+    high: float | None = None
+
+
+class Normal(_MeanStd):
     """Normal ``N(mean, std^2)``, optionally truncated to ``[low, high]``."""
 
     dist: Literal["normal"]
-    mean: float
-    std: float
-    low: float | None = None
-    high: float | None = None
 
 
-class LogNormal(_Dist):
+class LogNormal(_MeanStd):
     """Lognormal of the given mean and standard deviation, optionally truncated to ``[low, high]``."""
 
     dist: Literal["lognormal"]
-    mean: float
-    std: float
-    low: float | None = None
-    high: float | None = None
 
 
 class Triangular(_Dist):
