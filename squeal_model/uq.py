@@ -596,7 +596,29 @@ class UQModel:
         return out
 
     def check_draws(self, X: np.ndarray) -> None:
-        """Reject draws that leave a parameter's valid range (before any work on them)."""
+        """Reject draws that leave a parameter's valid range (before any work on them).
+
+        The rows are checked in blocks of the evaluation's batch size: the memory this takes does not
+        grow with the number of samples (every parameter of every sample, and the springs of every
+        column, for millions of samples at once, took gigabytes).
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.shape[1] != len(self.names):
+            raise InvalidParameterError("inputs", f"expected {len(self.names)} columns, got {X.shape[1]}")
+        for a in range(0, X.shape[0], _CHUNK):
+            self._check_block(X[a : a + _CHUNK], a)
+        f = self.spec.field
+        for name in ("patch_mm", "correlation_mm"):
+            if name in self.names:
+                for value in np.unique(X[:, self.names.index(name)]).tolist():
+                    if name == "patch_mm":
+                        validate_random_field(self.base, 0.0, value * 1e-3)
+                    else:
+                        assert f.kernel is not None
+                        validate_correlated(self.base, 0.0, f.kernel, value * 1e-3, f.marginal)
+
+    def _check_block(self, X: np.ndarray, first: int) -> None:
+        """:meth:`check_draws` of the rows ``first, first + 1, ...`` in ``X``."""
         v = self.values(X)
         for name in self.names:
             col = v[name]
@@ -605,13 +627,15 @@ class UQModel:
             if not ok.all():
                 i = int(np.flatnonzero(~ok)[0])
                 raise InvalidParameterError(
-                    name, f"sample {i} draws {col[i]:g}, outside the valid range {_range_text(name)}"
+                    name, f"sample {first + i} draws {col[i]:g}, outside the valid range {_range_text(name)}"
                 )
         L = v["pad_length_m"]
         bad = np.abs(v["pad_offset_m"]) > L
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise InvalidParameterError("pad_offset_m", f"sample {i}: |pad_offset_m| exceeds the pad length {L[i]:g} m")
+            raise InvalidParameterError(
+                "pad_offset_m", f"sample {first + i}: |pad_offset_m| exceeds the pad length {L[i]:g} m"
+            )
         if ((v["support_stiffness_1_n_per_m"] + v["support_stiffness_2_n_per_m"]) <= 0).any():
             raise InvalidParameterError("support_stiffness_1_n_per_m", "a sample has both supports without stiffness")
         if not self._springs(v).any(axis=1).all():
@@ -621,17 +645,8 @@ class UQModel:
             if neg.any():
                 i = int(np.flatnonzero(neg)[0])
                 raise InvalidParameterError(
-                    "sigma_mpa", f"sample {i}: E0 - 3 sigma is negative (sigma {v['sigma_mpa'][i]:g} MPa)"
+                    "sigma_mpa", f"sample {first + i}: E0 - 3 sigma is negative (sigma {v['sigma_mpa'][i]:g} MPa)"
                 )
-        f = self.spec.field
-        for name in ("patch_mm", "correlation_mm"):
-            if name in self.names:
-                for value in np.unique(v[name]).tolist():
-                    if name == "patch_mm":
-                        validate_random_field(self.base, 0.0, value * 1e-3)
-                    else:
-                        assert f.kernel is not None
-                        validate_correlated(self.base, 0.0, f.kernel, value * 1e-3, f.marginal)
 
     def valid_rows(self, X: np.ndarray) -> np.ndarray:
         """``(n,)`` whether each row's inputs lie in their parameters' valid ranges (see :meth:`check_draws`)."""

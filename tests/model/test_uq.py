@@ -261,6 +261,29 @@ def test_draws_outside_the_valid_range_are_rejected() -> None:
         run_uq(spec, method="mc", samples=500, seed=0)
 
 
+def test_checking_the_draws_takes_memory_independent_of_the_sample_count() -> None:
+    """Millions of draws are checked block by block. Every parameter of every sample at once, and the
+    springs of every column, needed more than a pool worker's 2 GB for 2 million samples of the 30 x 20
+    pad (458 MB for one of its arrays), so a valid service job failed in its worker."""
+    import tracemalloc
+
+    model = UQModel({"params": {"nx": 30, "nz": 20}, "inputs": {"mu": MU_UNIFORM}}, seed=0)
+    n = 200_000
+    X = np.random.default_rng(0).uniform(0.2, 0.4, (n, 1))
+    tracemalloc.start()
+    try:
+        model.check_draws(X)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # one block's arrays (4096 samples x ~30 parameters and 30 columns: about 2 MB); all rows at once: > 90 MB
+    assert peak < 20 * 2**20, peak
+    # and the first bad draw is still named by its place among all the samples
+    X[150_001, 0] = -1.0
+    with pytest.raises(InvalidParameterError, match="sample 150001 draws -1"):
+        model.check_draws(X)
+
+
 def test_methods_and_quantities_that_cannot_run_say_so() -> None:
     with pytest.raises(InvalidParameterError, match="transient_max_ms"):
         run_uq({"inputs": {"mu": MU_UNIFORM}, "quantity": "peak_disc_velocity", "transient_max_ms": 0.0}, samples=10)
