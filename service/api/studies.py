@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import asyncio
 import csv
 import io
-import json
-import threading
-from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response
@@ -16,7 +12,7 @@ from sqlalchemy import func, select
 from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
-from ..errors import DATABASE_ERRORS, ApiError, RequestInvalidError
+from ..errors import ApiError, RequestInvalidError
 from ..figures import FIGURES, FigureCache, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
@@ -31,9 +27,7 @@ from ..schemas import (
     StudyResultPublic,
 )
 from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep, request_key
-
-#: How often an open event stream checks that its key is still valid (s).
-KEY_RECHECK_S = 1.0
+from .streams import event_stream, events_responses
 
 __all__ = ["router", "study_public"]
 
@@ -247,35 +241,7 @@ async def cancel_study(
 @router.get(
     "/{study_id}/events",
     summary="Follow a study (Server-Sent Events)",
-    responses={
-        **_ERRORS,
-        200: {
-            "description": (
-                "Server-Sent Events, each `event: NAME` and `data: JSON` (a `StudyPublic` object): `progress` "
-                "whenever the progress changes, then one `end` (the study has ended) or `stopping` (the server "
-                "shuts down; the study resumes at its next start). Comment lines `: keep-alive` every 15 s."
-            ),
-            "content": {
-                "text/event-stream": {
-                    # Open API 3.1: `schema` of an event stream describes one event
-                    "schema": {
-                        "type": "object",
-                        "required": ["event", "data"],
-                        "properties": {
-                            "event": {"type": "string", "enum": ["progress", "end", "stopping"]},
-                            "data": {
-                                "type": "string",
-                                "description": "the study status (a `StudyPublic` object) as JSON",
-                                "contentMediaType": "application/json",
-                                "contentSchema": {"$ref": "#/components/schemas/StudyPublic"},
-                            },
-                        },
-                    },
-                    "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
-                }
-            },
-        },
-    },
+    responses={**_ERRORS, **events_responses("StudyPublic", "study")},
     response_class=StreamingResponse,
 )
 async def study_events(study_id: str, request: Request, key: CurrentKey, reads: ReadsDep) -> StreamingResponse:
@@ -284,53 +250,15 @@ async def study_events(study_id: str, request: Request, key: CurrentKey, reads: 
     A ``progress`` event (data: the study status JSON) whenever the progress changes, then one
     ``end`` event with the final status, or a ``stopping`` event (the status then) when the server
     shuts down first: reconnect after the restart, the study resumes. A stream whose key is
-    revoked meanwhile ends with a ``revoked`` event within :data:`KEY_RECHECK_S` seconds.
+    revoked meanwhile ends with a ``revoked`` event within :data:`.streams.KEY_RECHECK_S` seconds.
     """
     await _owned(reads, study_id, key.id)
 
-    stopping: threading.Event = request.app.state.stopping
-    sessions: store.Sessions = request.app.state.sessions
+    async def read() -> StudyPublic | None:
+        study = await reads.get(study_id)
+        return None if study is None or study.key_id != key.id else study_public(study)
 
-    async def events() -> AsyncIterator[str]:
-        last: tuple[str, int] | None = None
-        idle = 0.0
-        since_check = 0.0
-        while True:
-            if since_check >= KEY_RECHECK_S:
-                since_check = 0.0
-                try:
-                    valid = await run_in_threadpool(store.key_is_valid, sessions, key.id)
-                except DATABASE_ERRORS:
-                    valid = True  # a database hiccup is not a revocation; the next check decides
-                if not valid:
-                    yield f"event: revoked\ndata: {json.dumps({'id': study_id, 'detail': UNKNOWN_KEY})}\n\n"
-                    return
-            study = await reads.get(study_id)
-            if study is None or study.key_id != key.id:
-                return
-            public = study_public(study)
-            state = (public.status, public.progress.done)
-            if public.status in store.TERMINAL:
-                yield f"event: end\ndata: {public.model_dump_json()}\n\n"
-                return
-            if stopping.is_set():
-                yield f"event: stopping\ndata: {public.model_dump_json()}\n\n"
-                return
-            if state != last:
-                yield f"event: progress\ndata: {public.model_dump_json()}\n\n"
-                last, idle = state, 0.0
-            elif idle >= 15.0:
-                yield ": keep-alive\n\n"
-                idle = 0.0
-            if await request.is_disconnected():
-                return
-            await asyncio.sleep(0.25)
-            idle += 0.25
-            since_check += 0.25
-
-    return StreamingResponse(
-        events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
-    )
+    return event_stream(request, study_id, key.id, read)
 
 
 async def _finished_points(sessions: store.Sessions, study: store.StudyRecord) -> list[PointResult]:

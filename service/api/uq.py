@@ -6,9 +6,6 @@ A job is one :func:`squeal_model.uq.run_uq` call (spec section 16) run by a work
 
 from __future__ import annotations
 
-import asyncio
-import threading
-from collections.abc import AsyncIterator
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -29,6 +26,7 @@ from ..schemas import ErrorPublic, Progress
 from ..settings import Settings
 from ..uq_models import UQJob
 from .deps import UNKNOWN_KEY, CurrentKey, SessionsDep, SettingsDep
+from .streams import event_stream, events_responses
 
 __all__ = ["UQCreate", "UQJobPublic", "router", "uq_spec"]
 
@@ -273,69 +271,24 @@ async def cancel_uq(job_id: str, request: Request, key: CurrentKey, sessions: Se
     "/{job_id}/events",
     summary="Follow an uncertainty job (Server-Sent Events)",
     operation_id="follow_uq",
-    responses={
-        **_ERRORS,
-        200: {
-            "description": (
-                "Server-Sent Events, each `event: NAME` and `data: JSON` (a `UQJobPublic` object): `progress` "
-                "whenever the progress changes, then one `end` (the job has ended) or `stopping` (the server "
-                "shuts down; the job runs again at its next start). Comment lines `: keep-alive` every 15 s."
-            ),
-            "content": {
-                "text/event-stream": {
-                    "schema": {
-                        "type": "object",
-                        "required": ["event", "data"],
-                        "properties": {
-                            "event": {"type": "string", "enum": ["progress", "end", "stopping"]},
-                            "data": {
-                                "type": "string",
-                                "contentMediaType": "application/json",
-                                "contentSchema": {"$ref": "#/components/schemas/UQJobPublic"},
-                            },
-                        },
-                    },
-                    "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
-                }
-            },
-        },
-    },
+    responses={**_ERRORS, **events_responses("UQJobPublic", "job")},
     response_class=StreamingResponse,
 )
 async def uq_events(job_id: str, request: Request, key: CurrentKey, sessions: SessionsDep) -> StreamingResponse:
-    """Progress as Server-Sent Events until the job ends (as ``/v1/studies/{id}/events``)."""
+    """Progress as Server-Sent Events until the job ends (as ``/v1/studies/{id}/events``).
+
+    A ``progress`` event whenever the progress changes, then one ``end`` event with the final
+    status, a ``stopping`` event when the server shuts down first (the job runs again at its next
+    start), or a ``revoked`` event when the key is revoked meanwhile (within
+    :data:`.streams.KEY_RECHECK_S` seconds).
+    """
     await _owned(sessions, job_id, key.id)
-    stopping: threading.Event = request.app.state.stopping
 
-    async def events() -> AsyncIterator[str]:
-        last: tuple[str, int] | None = None
-        idle = 0.0
-        while True:
-            job = await run_in_threadpool(jobs.get_job, sessions, job_id)
-            if job is None or job.key_id != key.id:
-                return
-            public = job_public(job)
-            state = (public.status, public.progress.done)
-            if public.status in store.TERMINAL:
-                yield f"event: end\ndata: {public.model_dump_json()}\n\n"
-                return
-            if stopping.is_set():
-                yield f"event: stopping\ndata: {public.model_dump_json()}\n\n"
-                return
-            if state != last:
-                yield f"event: progress\ndata: {public.model_dump_json()}\n\n"
-                last, idle = state, 0.0
-            elif idle >= 15.0:
-                yield ": keep-alive\n\n"
-                idle = 0.0
-            if await request.is_disconnected():
-                return
-            await asyncio.sleep(0.5)
-            idle += 0.5
+    async def read() -> UQJobPublic | None:
+        job = await run_in_threadpool(jobs.get_job, sessions, job_id)
+        return None if job is None or job.key_id != key.id else job_public(job)
 
-    return StreamingResponse(
-        events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
-    )
+    return event_stream(request, job_id, key.id, read, poll_s=0.5)
 
 
 _RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the job has not succeeded"}}

@@ -1,4 +1,4 @@
-"""A revoked key's open event stream ends (issue 23, item 10), without waiting for its study.
+"""A revoked key's open event stream ends (issue 23, item 10), without waiting for its study or UQ job.
 
 httpx's ASGI transport hands a response over only when it is complete, so the stream is read here
 from the ASGI ``send`` calls themselves, as a server would pass them on.
@@ -62,19 +62,34 @@ async def _stream_events(api: Api, path: str, out: asyncio.Queue[str | None]) ->
         disconnect.set()
 
 
-async def test_a_revoked_keys_event_stream_ends_with_a_revoked_event(api: Api) -> None:
+_SUBMITS = {
+    # route: a body whose job cannot progress while the inline runner's one thread is held
+    "studies": {
+        "grid": {"mu": [0.3], "sigma_mpa": [500], "patch_mm": [1.5]},
+        "samples": 64,
+        "seed": 1,
+        "params": {"nx": 30, "nz": 20},
+    },
+    "uq": {
+        "spec": {"params": {"nx": 30, "nz": 20}, "inputs": {"mu": {"dist": "uniform", "low": 0.2, "high": 0.4}}},
+        "samples": 64,
+        "seed": 1,
+    },
+}
+
+
+@pytest.mark.parametrize("route", list(_SUBMITS))
+async def test_a_revoked_keys_event_stream_ends_with_a_revoked_event(api: Api, route: str) -> None:
     manager = api.app.state.manager
     release = threading.Event()
-    blocker = manager.runner.submit(release.wait)  # the inline runner's one thread: the study cannot progress
+    blocker = manager.runner.submit(release.wait)  # the inline runner's one thread: the job cannot progress
     try:
         async with api.client() as c:
-            body = {"grid": {"mu": [0.3], "sigma_mpa": [500], "patch_mm": [1.5]}, "samples": 64, "seed": 1}
-            body["params"] = {"nx": 30, "nz": 20}
-            r = await c.post("/v1/studies", json=body)
+            r = await c.post(f"/v1/{route}", json=_SUBMITS[route])
             assert r.status_code == 202, r.text
             sid = r.json()["id"]
         events: asyncio.Queue[str | None] = asyncio.Queue()
-        reader = asyncio.create_task(_stream_events(api, f"/v1/studies/{sid}/events", events))
+        reader = asyncio.create_task(_stream_events(api, f"/v1/{route}/{sid}/events", events))
         # HANG_GUARD_S only turns a stream that never ends (the old code's) into a failure; no pass waits on it
         assert await asyncio.wait_for(events.get(), HANG_GUARD_S) == "progress"  # the stream is open
         key = store.find_key(api.app.state.sessions, api.key)
@@ -84,7 +99,7 @@ async def test_a_revoked_keys_event_stream_ends_with_a_revoked_event(api: Api) -
         while (name := await asyncio.wait_for(events.get(), HANG_GUARD_S)) is not None:
             rest.append(name)
         await reader
-        # the stream ended by itself, on the revocation, while the study still waits for its worker
+        # the stream ended by itself, on the revocation, while the job still waits for its worker
         assert rest and rest[-1] == "revoked", rest
         assert not blocker.done()
     finally:
