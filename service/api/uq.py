@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Header, Request, Response
+from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
@@ -28,7 +28,7 @@ from ..uq_models import UQJob
 from .deps import UNKNOWN_KEY, CurrentKey, SessionsDep, SettingsDep
 from .streams import event_stream, events_responses
 
-__all__ = ["UQCreate", "UQJobPublic", "router", "uq_spec"]
+__all__ = ["UQCreate", "UQJobPublic", "UQJobsPublic", "router", "uq_spec"]
 
 router = APIRouter(prefix="/v1/uq", tags=["uncertainty"])
 
@@ -92,6 +92,17 @@ class UQJobPublic(BaseModel):
     started_at: datetime | None = None
     finished_at: datetime | None = None
     error: str | None = None
+
+
+class UQJobsPublic(BaseModel):
+    """A page of uncertainty jobs, newest first."""
+
+    data: list[UQJobPublic]
+    next_cursor: str | None = Field(description="pass as `cursor` for the next page; null on the last page")
+
+
+_MAX_CURSOR = 2**31 - 1  # job sequence numbers are 32-bit integers on every database
+StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def uq_spec(body: UQCreate, settings: Settings) -> jobs.UQRequest:
@@ -168,8 +179,8 @@ def _driver(request: Request) -> jobs.UQDriver:
     return driver
 
 
-async def _owned(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob:
-    job = await run_in_threadpool(jobs.get_job, sessions, job_id)
+async def _owned(sessions: store.Sessions, job_id: str, key_id: int, *, with_result: bool = False) -> UQJob:
+    job = await run_in_threadpool(lambda: jobs.get_job(sessions, job_id, with_result=with_result))
     if job is None or job.key_id != key_id:
         raise ApiError(404, f"no uncertainty job {job_id!r} for this API key")
     return job
@@ -234,6 +245,27 @@ async def create_uq(
         _driver(request).launch(job.id)
     response.headers["Location"] = f"/v1/uq/{job.id}"
     return job_public(job)
+
+
+@router.get(
+    "",
+    response_model=UQJobsPublic,
+    summary="List your uncertainty jobs",
+    operation_id="list_uq",
+    responses={401: _ERRORS[401]},
+)
+async def list_uq(
+    key: CurrentKey,
+    sessions: SessionsDep,
+    limit: Annotated[int, Query(ge=1, le=100, description="jobs per page")] = 20,
+    cursor: Annotated[
+        int | None, Query(ge=1, le=_MAX_CURSOR, description="`next_cursor` of the previous page", examples=[42])
+    ] = None,
+    status: Annotated[StatusFilter | None, Query(description="only jobs with this status")] = None,
+) -> UQJobsPublic:
+    """The caller's uncertainty jobs, newest first (as `GET /v1/studies`: pages of `limit`, `next_cursor`)."""
+    rows, nxt = await run_in_threadpool(jobs.list_jobs, sessions, key.id, limit=limit, before_seq=cursor, status=status)
+    return UQJobsPublic(data=[job_public(j) for j in rows], next_cursor=None if nxt is None else str(nxt))
 
 
 @router.get(
@@ -317,7 +349,7 @@ def _succeeded(job: UQJob) -> None:
 )
 async def uq_result(job_id: str, key: CurrentKey, sessions: SessionsDep) -> dict[str, Any]:
     """The result of a succeeded job (``UQResult.to_dict``; a non-finite number is ``null``)."""
-    job = await _owned(sessions, job_id, key.id)
+    job = await _owned(sessions, job_id, key.id, with_result=True)
     _succeeded(job)
     assert job.result is not None
     return job.result
@@ -336,7 +368,7 @@ async def uq_result_csv(job_id: str, key: CurrentKey, sessions: SessionsDep) -> 
     ``subset`` keeps no runs: its CSV is the one-row summary (``method``, ``probability``,
     ``ci95_low``, ``ci95_high``, ``model_evaluations``).
     """
-    job = await _owned(sessions, job_id, key.id)
+    job = await _owned(sessions, job_id, key.id, with_result=True)
     _succeeded(job)
     text = job.samples_csv
     if text is None:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import func, select, update
+from sqlalchemy.orm import defer
 
 from squeal_model.uq import SUBSET_REPLICATES, UQModel, run_uq
 
@@ -44,6 +45,7 @@ __all__ = [
     "cancel_job",
     "create_job",
     "get_job",
+    "list_jobs",
     "model_evaluations",
     "uq_task",
 ]
@@ -214,13 +216,36 @@ def create_job(
     return job, True
 
 
-def get_job(sessions: store.Sessions, job_id: str) -> UQJob | None:
-    """The job ``job_id`` (detached), or ``None``."""
+#: The columns a status needs not: the result and the per-run CSV (megabytes for large jobs).
+_HEAVY = (defer(UQJob.result), defer(UQJob.samples_csv))
+
+
+def get_job(sessions: store.Sessions, job_id: str, *, with_result: bool = False) -> UQJob | None:
+    """The job ``job_id`` (detached), or ``None``; its ``result`` and ``samples_csv`` only ``with_result``."""
     with sessions() as s:
-        job = s.scalar(select(UQJob).where(UQJob.id == job_id))
+        q = select(UQJob).where(UQJob.id == job_id)
+        job = s.scalar(q if with_result else q.options(*_HEAVY))
         if job is not None:
             s.expunge(job)
         return job
+
+
+def list_jobs(
+    sessions: store.Sessions, key_id: int, *, limit: int, before_seq: int | None, status: str | None
+) -> tuple[list[UQJob], int | None]:
+    """The key's jobs, newest first; a page and the cursor of the next page (or ``None``), as studies'."""
+    with sessions() as s:
+        q = select(UQJob).where(UQJob.key_id == key_id).options(*_HEAVY)
+        if status is not None:
+            q = q.where(UQJob.status == status)
+        if before_seq is not None:
+            q = q.where(UQJob.seq < before_seq)
+        rows = list(s.scalars(q.order_by(UQJob.seq.desc()).limit(limit + 1)))
+        for row in rows:
+            s.expunge(row)
+    if len(rows) > limit:
+        return rows[:limit], rows[limit - 1].seq
+    return rows, None
 
 
 def cancel_job(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob | None:
