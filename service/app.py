@@ -32,6 +32,7 @@ from .db import make_engine, make_sessionmaker, migrate
 from .errors import DATABASE_ERRORS, ApiError, RequestInvalidError, database_unavailable
 from .figures import FigureCache
 from .jobs import store
+from .jobs import uq as uq_jobs
 from .jobs.manager import JobManager
 from .jobs.reads import StudyReads
 from .jobs.runners import open_runner
@@ -364,6 +365,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
                 lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
             )
             metrics.watch_sync(lambda: dict(manager.sync.abandoned), lambda: dict(manager.sync.stopped))
+            metrics.watch_uq(lambda: uq_jobs.count_by_status(sessions))
             app.state.settings = settings
             app.state.sessions = sessions
             app.state.manager = manager

@@ -63,12 +63,16 @@ def _build_parser() -> argparse.ArgumentParser:
     p = ksub.add_parser("revoke", help="revoke a key by its id (from `keys create` or `keys list`)")
     p.add_argument("id", help="the key's id")
     _add_db(p)
-    studies = sub.add_parser("studies", help="studies (admin)")
+    studies = sub.add_parser("studies", help="studies and uncertainty jobs (admin)")
     ssub = studies.add_subparsers(dest="studies_command", required=True, parser_class=_Parser)
-    p = ssub.add_parser("cancel", help="cancel every queued or running study of a key (e.g. after revoking it)")
+    p = ssub.add_parser(
+        "cancel", help="cancel every queued or running study and uncertainty job of a key (e.g. after revoking it)"
+    )
     p.add_argument("--key", required=True, dest="key_id", help="the key's id (from `keys list`)")
     _add_db(p)
-    p = sub.add_parser("prune", help="delete finished studies (and their results and samples) older than DAYS")
+    p = sub.add_parser(
+        "prune", help="delete finished studies (with their results and samples) and uncertainty jobs older than DAYS"
+    )
     p.add_argument("--older-than", required=True, dest="days", help="days since the study finished (> 0)")
     p.add_argument(
         "--status",
@@ -88,15 +92,22 @@ def _key_id(text: str) -> int:
 def _cmd_studies(args: argparse.Namespace) -> None:
     from .db import make_sessionmaker
     from .jobs.store import cancel_key_studies
+    from .jobs.uq import cancel_key_jobs
 
     key_id = _key_id(args.key_id)
     settings = _settings(args)
     engine = _engine(settings)
     try:
-        ids = cancel_key_studies(make_sessionmaker(engine), key_id)
+        sessions = make_sessionmaker(engine)
+        ids = cancel_key_studies(sessions, key_id)
+        uq_ids = cancel_key_jobs(sessions, key_id)
     finally:
         engine.dispose()
-    print(f"cancelled {len(ids)} studies of key {key_id}" + "".join(f"\n{i}" for i in ids))
+    print(
+        f"cancelled {len(ids)} studies and {len(uq_ids)} uncertainty jobs of key {key_id}"
+        + "".join(f"\n{i}" for i in ids)
+        + "".join(f"\nuq {i}" for i in uq_ids)
+    )
 
 
 def _cmd_prune(args: argparse.Namespace) -> None:
@@ -105,6 +116,7 @@ def _cmd_prune(args: argparse.Namespace) -> None:
 
     from .db import make_sessionmaker
     from .jobs.store import TERMINAL, prune_studies
+    from .jobs.uq import prune_jobs
     from .models import utcnow
 
     try:
@@ -121,11 +133,16 @@ def _cmd_prune(args: argparse.Namespace) -> None:
         )
     settings = _settings(args)
     engine = _engine(settings)
+    before = utcnow() - timedelta(days=days)
     try:
-        n = prune_studies(make_sessionmaker(engine), utcnow() - timedelta(days=days), statuses)
+        sessions = make_sessionmaker(engine)
+        n = prune_studies(sessions, before, statuses)
+        n_uq = prune_jobs(sessions, before, statuses)
     finally:
         engine.dispose()
-    print(f"deleted {n} studies ({', '.join(statuses)}) finished more than {days:g} days ago")
+    print(
+        f"deleted {n} studies and {n_uq} uncertainty jobs ({', '.join(statuses)}) finished more than {days:g} days ago"
+    )
 
 
 def _settings(args: argparse.Namespace) -> Settings:

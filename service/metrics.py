@@ -1,4 +1,4 @@
-"""Prometheus metrics of one app: jobs by status, samples per second, request latency.
+"""Prometheus metrics of one app: studies and uncertainty jobs by status, samples per second, request latency.
 
 Each app has its own :class:`prometheus_client.CollectorRegistry` (no global state).
 """
@@ -34,6 +34,18 @@ class _JobCollector(Collector):
         )
 
 
+class _UQCollector(Collector):
+    def __init__(self, counts: Callable[[], dict[str, int]]) -> None:
+        self._counts = counts
+
+    def collect(self) -> Iterator[Metric]:
+        jobs = GaugeMetricFamily("squeal_uq_jobs", "Uncertainty jobs by status", labels=["status"])
+        counts = self._counts()
+        for status in _STATUSES:
+            jobs.add_metric([status], counts.get(status, 0))
+        yield jobs
+
+
 class _SyncCollector(Collector):
     def __init__(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
         self._abandoned, self._stopped = abandoned, stopped
@@ -67,6 +79,10 @@ class ServiceMetrics:
     ) -> None:
         """Register the job gauges (read at scrape time)."""
         self.registry.register(_JobCollector(counts, samples, rate))
+
+    def watch_uq(self, counts: Callable[[], dict[str, int]]) -> None:
+        """Register the uncertainty jobs' gauge (read at scrape time)."""
+        self.registry.register(_UQCollector(counts))
 
     def watch_sync(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
         """Register the synchronous requests' counters (read at scrape time)."""

@@ -24,11 +24,12 @@ import math
 import os
 import tempfile
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import defer
 
 from squeal_model.uq import SUBSET_REPLICATES, UQModel, run_uq
@@ -43,10 +44,13 @@ __all__ = [
     "UQDriver",
     "UQRequest",
     "cancel_job",
+    "cancel_key_jobs",
+    "count_by_status",
     "create_job",
     "get_job",
     "list_jobs",
     "model_evaluations",
+    "prune_jobs",
     "uq_task",
 ]
 
@@ -260,6 +264,42 @@ def cancel_job(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob | No
     return job if job is not None and job.key_id == key_id else None
 
 
+def cancel_key_jobs(sessions: store.Sessions, key_id: int) -> list[str]:
+    """Cancel every queued or running job of key ``key_id``; return their ids.
+
+    A running server sees it at its next poll of each job and stops its task in its worker.
+    """
+    with sessions.begin() as s:
+        ids = list(s.scalars(select(UQJob.id).where(UQJob.key_id == key_id, UQJob.status.in_(store.ACTIVE))))
+        if ids:
+            s.execute(
+                update(UQJob)
+                .where(UQJob.id.in_(ids), UQJob.status.in_(store.ACTIVE))
+                .values(status="cancelled", finished_at=utcnow())
+            )
+    return ids
+
+
+def prune_jobs(sessions: store.Sessions, before: datetime, statuses: Sequence[str]) -> int:
+    """Delete the jobs in ``statuses`` (finished ones only) that finished before ``before``, results and all.
+
+    Returns how many jobs were deleted.
+    """
+    bad = set(statuses) - set(store.TERMINAL)
+    if bad:
+        raise ValueError(f"only finished jobs can be pruned ({', '.join(store.TERMINAL)}), not {sorted(bad)}")
+    with sessions.begin() as s:
+        done = s.execute(delete(UQJob).where(UQJob.status.in_(list(statuses)), UQJob.finished_at < before))
+        return int(done.rowcount)  # type: ignore[attr-defined]
+
+
+def count_by_status(sessions: store.Sessions) -> dict[str, int]:
+    """Number of jobs per status (all keys)."""
+    with sessions() as s:
+        rows = s.execute(select(UQJob.status, func.count()).group_by(UQJob.status)).all()
+    return {status: int(n) for status, n in rows}
+
+
 def _unfinished(sessions: store.Sessions) -> list[str]:
     with sessions() as s:
         return list(s.scalars(select(UQJob.id).where(UQJob.status.in_(store.ACTIVE)).order_by(UQJob.seq)))
@@ -275,9 +315,15 @@ def _start(sessions: store.Sessions, job_id: str) -> bool:
         return bool(done.rowcount)  # type: ignore[attr-defined]
 
 
-def _progress(sessions: store.Sessions, job_id: str, done: int) -> None:
+def _progress(sessions: store.Sessions, job_id: str, done: int | None) -> bool:
+    """Store the progress ``done`` (when given); whether the job is still running (not cancelled meanwhile)."""
     with sessions.begin() as s:
-        s.execute(update(UQJob).where(UQJob.id == job_id, UQJob.status == "running").values(done_evaluations=done))
+        if done is None:
+            return s.scalar(select(UQJob.status).where(UQJob.id == job_id)) == "running"
+        wrote = s.execute(
+            update(UQJob).where(UQJob.id == job_id, UQJob.status == "running").values(done_evaluations=done)
+        )
+        return bool(wrote.rowcount)  # type: ignore[attr-defined]
 
 
 def _finish(sessions: store.Sessions, job_id: str, payload: bytes) -> None:
@@ -308,6 +354,10 @@ def _fail(sessions: store.Sessions, job_id: str, message: str) -> None:
 
 
 # -- the driver -------------------------------------------------------------------------------
+
+
+class _EndedElsewhereError(Exception):
+    """The job is no longer running in the database (cancelled by another process)."""
 
 
 class UQDriver:
@@ -378,6 +428,9 @@ class UQDriver:
                 f"key:{job.key_id}", uq_task, job.spec, job.method, int(job.samples), int(job.seed), path, stop
             )
             payload = await self._follow(job_id, fut, path)
+        except _EndedElsewhereError:
+            log.info("uncertainty job %s was cancelled meanwhile; its task is stopped", job_id)
+            return
         finally:
             for p in (path, stop, None if path is None else f"{path}.tmp"):
                 if p is not None:
@@ -386,7 +439,11 @@ class UQDriver:
         await self._db(_finish, job_id, payload)
 
     async def _follow(self, job_id: str, fut: concurrent.futures.Future[bytes], path: str | None) -> bytes:
-        """Wait for the task, storing its progress; stop it in its worker when cancelled (not at shutdown)."""
+        """Wait for the task, storing its progress; stop it in its worker when cancelled (not at shutdown).
+
+        A job cancelled in the database by another process (``squeal-service studies cancel --key``)
+        is seen at the next poll: its task is stopped and :class:`_EndedElsewhereError` raised.
+        """
         wrapped = asyncio.wrap_future(fut)
         last = 0
         try:
@@ -395,9 +452,12 @@ class UQDriver:
                 if done:
                     return wrapped.result()
                 seen = _read_progress(path) if path is not None else None
-                if seen is not None and seen[0] != last:
-                    last = seen[0]
-                    await self._db(_progress, job_id, last)
+                fresh = seen[0] if seen is not None and seen[0] != last else None
+                if not await self._db(_progress, job_id, fresh):
+                    self.runner.stop(fut)
+                    raise _EndedElsewhereError(job_id)
+                if fresh is not None:
+                    last = fresh
         except asyncio.CancelledError:
             if not self._stopping:
                 self.runner.stop(fut)

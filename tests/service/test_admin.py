@@ -1,4 +1,7 @@
-"""Admin commands of ``squeal-service``: ``prune`` (retention) and ``studies cancel --key``."""
+"""Admin commands of ``squeal-service``: ``prune`` (retention) and ``studies cancel --key``.
+
+Both cover the uncertainty jobs (``/v1/uq``) as well as the studies.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,9 @@ from sqlalchemy import func, select, update
 from service.cli import main
 from service.db import make_engine, make_sessionmaker, migrate
 from service.jobs import store
+from service.jobs import uq as uq_jobs
 from service.models import PointResult, SampleChunk, Study, utcnow
+from service.uq_models import UQJob
 
 from .conftest import SMALL
 
@@ -49,6 +54,24 @@ def _study(sessions: store.Sessions, key_id: int, status: str, age_days: float) 
     return study.id
 
 
+def _uq_job(sessions: store.Sessions, key_id: int, status: str, age_days: float) -> str:
+    spec = {"params": SMALL, "inputs": {"mu": {"dist": "uniform", "low": 0.2, "high": 0.4}}}
+    req = uq_jobs.UQRequest(spec=spec, method="mc", samples=8, seed=1, evaluations=8)
+    job, _ = uq_jobs.create_job(sessions, key_id, req, request_hash="h", idempotency_key=None, max_active=100)
+    when = utcnow() - timedelta(days=age_days)
+    values: dict[str, object] = {"status": status, "finished_at": when}
+    if status == "succeeded":
+        values |= {"result": {"probability": 0.5}, "samples_csv": "run,mu,unstable\n"}
+    with sessions.begin() as s:
+        s.execute(update(UQJob).where(UQJob.id == job.id).values(**values))
+    return job.id
+
+
+def _uq_status(sessions: store.Sessions) -> dict[str, str]:
+    with sessions() as s:
+        return {i: st for i, st in s.execute(select(UQJob.id, UQJob.status)).all()}
+
+
 def _ids(sessions: store.Sessions) -> set[str]:
     with sessions() as s:
         return set(s.scalars(select(Study.id)))
@@ -77,6 +100,25 @@ def test_prune_deletes_old_finished_studies_of_the_statuses_asked(
     assert {old_cancelled, old_failed}.isdisjoint(_ids(sessions))
 
 
+def test_prune_deletes_old_finished_uq_jobs_with_their_results(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url, sessions, a, b = _db(tmp_path)
+    old_cancelled = _uq_job(sessions, a, "cancelled", 40)
+    old_failed = _uq_job(sessions, b, "failed", 40)
+    old_ok = _uq_job(sessions, a, "succeeded", 40)
+    new_failed = _uq_job(sessions, a, "failed", 1)
+    running = _uq_job(sessions, a, "running", 40)
+    study = _study(sessions, a, "cancelled", 40)
+    assert main(["prune", "--older-than", "30", "--status", "cancelled,failed", "--database-url", url]) == 0
+    assert "deleted 1 studies and 2 uncertainty jobs" in capsys.readouterr().out
+    assert set(_uq_status(sessions)) == {old_ok, new_failed, running}
+    assert main(["prune", "--older-than", "30", "--database-url", url]) == 0  # every finished status
+    assert "deleted 0 studies and 1 uncertainty jobs" in capsys.readouterr().out
+    assert _uq_status(sessions) == {new_failed: "failed", running: "running"}  # the result went with its row
+    assert {old_cancelled, old_failed, study}.isdisjoint(_uq_status(sessions).keys() | _ids(sessions))
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -101,8 +143,14 @@ def test_studies_cancel_by_key_cancels_only_that_keys_active_studies(
     mine = [_study(sessions, a, "running", 0), _study(sessions, a, "queued", 0)]
     done = _study(sessions, a, "succeeded", 0)
     other = _study(sessions, b, "running", 0)
+    my_jobs = [_uq_job(sessions, a, "running", 0), _uq_job(sessions, a, "queued", 0)]
+    done_job = _uq_job(sessions, a, "succeeded", 0)
+    other_job = _uq_job(sessions, b, "queued", 0)
     assert main(["studies", "cancel", "--key", str(a), "--database-url", url]) == 0
-    assert "cancelled 2 studies" in capsys.readouterr().out
+    assert "cancelled 2 studies and 2 uncertainty jobs of key" in capsys.readouterr().out
+    jobs = _uq_status(sessions)
+    assert [jobs[i] for i in my_jobs] == ["cancelled", "cancelled"]
+    assert (jobs[done_job], jobs[other_job]) == ("succeeded", "queued")
     with sessions() as s:
         status = {i: st for i, st in s.execute(select(Study.id, Study.status)).all()}
     assert [status[i] for i in mine] == ["cancelled", "cancelled"]

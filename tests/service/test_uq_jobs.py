@@ -1,12 +1,22 @@
-"""``/v1/uq`` jobs beside the studies: the list."""
+"""``/v1/uq`` jobs beside the studies: the list, ``/metrics``, and the process pool (progress, cancel).
+
+Waits are on states (:mod:`tests.support.waiting`); their guard only turns a hang into a failure.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
-from .conftest import Api
+from service import Settings
+from service.cli import main
+from service.jobs import store
+from tests.support.waiting import until_async
+
+from .conftest import Api, running_api, sqlite_url
 from .test_uq_api import SPEC, wait_uq
 
 pytestmark = pytest.mark.service
@@ -69,3 +79,54 @@ async def test_the_list_is_in_the_openapi_document(api: Api) -> None:
     for path in ("/v1/uq/{job_id}/events", "/v1/studies/{study_id}/events"):
         event = doc["paths"][path]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"]
         assert event["properties"]["event"]["enum"] == ["progress", "end", "stopping", "revoked"]
+
+
+async def test_metrics_count_uq_jobs_by_status(api: Api) -> None:
+    async with api.client() as c:
+        job = (await c.post("/v1/uq", json=_body(1))).json()["id"]
+        await wait_uq(c, job, ("succeeded",))
+        text = (await c.get("/metrics")).text
+    assert 'squeal_uq_jobs{status="succeeded"} 1.0' in text
+    assert 'squeal_uq_jobs{status="running"} 0.0' in text
+    assert 'squeal_jobs{status="succeeded"} 0.0' in text  # studies are counted apart
+
+
+async def _progressing(c: httpx.AsyncClient, job_id: str) -> None:
+    async def moved() -> bool:
+        status = (await c.get(f"/v1/uq/{job_id}")).json()
+        assert status["status"] in ("queued", "running"), status
+        return bool(status["status"] == "running" and status["progress"]["done"] > 0)
+
+    await until_async(moved, f"uncertainty job {job_id} reporting progress")
+
+
+async def test_a_job_in_the_process_pool_reports_progress_and_is_stopped_mid_run(tmp_path: Path) -> None:
+    """One worker. A long job reports its progress while it runs; ``DELETE`` kills its worker at once;
+    a second long job cancelled by ``squeal-service studies cancel --key`` (another process, the
+    database only) is stopped too; then a small job runs on the new worker."""
+    settings = Settings(database_url=sqlite_url(tmp_path), runner="process", workers=1, max_running_per_key=10)
+    long_job = {"spec": SPEC, "method": "mc", "samples": 2_000_000, "seed": 1}
+    async with running_api(settings) as api, api.client() as c:
+        pool = api.app.state.uq.runner.pool
+        for how in ("DELETE", "studies cancel --key"):
+            (worker,) = pool.pids
+            job = (await c.post("/v1/uq", json=long_job)).json()["id"]
+            await _progressing(c, job)
+            assert pool.running == 1
+            if how == "DELETE":
+                r = await c.delete(f"/v1/uq/{job}")
+                assert r.status_code == 200 and r.json()["status"] == "cancelled", r.text
+            else:
+                key = store.find_key(api.app.state.sessions, api.key)
+                assert key is not None
+                assert main(["studies", "cancel", "--key", str(key.id), "--database-url", settings.database_url]) == 0
+
+            async def replaced(worker: int = worker) -> bool:
+                return worker not in pool.pids and pool.running == 0
+
+            await until_async(replaced, f"the worker of job {job} ({how}) killed and replaced")
+            status = (await c.get(f"/v1/uq/{job}")).json()
+            assert status["status"] == "cancelled" and status["progress"]["done"] < 2_000_000, status
+        small = (await c.post("/v1/uq", json=_body(3))).json()["id"]
+        assert (await wait_uq(c, small, ("succeeded", "failed"), timeout=600))["status"] == "succeeded"
+        assert [j["status"] for j in (await c.get("/v1/uq")).json()["data"]] == ["succeeded", "cancelled", "cancelled"]
