@@ -34,6 +34,7 @@ from sqlalchemy.orm import defer
 
 from squeal_model.uq import SUBSET_REPLICATES, UQModel, run_uq
 
+from ..errors import DATABASE_ERRORS
 from ..models import ApiKey, utcnow
 from ..uq_models import UQJob
 from . import store
@@ -453,7 +454,12 @@ class UQDriver:
                     return wrapped.result()
                 seen = _read_progress(path) if path is not None else None
                 fresh = seen[0] if seen is not None and seen[0] != last else None
-                if not await self._db(_progress, job_id, fresh):
+                try:
+                    running = await self._db(_progress, job_id, fresh)
+                except DATABASE_ERRORS as exc:  # the database is away a moment: the task goes on; ask again
+                    log.debug("cannot poll uncertainty job %s: %s", job_id, exc)
+                    continue
+                if not running:
                     self.runner.stop(fut)
                     raise _EndedElsewhereError(job_id)
                 if fresh is not None:

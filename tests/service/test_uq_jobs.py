@@ -5,6 +5,7 @@ Waits are on states (:mod:`tests.support.waiting`); their guard only turns a han
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,7 @@ import pytest
 from service import Settings
 from service.cli import main
 from service.jobs import store
+from service.jobs import uq as uq_jobs
 from tests.support.waiting import until_async
 
 from .conftest import Api, running_api, sqlite_url
@@ -130,3 +132,34 @@ async def test_a_job_in_the_process_pool_reports_progress_and_is_stopped_mid_run
         small = (await c.post("/v1/uq", json=_body(3))).json()["id"]
         assert (await wait_uq(c, small, ("succeeded", "failed"), timeout=600))["status"] == "succeeded"
         assert [j["status"] for j in (await c.get("/v1/uq")).json()["data"]] == ["succeeded", "cancelled", "cancelled"]
+
+
+async def test_a_database_hiccup_while_a_job_runs_does_not_fail_it(api: Api, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The driver reads the job's row at every poll; an error of the database there is not the job's."""
+    from sqlalchemy.exc import OperationalError
+
+    real = uq_jobs._progress
+    failed = threading.Event()
+
+    def flaky(sessions: store.Sessions, job_id: str, done: int | None) -> bool:
+        if not failed.is_set():
+            failed.set()
+            raise OperationalError("SELECT", {}, Exception("database is away"))
+        return real(sessions, job_id, done)
+
+    monkeypatch.setattr(uq_jobs, "_progress", flaky)
+    release = threading.Event()
+    blocker = api.app.state.uq.runner.submit(release.wait)  # the inline runner's one thread: the job waits
+    try:
+        async with api.client() as c:
+            job = (await c.post("/v1/uq", json=_body(4))).json()["id"]
+
+            async def polled() -> bool:
+                return failed.is_set()
+
+            await until_async(polled, "the driver's first poll (which fails)")
+            release.set()
+            assert (await wait_uq(c, job, ("succeeded", "failed"), timeout=600))["status"] == "succeeded"
+    finally:
+        release.set()
+        blocker.result()
