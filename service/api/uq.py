@@ -6,13 +6,10 @@ A job is one :func:`squeal_model.uq.run_uq` call (spec section 16) run by a work
 
 from __future__ import annotations
 
-import asyncio
-import threading
-from collections.abc import AsyncIterator
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Header, Request, Response
+from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
@@ -29,8 +26,9 @@ from ..schemas import ErrorPublic, Progress
 from ..settings import Settings
 from ..uq_models import UQJob
 from .deps import UNKNOWN_KEY, CurrentKey, SessionsDep, SettingsDep
+from .streams import event_stream, events_responses
 
-__all__ = ["UQCreate", "UQJobPublic", "router", "uq_spec"]
+__all__ = ["UQCreate", "UQJobPublic", "UQJobsPublic", "router", "uq_spec"]
 
 router = APIRouter(prefix="/v1/uq", tags=["uncertainty"])
 
@@ -94,6 +92,17 @@ class UQJobPublic(BaseModel):
     started_at: datetime | None = None
     finished_at: datetime | None = None
     error: str | None = None
+
+
+class UQJobsPublic(BaseModel):
+    """A page of uncertainty jobs, newest first."""
+
+    data: list[UQJobPublic]
+    next_cursor: str | None = Field(description="pass as `cursor` for the next page; null on the last page")
+
+
+_MAX_CURSOR = 2**31 - 1  # job sequence numbers are 32-bit integers on every database
+StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def uq_spec(body: UQCreate, settings: Settings) -> jobs.UQRequest:
@@ -170,8 +179,8 @@ def _driver(request: Request) -> jobs.UQDriver:
     return driver
 
 
-async def _owned(sessions: store.Sessions, job_id: str, key_id: int) -> UQJob:
-    job = await run_in_threadpool(jobs.get_job, sessions, job_id)
+async def _owned(sessions: store.Sessions, job_id: str, key_id: int, *, with_result: bool = False) -> UQJob:
+    job = await run_in_threadpool(lambda: jobs.get_job(sessions, job_id, with_result=with_result))
     if job is None or job.key_id != key_id:
         raise ApiError(404, f"no uncertainty job {job_id!r} for this API key")
     return job
@@ -239,6 +248,27 @@ async def create_uq(
 
 
 @router.get(
+    "",
+    response_model=UQJobsPublic,
+    summary="List your uncertainty jobs",
+    operation_id="list_uq",
+    responses={401: _ERRORS[401]},
+)
+async def list_uq(
+    key: CurrentKey,
+    sessions: SessionsDep,
+    limit: Annotated[int, Query(ge=1, le=100, description="jobs per page")] = 20,
+    cursor: Annotated[
+        int | None, Query(ge=1, le=_MAX_CURSOR, description="`next_cursor` of the previous page", examples=[42])
+    ] = None,
+    status: Annotated[StatusFilter | None, Query(description="only jobs with this status")] = None,
+) -> UQJobsPublic:
+    """The caller's uncertainty jobs, newest first (as `GET /v1/studies`: pages of `limit`, `next_cursor`)."""
+    rows, nxt = await run_in_threadpool(jobs.list_jobs, sessions, key.id, limit=limit, before_seq=cursor, status=status)
+    return UQJobsPublic(data=[job_public(j) for j in rows], next_cursor=None if nxt is None else str(nxt))
+
+
+@router.get(
     "/{job_id}",
     response_model=UQJobPublic,
     summary="Status of an uncertainty job",
@@ -273,69 +303,24 @@ async def cancel_uq(job_id: str, request: Request, key: CurrentKey, sessions: Se
     "/{job_id}/events",
     summary="Follow an uncertainty job (Server-Sent Events)",
     operation_id="follow_uq",
-    responses={
-        **_ERRORS,
-        200: {
-            "description": (
-                "Server-Sent Events, each `event: NAME` and `data: JSON` (a `UQJobPublic` object): `progress` "
-                "whenever the progress changes, then one `end` (the job has ended) or `stopping` (the server "
-                "shuts down; the job runs again at its next start). Comment lines `: keep-alive` every 15 s."
-            ),
-            "content": {
-                "text/event-stream": {
-                    "schema": {
-                        "type": "object",
-                        "required": ["event", "data"],
-                        "properties": {
-                            "event": {"type": "string", "enum": ["progress", "end", "stopping"]},
-                            "data": {
-                                "type": "string",
-                                "contentMediaType": "application/json",
-                                "contentSchema": {"$ref": "#/components/schemas/UQJobPublic"},
-                            },
-                        },
-                    },
-                    "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
-                }
-            },
-        },
-    },
+    responses={**_ERRORS, **events_responses("UQJobPublic", "job")},
     response_class=StreamingResponse,
 )
 async def uq_events(job_id: str, request: Request, key: CurrentKey, sessions: SessionsDep) -> StreamingResponse:
-    """Progress as Server-Sent Events until the job ends (as ``/v1/studies/{id}/events``)."""
+    """Progress as Server-Sent Events until the job ends (as ``/v1/studies/{id}/events``).
+
+    A ``progress`` event whenever the progress changes, then one ``end`` event with the final
+    status, a ``stopping`` event when the server shuts down first (the job runs again at its next
+    start), or a ``revoked`` event when the key is revoked meanwhile (within
+    :data:`.streams.KEY_RECHECK_S` seconds).
+    """
     await _owned(sessions, job_id, key.id)
-    stopping: threading.Event = request.app.state.stopping
 
-    async def events() -> AsyncIterator[str]:
-        last: tuple[str, int] | None = None
-        idle = 0.0
-        while True:
-            job = await run_in_threadpool(jobs.get_job, sessions, job_id)
-            if job is None or job.key_id != key.id:
-                return
-            public = job_public(job)
-            state = (public.status, public.progress.done)
-            if public.status in store.TERMINAL:
-                yield f"event: end\ndata: {public.model_dump_json()}\n\n"
-                return
-            if stopping.is_set():
-                yield f"event: stopping\ndata: {public.model_dump_json()}\n\n"
-                return
-            if state != last:
-                yield f"event: progress\ndata: {public.model_dump_json()}\n\n"
-                last, idle = state, 0.0
-            elif idle >= 15.0:
-                yield ": keep-alive\n\n"
-                idle = 0.0
-            if await request.is_disconnected():
-                return
-            await asyncio.sleep(0.5)
-            idle += 0.5
+    async def read() -> UQJobPublic | None:
+        job = await run_in_threadpool(jobs.get_job, sessions, job_id)
+        return None if job is None or job.key_id != key.id else job_public(job)
 
-    return StreamingResponse(
-        events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
-    )
+    return event_stream(request, job_id, key.id, read, poll_s=0.5)
 
 
 _RESULT_ERRORS = {**_ERRORS, 409: {"model": ErrorPublic, "description": "the job has not succeeded"}}
@@ -364,7 +349,7 @@ def _succeeded(job: UQJob) -> None:
 )
 async def uq_result(job_id: str, key: CurrentKey, sessions: SessionsDep) -> dict[str, Any]:
     """The result of a succeeded job (``UQResult.to_dict``; a non-finite number is ``null``)."""
-    job = await _owned(sessions, job_id, key.id)
+    job = await _owned(sessions, job_id, key.id, with_result=True)
     _succeeded(job)
     assert job.result is not None
     return job.result
@@ -383,7 +368,7 @@ async def uq_result_csv(job_id: str, key: CurrentKey, sessions: SessionsDep) -> 
     ``subset`` keeps no runs: its CSV is the one-row summary (``method``, ``probability``,
     ``ci95_low``, ``ci95_high``, ``model_evaluations``).
     """
-    job = await _owned(sessions, job_id, key.id)
+    job = await _owned(sessions, job_id, key.id, with_result=True)
     _succeeded(job)
     text = job.samples_csv
     if text is None:
