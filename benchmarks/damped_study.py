@@ -2,10 +2,12 @@
 
 Run: .venv/bin/python benchmarks/damped_study.py [--repeat N] [--samples N]
 
-Times ``run_study`` at 300 x 200 springs, ``mu = 0.3``, ``sigma = 500 MPa``, for a
-few patch sizes, undamped (the 3 x 3 eigenproblem) and with 1 % damping on every
-DOF (the batched 6 x 6 state-space eigenproblem), interleaved in one run, and
-prints the ratio damped / undamped per patch size (target: at most 2).
+Times ``run_study`` (``paper`` preset, 300 x 200 springs, ``mu = 0.3``, ``sigma = 500 MPa``,
+seed 1, its default two threads) for patches of 0.05, 1.5 and 5 mm, undamped (the 3 x 3
+eigenproblem) and with 1 % damping on every DOF (the batched 6 x 6 state-space eigenproblem):
+one warm-up call each, then ``--repeat`` calls of each interleaved, so machine noise hits both
+alike. Prints the median wall times and the ratio damped / undamped per patch size (target: at
+most 2; exit status 1 when missed).
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Benchmark: the nonlinear transient (spec section 15) against the reference integrator, and a transient study point.
 
-Run: .venv/bin/python benchmarks/transient.py [--repeat N] [--samples N] [--skip-reference]
+Run: .venv/bin/python benchmarks/transient.py [--repeat 7] [--samples 1000] [--threads 2] [--skip-reference]
+     [--skip-study]
 
 1. A 25 ms transient of the ``paper`` pad at ``mu = 0.3`` at the default output rate, as
    ``squeal transient --mu 0.3 --duration-ms 25`` computes it (equilibrium, modes, the
@@ -10,9 +11,10 @@ Run: .venv/bin/python benchmarks/transient.py [--repeat N] [--samples N] [--skip
    numba's cache) is timed apart: the first call, and the median of ``--repeat`` calls.
    The issue-24 target: at least 100 times faster than the reference.
 2. A 1000-sample transient study point (``mu = 0.3``, sigma 500 MPa, patches 1.5 mm, each
-   sample to its first peak or 200 ms) on two threads. Target: 120 s.
+   sample to its first peak or 200 ms) on ``--threads`` threads. Target: 120 s of wall time.
 
-The machine is shared: the load average is printed before and after each part.
+The machine is shared: the load average is printed before and after each part, and the study
+point's CPU time (all threads) beside its wall time.
 """
 
 from __future__ import annotations
@@ -101,13 +103,13 @@ def main() -> int:
 
     if not args.skip_study:
         point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         study = run_transient_study(params, point, max_duration_s=0.2, threads=args.threads)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         d = study.to_dict()
         t = d["transient"]
         print(
-            f"transient study {args.samples} samples on {args.threads} threads: {wall:.1f} s "
+            f"transient study {args.samples} samples on {args.threads} threads: {wall:.1f} s ({cpu:.1f} s CPU) "
             f"(target {STUDY_TARGET_S:.0f} s: {'met' if wall <= STUDY_TARGET_S else 'NOT met'}); "
             f"unstable {d['unstable']}, audible {t['audible']}, unstable quiet {t['unstable_quiet']}, "
             f"unsaturated {t['unstable_unsaturated']}, stable audible {t['stable_audible']}"

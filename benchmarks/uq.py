@@ -1,10 +1,14 @@
-"""Speed of the uncertainty-propagation model function (issue 22, spec section 16).
+"""Benchmark: the uncertainty-propagation model function (issue 22, spec section 16).
 
-Targets: 10 000 samples of a homogeneous pad with 3 uncertain scalars in at most 2 s on
-two cores; with a patch field per sample, within 1.5x of a 10 000-sample study point
-(measured in the same run). Best of ``--rounds`` rounds each; prints the load average.
+Times ``UQModel.evaluate`` on ``--samples`` (default 10 000) input rows, uniform tolerances on
+``mu`` (0.25-0.35), the first support stiffness and the Young modulus (+-10 %): a homogeneous pad,
+then a 300 MPa patch field of ``--patch-mm`` per sample, against a ``run_study`` point of as many
+samples (``mu = 0.3``, same field) in the same run; best of ``--rounds`` rounds each. Also one whole
+``run_uq`` Monte-Carlo run (draws, model, quantiles), once. Targets: the homogeneous model function
+at most 2 s on two cores; with the field at most 1.5 times the study point. Prints the load average
+before and after.
 
-    nice .venv/bin/python benchmarks/uq.py [--rounds 3] [--patch-mm 1.5] [--threads 2]
+    nice .venv/bin/python benchmarks/uq.py [--rounds 3] [--samples 10000] [--patch-mm 1.5] [--threads 2]
 """
 
 from __future__ import annotations
