@@ -14,7 +14,7 @@ Run: .venv/bin/python benchmarks/transient.py [--repeat 7] [--samples 1000] [--t
    sample to its first peak or 200 ms) on ``--threads`` threads. Target: 120 s of wall time.
 
 The machine is shared: the load average is printed before and after each part, and the study
-point's CPU time (all threads) beside its wall time.
+CPU time (``time.process_time``, all threads) beside each wall time, and the speed-up in both.
 """
 
 from __future__ import annotations
@@ -70,34 +70,36 @@ def main() -> int:
     t0 = time.perf_counter()
     r = transient(params, mu=0.3, duration_s=duration)
     first = time.perf_counter() - t0
-    times = []
+    times, cpu_times = [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = transient(params, mu=0.3, duration_s=duration)
         times.append(time.perf_counter() - t0)
-    ours = statistics.median(times)
+        cpu_times.append(time.process_time() - c0)
+    ours, ours_cpu = statistics.median(times), statistics.median(cpu_times)
     print(
         f"transient 25 ms at {DEFAULT_OUTPUT_RATE_HZ:g} Hz ({r.t_s.size} samples): first call {first:.3f} s "
         f"(loads the compiled loop), median of {args.repeat} {ours * 1e3:.1f} ms "
-        f"(min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})"
+        f"(min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f}); CPU median {ours_cpu * 1e3:.1f} ms"
     )
     if not args.skip_reference:
         k = sm.column_stiffness(params, sm.homogeneous_field(params))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         eq = sm.analyse(params, mu=0.3)
         q0 = eq.equilibrium.q.copy()
         q0[0] += 1e-9
         ref = reference_transient(params, k, eq.equilibrium.q, q0, r.t_s, mu=0.3)
-        reference = time.perf_counter() - t0
+        reference, reference_cpu = time.perf_counter() - t0, time.process_time() - c0
         until = r.t_s <= r.first_peak_time_s
         error = np.abs(ref[until, 0] - r.q[until, 0]).max() / r.first_peak_disc_displacement_m
         print(
-            f"reference DOP853 rtol 1e-10: {reference:.2f} s; disc displacement until the first peak within {error:.1e}"
+            f"reference DOP853 rtol 1e-10: {reference:.2f} s ({reference_cpu:.2f} s CPU); disc displacement until the "
+            f"first peak within {error:.1e}"
         )
         ratio = reference / ours
         print(
             f"speed-up {ratio:.0f}x (target {SPEED_TARGET:.0f}x: {'met' if ratio >= SPEED_TARGET else 'NOT met'}); "
-            f"with the first call {reference / first:.0f}x"
+            f"with the first call {reference / first:.0f}x; in CPU time {reference_cpu / ours_cpu:.0f}x"
         )
         print(f"load average after part 1: {_load()}")
 
