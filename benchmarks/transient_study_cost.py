@@ -1,6 +1,6 @@
 """Benchmark: what a transient study sample costs against a modal one (the service's study cost model).
 
-Run: .venv/bin/python benchmarks/transient_study_cost.py [--samples N] [--max-ms D ...]
+Run: .venv/bin/python benchmarks/transient_study_cost.py [--samples 1000] [--max-ms D ...]
 
 The service bounds a study by samples x cells (``SQUEAL_MAX_STUDY_COST``). A transient study's
 sample also runs its transient to its first peak or ``transient_max_ms``; the service counts it
@@ -13,6 +13,11 @@ the cells one millisecond of transient is worth, to set against ``TRANSIENT_CELL
 It prints wall and CPU time (``time.process_time``: on one thread, the measure that holds when other
 work shares the cores) and the load average before and after. No target: a ratio above the
 service's constant means the service under-counts a transient study.
+
+A modal point has a fixed cost (about 4 ms of CPU) besides its cost per sample, so a small
+``--samples`` inflates the modal cost per sample and lowers the ratio (at 64 samples it came out
+4-5 times lower than at 1000). The default, 1000, is a study point's usual size, where the cap
+on a study's cost matters.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from squeal_model.montecarlo import run_transient_study
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=64)
+    ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--max-ms", type=float, nargs="+", default=[10.0, 50.0])
     args = ap.parse_args()
     params = sm.make_params("paper")
