@@ -136,14 +136,13 @@ def probe_numerics(params: ModelParams, mus: list[float], tolerance: float) -> N
         raise numerics_error(exc) from None
 
 
-TRANSIENT_CELLS_PER_MS = 240_000
+TRANSIENT_CELLS_PER_MS = 850_000
 """The cost of one transient sample per millisecond of its maximum duration, in the study cost's unit
 (samples x cells). Measured 2026-12-18 with benchmarks/transient_study_cost.py (paper preset, mu 0.3,
-300 MPa patches of 2 mm, 64 samples, one thread, load average 9.8): a sample's modes cost 2.25 ns
-per cell (0.135 ms at 300 x 200 cells), its transient 0.53 ms per millisecond of the maximum at
-both 10 ms (no sample saturated) and 50 ms (48 of 64 did): 2.35e5 and 2.37e5 cells per ms, rounded
-up. A sample runs to its first peak or the maximum, so the maximum is what is counted: at 50 ms a
-transient sample costs about 200 modal ones."""
+300 MPa patches of 2 mm, 1000 samples, one thread, CPU time): a millisecond of transient is worth
+8.1-8.5e5 cells of modal work at 1000 samples (1.8e5 at 64, where a point's fixed cost is spread over
+few samples), so the larger, rounded up, is counted. A sample runs to its first peak or the maximum,
+so the maximum is what is counted: at 50 ms a transient sample costs about 700 modal ones."""
 
 
 def study_cost(n_points: int, samples: int, cells: int, transient_max_ms: float | None) -> int:

@@ -54,7 +54,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServiceProc
         "SQUEAL_MAX_SWEEP_POINTS": "101",  # the default pair of /v1/sensitivity sweeps 101 points
         # transients (spec 15) well within the client's 10 s read timeout on the inline runner: 100 ms
         # unramped, 5 ms of ramp (each 2 us hold needs its own modes), a transient study's samples
-        # x maximum duration bounded through the study cost (240 000 cells per ms)
+        # x maximum duration bounded through the study cost (850 000 cells per ms)
         "SQUEAL_MAX_TRANSIENT_DURATION_MS": "100",
         "SQUEAL_MAX_TRANSIENT_RAMP_HOLDS": "2500",
         "SQUEAL_MAX_STUDY_COST": "200000000",
