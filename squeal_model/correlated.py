@@ -77,6 +77,7 @@ import scipy.fft as sfft
 from scipy.special import ndtr, ndtri
 
 from ._checks import real, whole
+from ._field_kernel import COMPILED, dft_rows, truncated_polynomials
 from ._streams import RNG_BLOCK
 from ._threads import Threads, study_threads
 from .errors import InvalidParameterError
@@ -124,7 +125,11 @@ _PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
 _POLY_CUT = 2.0
 #: Degree of that polynomial (odd: the transform is odd).
 _POLY_DEGREE = 27
-#: Largest error of the polynomial against ``ndtri(Phi_lo + span ndtr(g))`` in double precision,
+#: ``|g|`` up to which the tails are a second polynomial (beyond it, 0.05 % of the cells: ``ndtr`` and ``ndtri``).
+_TAIL_CUT = 3.5
+#: Degree of that polynomial.
+_TAIL_DEGREE = 28
+#: Largest error of the polynomials against ``ndtri(Phi_lo + span ndtr(g))`` in double precision,
 #: in units of sigma (checked on a dense grid by the tests).
 TRANSFORM_ERROR = 1e-13
 #: Cells transformed per vectorised pass (a few arrays of this size stay in cache).
@@ -157,17 +162,55 @@ def _odd_transform_coefficients() -> np.ndarray:
 _TRANSFORM_ODD = _odd_transform_coefficients()
 
 
+def _tail_transform_coefficients() -> np.ndarray:
+    """Coefficients (lowest first) of ``F^-1(Phi(g)) ~ q(y)`` on ``_POLY_CUT <= g <= _TAIL_CUT``, ``y`` in ``[-1, 1]``.
+
+    The Chebyshev interpolant of degree ``_TAIL_DEGREE`` of the exact transform, as a polynomial
+    in ``y = (g - mid) / half`` (``mid``, ``half``: the interval's centre and half-width).
+    """
+    cheb = np.polynomial.Chebyshev.interpolate(
+        lambda g: _exact_truncated_unit(np.array(g, dtype=float)), _TAIL_DEGREE, domain=[_POLY_CUT, _TAIL_CUT]
+    )
+    mono = cheb.convert(kind=np.polynomial.Polynomial, domain=[_POLY_CUT, _TAIL_CUT], window=[-1.0, 1.0])
+    return np.asarray(mono.coef, dtype=float)
+
+
+_TRANSFORM_TAIL = _tail_transform_coefficients()
+
+
 def truncated_unit(g: np.ndarray) -> np.ndarray:
     """``F^-1(Phi(g))``, ``F`` the standard normal truncated to +-3 (in place if ``g`` is C-contiguous).
 
     For ``|g| <= 2`` (95 % of the cells) an odd polynomial of degree 27, the Chebyshev
-    interpolant of ``ndtri(Phi(-3) + (Phi(3) - Phi(-3)) ndtr(g))``, within
-    :data:`TRANSFORM_ERROR` (1e-13) of that formula; beyond ``|g| = 2`` the formula itself.
-    ``Phi(g)`` is used directly: near ``Phi = 1`` its absolute precision (1e-16) moves
-    ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14), the truncation keeping every value
-    inside ``ndtri``'s well-conditioned range. The polynomial costs about a third of
-    ``ndtr`` and ``ndtri``; the result of a cell does not depend on the chunking.
+    interpolant of ``ndtri(Phi(-3) + (Phi(3) - Phi(-3)) ndtr(g))``; for ``2 < |g| <= 3.5``
+    (4.6 %) the Chebyshev interpolant of degree 28 of the same formula on ``[2, 3.5]``
+    (odd extension), each within :data:`TRANSFORM_ERROR` (1e-13) of the formula; beyond
+    ``|g| = 3.5`` (0.05 %) the formula itself. ``Phi(g)`` is used directly: near ``Phi = 1``
+    its absolute precision (1e-16) moves ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14),
+    the truncation keeping every value inside ``ndtri``'s well-conditioned range. The
+    polynomials run compiled (numba, :mod:`._field_kernel`: one pass over the cells; near zero
+    bit for bit the numpy reference :func:`_truncated_unit_numpy`, which evaluates the formula
+    itself beyond ``|g| = 2``); the result of a cell does not depend on the chunking.
     """
+    if not COMPILED:  # pragma: no cover - numba missing
+        return _truncated_unit_numpy(g)
+    g = np.ascontiguousarray(g, dtype=float)
+    flat = g.reshape(-1)
+    size = min(flat.size, _TRANSFORM_CHUNK)
+    far_buf, tail_index, tail_y = np.empty(size, dtype=np.intp), np.empty(size, dtype=np.intp), np.empty(size)
+    for a in range(0, flat.size, _TRANSFORM_CHUNK):
+        x = flat[a : a + _TRANSFORM_CHUNK]
+        count = truncated_polynomials(
+            x, _TRANSFORM_ODD, _POLY_CUT * _POLY_CUT, _TRANSFORM_TAIL, _POLY_CUT, _TAIL_CUT, far_buf, tail_index, tail_y
+        )
+        if count:
+            far = far_buf[:count]
+            x[far] = _exact_truncated_unit(x[far])
+    return g
+
+
+def _truncated_unit_numpy(g: np.ndarray) -> np.ndarray:
+    """:func:`truncated_unit` by numpy operations (the reference of the compiled pass; numba missing)."""
     g = np.ascontiguousarray(g, dtype=float)
     flat = g.reshape(-1)
     coef = _TRANSFORM_ODD
@@ -324,7 +367,11 @@ class _Circulant:
     shift: float
     nz: int
     nx: int
-    layout: str  # "dense" (every frequency), "scatter" (into the full grid), "rows" (only rows with one)
+    layout: str  # "dense" (every frequency), "scatter" (into the full grid), "rows" (only rows with one), "dft"
+    #: ``field_tolerance`` plans only: transforms in single precision (complex64), and for the ``dft`` layout the
+    #: ``(nz, kz)`` matrix ``exp(-2 pi i kz z / mz)`` that replaces the FFT along ``z`` (few rows of the spectrum)
+    single: bool = False
+    dft_z: np.ndarray | None = None
 
     samples_per_unit = 2
 
@@ -334,24 +381,33 @@ class _Circulant:
 
     def fields(self, w: np.ndarray) -> np.ndarray:
         u, (mz, mx), k = w.shape[0], self.shape, self.scale.size
+        ctype = np.complex64 if self.single else complex
         # consecutive pairs of normals are the real and imaginary parts of the white noise
         xi = w[:, : 2 * k].view(complex)
         xi *= self.scale  # in place: ``w`` is the sampler's scratch buffer
-        if self.layout != "rows":
+        if self.layout in ("dense", "scatter"):
             if self.layout == "dense":
-                grid = xi.reshape(u, mz, mx)
+                grid = xi.reshape(u, mz, mx).astype(ctype, copy=False)
             else:
-                grid = np.zeros((u, mz, mx), dtype=complex)
+                grid = np.zeros((u, mz, mx), dtype=ctype)
                 grid[:, self.rows, self.cols] = xi
             # two 1-D passes: only the first nz rows are needed from the second
             y = sfft.fft(grid, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
             y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
         else:
             # sparse spectrum: FFT along x of the rows that hold a kept frequency, then along z
-            a = np.zeros((u, self.kz.size, mx), dtype=complex)
+            a = np.zeros((u, self.kz.size, mx), dtype=ctype)
             a[:, self.row_of, self.cols] = xi
             a = sfft.fft(a, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
-            full = np.zeros((u, mz, self.nx), dtype=complex)
+            if self.dft_z is not None:  # few rows: the DFT along z as sums (compiled), straight into the fields
+                out = np.empty((u, 2, self.nz, self.nx))
+                shift = np.zeros((u, 2))
+                if self.shift > 0:
+                    shift[:] = math.sqrt(self.shift) * w[:, 2 * k :]
+                ar, ai = np.ascontiguousarray(a.real), np.ascontiguousarray(a.imag)
+                dft_rows(self.dft_z.real.copy(), self.dft_z.imag.copy(), ar, ai, out, shift)
+                return out.reshape(2 * u, self.nz, self.nx)
+            full = np.zeros((u, mz, self.nx), dtype=ctype)
             full[:, self.kz] = a
             y = sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
         out = np.empty((u, 2, self.nz, self.nx))
@@ -549,6 +605,14 @@ _NEGATIVE_SHARE = 0.5
 #: Rough CPU cost per sample (ns) of a normal, and per periodic point and log2 of an FFT (``_cost``);
 #: of placing a kept frequency into the zeroed grid (sparse layouts), per unit.
 _NS_NORMAL, _NS_FFT, _NS_MULTIPLY_ADD, _NS_SCATTER = 12.0, 0.62, 0.2, 10.0
+#: Factor on the FFT cost in single precision, and ns per complex multiply-add of the ``dft`` layout (single).
+_SINGLE_FFT, _NS_DFT = 0.6, 0.18
+#: ns per cell of splitting a circulant's complex result into two fields.
+_NS_COPY = 0.2
+#: Part of the tolerance reserved for the rounding of single-precision transforms (used only when it covers it).
+_SINGLE_SHARE = 0.1
+#: Unit round-off of single precision.
+_SINGLE_U = 2.0**-24
 
 
 def _cost(plan: _Plan) -> float:
@@ -559,12 +623,46 @@ def _cost(plan: _Plan) -> float:
         (nz, rz), (rx, nx) = (int(n) for n in plan.az.shape), (int(n) for n in plan.ax_t.shape)
         return _NS_NORMAL * rz * rx + _NS_MULTIPLY_ADD * (nz * rz * rx + nz * nx * rx)
     mz, mx = plan.shape
-    if plan.layout == "rows":
+    dft = 0.0
+    if plan.layout == "dft":
+        fft = plan.kz.size * mx * math.log2(mx)
+        dft = _NS_DFT * plan.nz * plan.kz.size * plan.nx
+    elif plan.layout == "rows":
         fft = plan.kz.size * mx * math.log2(mx) + mz * plan.nx * math.log2(mz)
     else:
         fft = mz * mx * math.log2(mz * mx)
+    fft *= _SINGLE_FFT if plan.single else 1.0
     scatter = 0.0 if plan.layout == "dense" else _NS_SCATTER * plan.scale.size
-    return _NS_NORMAL * plan.numbers_per_unit / 2 + (_NS_FFT * fft + scatter) / 2
+    # and writing the real and imaginary parts out as two double-precision fields
+    return _NS_NORMAL * plan.numbers_per_unit / 2 + (_NS_FFT * fft + scatter + dft) / 2 + _NS_COPY * plan.nz * plan.nx
+
+
+def _single_rounding(plan: _Circulant) -> float:
+    """Bound on any covariance entry's error from computing ``plan``'s fields in single precision.
+
+    With ``e`` the rounding error of a field value and ``E g^2 = 1``, a covariance entry moves by
+    ``|E[e_i g_j] + E[g_i e_j] + E[e_i e_j]| <= 2 eps + eps^2`` (Cauchy-Schwarz), ``eps`` the rms of ``e``.
+    ``eps`` is taken as ``8 u (log2 M + 2 + kz)`` (``u = 2^-24``): an FFT of ``M`` points rounds by at
+    most about ``6 u log2 M`` relative to the field's norm (Higham, *Accuracy and Stability of Numerical
+    Algorithms*, theorem 24.2), the noise and the result are rounded once each, and a ``dft`` pass sums
+    ``kz`` products per value (its ``kz`` term only for that layout). The tests compare the single with the
+    double precision fields of the same normals on the paper grid: the rms error per cell stays well within it.
+    """
+    mz, mx = plan.shape
+    terms = math.log2(mz * mx) + 2.0 + (plan.kz.size if plan.layout == "dft" else 0.0)
+    eps = 8.0 * _SINGLE_U * terms
+    return 2.0 * eps + eps * eps
+
+
+def _single_variant(plan: _Circulant, reserve: float) -> tuple[_Circulant, float] | None:
+    """``plan`` in single precision (``dft`` layout when cheaper) and its rounding bound, if within ``reserve``."""
+    options = [replace(plan, single=True)]
+    if plan.layout == "rows" and COMPILED:
+        z = np.arange(plan.nz)[:, None] * plan.kz[None, :] % plan.shape[0]  # exact integer phases
+        dft_z = np.exp((-2j * math.pi / plan.shape[0]) * z).astype(np.complex64)
+        options.append(replace(plan, single=True, layout="dft", dft_z=dft_z))
+    fits = [(o, _single_rounding(o)) for o in options if _single_rounding(o) <= reserve]
+    return min(fits, key=lambda f: _cost(f[0])) if fits else None
 
 
 def _symmetric_plan(
@@ -699,6 +797,17 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
             bound = error + dropped
             numbers = plan.numbers_per_unit // 2
             candidates.append((plan, Embedding(method, plan.shape, ratio, bound, shift, numbers, tolerance)))
+            # single-precision transforms: a share of the tolerance for their rounding, the rest for dropping
+            reserve = _SINGLE_SHARE * limit
+            if error > limit - reserve:
+                continue
+            plan, dropped = _drop_smallest(lam, shift, nz, nx, (limit - reserve - error) * lam.size, dense=dense)
+            single = _single_variant(plan, reserve)
+            if single is not None:
+                plan, rounding = single
+                bound = error + dropped + rounding
+                numbers = plan.numbers_per_unit // 2
+                candidates.append((plan, Embedding(method, plan.shape, ratio, bound, shift, numbers, tolerance)))
 
     wrap_level = _WRAP_SHARE * limit
     reach_z, reach_x = _steps_below(rho, dz, wrap_level), _steps_below(rho, dx, wrap_level)

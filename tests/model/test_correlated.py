@@ -24,9 +24,13 @@ def _implied_covariance(sampler: CorrelatedSampler) -> np.ndarray:
     first = fields[0::spu].reshape(-1, p.nz * p.nx)  # the first sample of each unit
     cov = first.T @ first
     if spu == 2:  # the second sample of a unit (imaginary part) must have the same law, independently
+        from squeal_model.correlated import _Circulant, _single_rounding
+
+        # round-off; a tolerant plan's single-precision transforms: the rounding share of its bound
+        atol = _single_rounding(plan) if isinstance(plan, _Circulant) and plan.single else 1e-9
         second = fields[1::spu].reshape(-1, p.nz * p.nx)
-        np.testing.assert_allclose(second.T @ second, cov, atol=1e-9)
-        np.testing.assert_allclose(first.T @ second, 0.0, atol=1e-9)
+        np.testing.assert_allclose(second.T @ second, cov, atol=atol)
+        np.testing.assert_allclose(first.T @ second, 0.0, atol=atol)
     return cov
 
 
@@ -225,11 +229,15 @@ def test_transform_polynomial_meets_its_bound() -> None:
     # dense in the polynomial's range (spacing 2e-6), the switch at |g| = 2, the tails and saturation
     g = np.concatenate([np.linspace(-2.0, 2.0, 2_000_001), np.linspace(-40.0, 40.0, 400_001)])
     g = np.concatenate([g, np.nextafter(2.0, 0.0) * np.array([1, -1]), np.nextafter(2.0, 3.0) * np.array([1, -1])])
+    # the tail polynomial's range (2 < |g| <= 3.5) densely, both signs, and its switch at 3.5
+    tail = np.linspace(2.0, 3.5, 1_500_001)
+    g = np.concatenate([g, tail, -tail, np.nextafter(3.5, 4.0) * np.array([1, -1])])
     fast, exact = truncated_unit(g.copy()), _exact_truncated_unit(g.copy())
     err = np.abs(fast - exact)
     assert err.max() <= TRANSFORM_ERROR, err.max()
     assert err.max() > 0  # it is an approximation: the test compares two different computations
-    assert np.all(np.diff(fast[:2_000_001]) >= 0)  # monotone on the dense grid
+    assert np.all(np.diff(fast[:2_000_001]) >= 0)  # monotone on the dense grids
+    assert np.all(np.diff(truncated_unit(tail.copy())) >= 0)
     assert np.abs(fast).max() <= 3.0 + 1e-15  # saturates at the truncation (as the formula does)
     # in place on a contiguous array, whatever the chunk boundaries (odd length, 3-D)
     field = np.random.default_rng(0).standard_normal((3, 7, 1171))
@@ -237,6 +245,17 @@ def test_transform_polynomial_meets_its_bound() -> None:
     out = truncated_unit(field)
     assert out is field
     np.testing.assert_allclose(out, ref, atol=TRANSFORM_ERROR, rtol=0)
+
+
+def test_compiled_transform_is_the_numpy_reference_near_zero() -> None:
+    """The compiled pass gives bit for bit the numpy polynomial where |g| <= 2 (the results of a seed stay)."""
+    from squeal_model.correlated import _truncated_unit_numpy, truncated_unit
+
+    g = np.random.default_rng(3).standard_normal((5, 211, 307)) * 1.2  # odd sizes: chunk and block ends
+    near = np.abs(g) <= 2.0
+    assert near.sum() < g.size  # both pieces are exercised
+    fast, reference = truncated_unit(g.copy()), _truncated_unit_numpy(g.copy())
+    np.testing.assert_array_equal(fast[near], reference[near])
 
 
 @pytest.mark.parametrize(

@@ -111,17 +111,27 @@ def test_sample_covariance_is_within_bound_and_sampling_error(kernel: str, lengt
         assert abs(estimate - target) <= bound + 4.5 * se, (di, dj, estimate, target, bound)
 
 
-#: sha256 (first 16 hex digits) of ``cells(7, 3, 6)`` on the paper grid, and of a 40-sample study, computed with
-#: the sampler as it was before ``field_tolerance`` existed (commit af12d7a): tolerance 0 must not change a bit.
+#: sha256 (first 16 hex digits) of ``cells(7, 3, 6)`` on the paper grid, and of a 40-sample study: tolerance 0 must
+#: not change a bit. Pinned before ``field_tolerance`` existed (commit af12d7a) and pinned again when the transform's
+#: tails became a polynomial (``2 < |g| <= 3.5``, within 1e-13 sigma of the formula they replace; CHANGELOG): the
+#: Gaussian fields ``gaussian(7, 3, 6)`` are still those of af12d7a (``_GAUSSIAN_BEFORE``).
 _BEFORE = {
-    ("exponential", 1e-4): "40355a6f83c09ab2",
-    ("exponential", 1e-3): "03403dcf915801b4",
-    ("exponential", 3e-2): "bfe6bbdfc13b2b52",
-    ("squared-exponential", 1e-3): "b47f26e10bd55f70",
+    ("exponential", 1e-4): "4bdf2b9d676fcc23",
+    ("exponential", 1e-3): "f067b5c57bb7d89d",
+    ("exponential", 3e-2): "431937435fb695cc",
+    ("squared-exponential", 1e-3): "e31f7c2cb1baad1c",
     ("squared-exponential", 3e-2): "95c2d0f2131012c9",
     ("exponential", 1e-6): "107e48fb0bff8f48",
 }
-_BEFORE_STUDY = "cf3a261ae2527e1d"
+_GAUSSIAN_BEFORE = {
+    ("exponential", 1e-4): "45839884d0806752",
+    ("exponential", 1e-3): "96a6ba3474427979",
+    ("exponential", 3e-2): "8c49e9352e9b73b0",
+    ("squared-exponential", 1e-3): "3ba0136c67b5f2c0",
+    ("squared-exponential", 3e-2): "d826b301da811dc1",
+    ("exponential", 1e-6): "7b72edcd65c4b4f1",
+}
+_BEFORE_STUDY = "ab73740b21231f36"
 
 
 def _digest(*arrays: np.ndarray) -> str:
@@ -134,6 +144,13 @@ def test_tolerance_zero_is_the_exact_sampler_bit_for_bit(paper: ModelParams, ker
         sampler = CorrelatedSampler(paper, 500e6, kernel, length, threads=1, **kwargs)
         assert _digest(sampler.cells(7, 3, 6)) == _BEFORE[(kernel, length)]
         assert sampler.embedding.field_tolerance == 0.0 and sampler.embedding.covariance_error <= 1e-9
+    g = sampler.gaussian(7, 3, 6)
+    assert _digest(g) == _GAUSSIAN_BEFORE[(kernel, length)]
+    if sampler.embedding.method != "independent":  # the cells: the transform of those fields, within its bound
+        from squeal_model.correlated import TRANSFORM_ERROR, _exact_truncated_unit
+
+        reference = 500e6 * _exact_truncated_unit(g.copy()) + paper.young_modulus_pa
+        np.testing.assert_allclose(sampler.cells(7, 3, 6), reference, rtol=0, atol=500e6 * TRANSFORM_ERROR * 1.01)
 
 
 def test_tolerance_zero_study_is_unchanged(paper: ModelParams) -> None:
@@ -277,3 +294,43 @@ def test_tiny_tolerances_stay_within_their_bound_or_are_exact(tolerance: float) 
         for length in (1e-5, 1e-4, 1e-3, 1e-2, 1.0, 1e3):
             e = CorrelatedSampler(params, 1e8, kernel, length, field_tolerance=tolerance).embedding
             assert e.covariance_error <= max(tolerance, 1e-9), (kernel, length, e)
+
+
+@pytest.mark.parametrize(
+    ("kernel", "length", "layout"),
+    [
+        ("exponential", 1e-4, "dense"),
+        ("squared-exponential", 3e-4, "scatter"),
+        ("squared-exponential", 1e-3, "rows"),
+        ("exponential", 1.0, "dft"),
+    ],
+)
+def test_single_precision_rounding_is_within_its_share(
+    paper: ModelParams, kernel: str, length: float, layout: str
+) -> None:
+    """Tolerant circulant plans transform in single precision: the fields of the same normals in double precision
+    differ by far less than the rounding the bound reserves for it (and the bound includes that share)."""
+    import dataclasses
+
+    from squeal_model.correlated import _Circulant, _single_rounding
+
+    sampler = CorrelatedSampler(paper, 500e6, kernel, length, field_tolerance=1e-3)
+    plan = sampler._plan
+    assert isinstance(plan, _Circulant) and plan.single and plan.layout == layout
+    rounding = _single_rounding(plan)
+    assert rounding <= sampler.embedding.covariance_error <= 1e-3
+    double = dataclasses.replace(plan, single=False, layout="rows" if layout == "dft" else layout, dft_z=None)
+    noise = np.random.default_rng(5).standard_normal((3, plan.numbers_per_unit))
+    diff = plan.fields(noise.copy()) - double.fields(noise.copy())
+    eps = math.sqrt(1.0 + rounding) - 1.0  # rounding = 2 eps + eps^2
+    assert 0 < math.sqrt(float((diff**2).mean())) <= eps / 10
+    assert float(np.abs(diff).max()) <= eps
+
+
+def test_exact_plans_stay_in_double_precision(paper: ModelParams) -> None:
+    """Tolerance 0: no single-precision transform (the bound stays round-off, at most 1e-9)."""
+    from squeal_model.correlated import _Circulant
+
+    for kernel, length in (("exponential", 1e-4), ("exponential", 1.0), ("squared-exponential", 1e-3)):
+        plan = CorrelatedSampler(paper, 500e6, kernel, length)._plan
+        assert isinstance(plan, _Circulant) and not plan.single and plan.dft_z is None
