@@ -1,11 +1,14 @@
-"""Compiled inner loops of the correlated-field sampler (spec section 11): the marginal transform.
+"""Compiled inner loops of the correlated-field sampler (spec section 11): normals, DFT, marginal transform.
 
 numba (a core dependency; the machine code is cached on disk after the first run) compiles the
 truncated-normal transform's polynomial passes over the cells. Near zero they do the same
 operations in the same order as the numpy reference in :mod:`squeal_model.correlated` (no fused
 multiply-adds, no reassociation), so bit for bit its results, in one pass over memory instead of
 some thirty; in the tails a second polynomial replaces ``ndtr`` and ``ndtri``. Without numba the
-sampler uses its numpy path (``COMPILED`` is False).
+sampler uses its numpy path (``COMPILED`` is False). The normals of a unit's SFC64 generator are
+numpy's ziggurat with the generator's step inlined (:func:`standard_normal`: the same numbers and
+final state as ``Generator.standard_normal``, about a quarter faster); a sparse spectrum's DFT along
+``z`` is summed in single precision (:func:`dft_rows`, tolerant plans only).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
 except ImportError:  # pragma: no cover
     COMPILED = False
 
-__all__ = ["COMPILED", "truncated_polynomials"]
+__all__ = ["COMPILED", "dft_rows", "standard_normal", "truncated_polynomials"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -145,3 +148,92 @@ def dft_rows(
             for x in range(nx):
                 out[u, 0, z, x] = acc_r[x] + s_r
                 out[u, 1, z, x] = acc_i[x] + s_i
+
+
+# -- standard normals of an SFC64 generator, bit for bit numpy's ``Generator.standard_normal`` ------------------
+_FI: np.ndarray
+_KI: np.ndarray
+_WI: np.ndarray
+if COMPILED:  # numpy's ziggurat tables, as numba ships them for its own numpy-compatible generators
+    from numba.np.random import _constants as _zig
+
+    _FI, _KI, _WI = np.asarray(_zig.fi_double), np.asarray(_zig.ki_double), np.asarray(_zig.wi_double)
+    _NOR_INV_R, _NOR_R = float(_zig.ziggurat_nor_inv_r), float(_zig.ziggurat_nor_r)
+else:  # pragma: no cover
+    _FI = _KI = _WI = np.zeros(256)
+    _NOR_INV_R = _NOR_R = 0.0
+
+_MANTISSA = np.uint64(0x000FFFFFFFFFFFFF)
+_TO_DOUBLE = 1.0 / 9007199254740992.0
+
+
+@_njit
+def _sfc64_next(s: np.ndarray) -> np.uint64:
+    """One 64-bit output of SFC64 with state ``s = (a, b, c, counter)`` (updated in place), as numpy's."""
+    a, b, c, w = s[0], s[1], s[2], s[3]
+    tmp = a + b + w
+    s[3] = w + np.uint64(1)
+    s[0] = b ^ (b >> np.uint64(11))
+    s[1] = c + (c << np.uint64(3))
+    s[2] = ((c << np.uint64(24)) | (c >> np.uint64(40))) + tmp
+    return tmp  # type: ignore[no-any-return]
+
+
+@_njit
+def _sfc64_double(s: np.ndarray) -> float:
+    return float(_sfc64_next(s) >> np.uint64(11)) * _TO_DOUBLE
+
+
+@_njit
+def sfc64_standard_normal(
+    s: np.ndarray, out: np.ndarray, ki: np.ndarray, wi: np.ndarray, fi: np.ndarray, nor_r: float, nor_inv_r: float
+) -> None:
+    """Fill ``out`` with standard normals from the SFC64 state ``s`` (updated): numpy's ziggurat, step for step.
+
+    The algorithm of numpy's ``random_standard_normal`` (256 layers, 52-bit mantissa, sign and layer
+    from one 64-bit draw; the tail and wedge tests with further draws) on its tables, with SFC64's
+    step inlined, so the normals and the final state are those of ``Generator(SFC64).standard_normal``.
+    """
+    mask = np.uint64(0xFF)
+    one = np.uint64(1)
+    for i in range(out.shape[0]):
+        while True:
+            r = _sfc64_next(s)
+            idx = np.intp(r & mask)
+            r = r >> np.uint64(8)
+            sign = r & one
+            rabs = (r >> one) & _MANTISSA
+            x = float(rabs) * wi[idx]
+            if sign == one:
+                x = -x
+            if rabs < ki[idx]:
+                out[i] = x
+                break
+            if idx == 0:
+                while True:
+                    xx = -nor_inv_r * np.log1p(-_sfc64_double(s))
+                    yy = -np.log1p(-_sfc64_double(s))
+                    if yy + yy > xx * xx:
+                        x = -(nor_r + xx) if (rabs >> np.uint64(8)) & one else nor_r + xx
+                        break
+                out[i] = x
+                break
+            if (fi[idx - 1] - fi[idx]) * _sfc64_double(s) + fi[idx] < np.exp(-0.5 * x * x):
+                out[i] = x
+                break
+
+
+def standard_normal(rng: np.random.Generator, out: np.ndarray) -> None:
+    """``rng.standard_normal(out=out)`` for an SFC64 generator, compiled: the same numbers, the same final state.
+
+    ``out`` is a contiguous 1-D float64 array. Other bit generators (or without numba) use numpy itself.
+    """
+    bit = rng.bit_generator
+    if not COMPILED or not isinstance(bit, np.random.SFC64):  # pragma: no cover
+        rng.standard_normal(out=out)
+        return
+    state = bit.state
+    s = np.array(state["state"]["state"], dtype=np.uint64)
+    sfc64_standard_normal(s, out, _KI, _WI, _FI, _NOR_R, _NOR_INV_R)
+    state["state"]["state"] = s
+    bit.state = state

@@ -77,7 +77,7 @@ import scipy.fft as sfft
 from scipy.special import ndtr, ndtri
 
 from ._checks import real, whole
-from ._field_kernel import COMPILED, dft_rows, truncated_polynomials
+from ._field_kernel import COMPILED, dft_rows, standard_normal, truncated_polynomials
 from ._streams import RNG_BLOCK
 from ._threads import Threads, study_threads
 from .errors import InvalidParameterError
@@ -960,7 +960,7 @@ class CorrelatedSampler:
                 w = buffer[: u1 - u0]
                 for k in range(u1 - u0):
                     rng = unit_generator(seed, u0 + k)
-                    rng.standard_normal(out=w[k])
+                    standard_normal(rng, w[k])  # rng.standard_normal(out=w[k]), compiled
                     if self._redraws:
                         _redraw_beyond_truncation(rng, w[k])
                 g = plan.fields(w)

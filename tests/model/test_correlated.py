@@ -381,3 +381,22 @@ def test_circulant_layouts_give_the_same_fields(paper: ModelParams) -> None:
     full = dataclasses.replace(plan, layout="scatter").fields(noise.copy())
     np.testing.assert_allclose(rows, full, atol=1e-13, rtol=0)
     assert CorrelatedSampler(paper, 500e6, "squared-exponential", 3e-4)._plan.layout == "scatter"  # type: ignore[union-attr]
+
+
+def test_compiled_normals_are_numpys_bit_for_bit() -> None:
+    """The sampler's compiled SFC64 normals are Generator.standard_normal's numbers, leaving the same state behind."""
+    from squeal_model._field_kernel import standard_normal
+
+    for seed, n in ((0, 1_000_000), (1, 1), (2, 0), (3, 12_345)):
+        ours = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(1, 2))))
+        theirs = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(1, 2))))
+        a, b = np.empty(n), np.empty(n)
+        standard_normal(ours, a)
+        theirs.standard_normal(out=b)
+        np.testing.assert_array_equal(a, b)
+        if n > 100_000:  # the tail beyond the ziggurat's base layer (|x| > 3.65) and the wedges were exercised
+            assert (np.abs(a) > 3.7).sum() > 50
+        np.testing.assert_array_equal(
+            ours.bit_generator.state["state"]["state"], theirs.bit_generator.state["state"]["state"]
+        )
+        np.testing.assert_array_equal(ours.standard_normal(7), theirs.standard_normal(7))  # the streams go on alike
