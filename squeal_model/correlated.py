@@ -46,15 +46,17 @@ largest error of any covariance entry, which comes from round-off only):
 ``kronecker``
     The squared exponential is separable, ``rho = rho_x(dx) rho_z(dz)``; the
     covariance is ``C_z (x) C_x`` and ``g = A_z W A_x^T`` with ``A A^T = C`` from each
-    factor's symmetric eigen-decomposition (eigenvalues below ``1e-15`` of the
-    largest, round-off of a numerically singular factor, are dropped and their
-    effect is within the stated bound). Used when the minimal circulant
-    embedding is not valid (long correlation); the rank is then small.
+    factor's pivoted Cholesky decomposition, stopped once the remainder's diagonal
+    (a positive semi-definite remainder: its largest entry) is at most ``1e-13``,
+    round-off of a numerically singular factor; the bound is the sum of the two.
+    Used when the minimal circulant embedding is not valid (long correlation);
+    the rank is then small.
 
 ``field_tolerance`` (spec section 11, amendment of 2026-12-18; default 0, exact) is a budget on
 the error of any covariance entry: :func:`_tolerant_plan` picks the cheapest plan whose computed
 bound is within it (smallest eigenvalues dropped, a smaller periodic grid, independent cells,
-low-rank Kronecker factors), and :class:`Embedding` reports the bound reached.
+low-rank Kronecker factors, single-precision transforms whose rounding a tenth of the budget
+covers: :func:`_single_rounding`), and :class:`Embedding` reports the bound reached.
 
 Random numbers: each *unit* (one sample, or a pair of samples ``2u, 2u + 1`` for
 the circulant methods) draws its normals from its own generator,
@@ -62,7 +64,9 @@ the circulant methods) draws its normals from its own generator,
 child ``u % 256`` of block ``u // 256`` of the studies' scheme, ``squeal_model._streams``).
 A sample's field therefore does not depend on how a study is chunked, and the units
 of a range are drawn and transformed on several threads (``threads``) with the same
-result. ``SFC64`` draws normals about twice as fast as ``PCG64`` here.
+result. ``SFC64`` draws normals about twice as fast as ``PCG64`` here; the sampler draws them with
+numpy's ziggurat compiled and SFC64's step inlined (:func:`._field_kernel.standard_normal`: the
+same numbers as ``Generator.standard_normal``).
 """
 
 from __future__ import annotations
@@ -101,8 +105,8 @@ MARGINALS = ("truncnormal", "lognormal")
 _INDEPENDENT_RHO = 1e-16
 #: Negative embedding eigenvalues down to this fraction of the largest are round-off (clipped).
 _ROUNDOFF = 1e-13
-#: Factor eigenvalues below this fraction of the largest are round-off (dropped, kronecker).
-_KRON_DROP = 1e-15
+#: Largest remainder diagonal of an exact Kronecker factor's pivoted Cholesky (round-off; ``rho(0) = 1``).
+_KRON_BUDGET = 1e-13
 #: Largest covariance-entry error accepted from clipping (round-off only).
 _MAX_ERROR = 1e-9
 #: Periodic-grid growth factors (times the minimal ``2 (n - 1)``) tried for the plain embedding.
@@ -486,15 +490,6 @@ def _accept(lam: np.ndarray, ratio: float, error: float) -> bool:
     return ratio >= -_ROUNDOFF and error <= _MAX_ERROR
 
 
-def _symmetric_factor(c: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """``A`` with ``A A^T = c`` up to dropped round-off eigenvalues; min ratio and dropped size."""
-    w, v = np.linalg.eigh(c)
-    top = float(w.max())
-    keep = w > _KRON_DROP * top
-    dropped = float(np.abs(w[~keep]).max()) if (~keep).any() else 0.0
-    return v[:, keep] * np.sqrt(w[keep]), float(w.min() / top), dropped
-
-
 def _reach(rho: Callable[[np.ndarray], np.ndarray], step: float) -> int:
     """Smallest whole number of steps ``r`` with ``rho(r step) <= 1e-16`` (``rho`` decreasing)."""
     hi = 1
@@ -561,13 +556,13 @@ def _exact_plan(params: ModelParams, kernel: str, length: float) -> tuple[_Plan,
             return circulant(lam, ratio, error, 0.0, "circulant")
 
     if kernel == "squared-exponential":
-        az, rz, ez = _symmetric_factor(rho(np.abs(np.subtract.outer(np.arange(nz), np.arange(nz))) * dz))
-        ax, rx, ex = _symmetric_factor(rho(np.abs(np.subtract.outer(np.arange(nx), np.arange(nx))) * dx))
-        # ||Cz (x) Cx - Az Az^T (x) Ax Ax^T|| <= ez ||Cx|| + ex ||Cz|| + ez ex
-        error = ez * nx + ex * nz + ez * ex
+        # pivoted Cholesky down to round-off (no LAPACK: its threads cost seconds on a busy machine)
+        az, ez = _low_rank_factor(rho(np.abs(np.subtract.outer(np.arange(nz), np.arange(nz))) * dz), _KRON_BUDGET)
+        ax, ex = _low_rank_factor(rho(np.abs(np.subtract.outer(np.arange(nx), np.arange(nx))) * dx), _KRON_BUDGET)
+        # Cz (x) Cx - Az Az^T (x) Ax Ax^T = Rz (x) Cx + Az Az^T (x) Rx; |Cx|, |Az Az^T| <= 1 entrywise
         plan_k = _Kronecker(az, ax.T.copy())
         shape = (az.shape[1], ax.shape[1])
-        return plan_k, Embedding("kronecker", shape, min(rz, rx), error, 0.0, shape[0] * shape[1])
+        return plan_k, Embedding("kronecker", shape, 0.0, ez + ex, 0.0, shape[0] * shape[1])
 
     # exponential, long correlation: cut-off embedding with a shared constant
     D = math.hypot((nx - 1) * dx, (nz - 1) * dz)

@@ -114,13 +114,14 @@ def test_sample_covariance_is_within_bound_and_sampling_error(kernel: str, lengt
 #: sha256 (first 16 hex digits) of ``cells(7, 3, 6)`` on the paper grid, and of a 40-sample study: tolerance 0 must
 #: not change a bit. Pinned before ``field_tolerance`` existed (commit af12d7a) and pinned again when the transform's
 #: tails became a polynomial (``2 < |g| <= 3.5``, within 1e-13 sigma of the formula they replace; CHANGELOG): the
-#: Gaussian fields ``gaussian(7, 3, 6)`` are still those of af12d7a (``_GAUSSIAN_BEFORE``).
+#: Gaussian fields ``gaussian(7, 3, 6)`` are still those of af12d7a (``_GAUSSIAN_BEFORE``) but for the Kronecker
+#: method's, whose factors became a pivoted Cholesky decomposition at the same time (the same law, other numbers).
 _BEFORE = {
     ("exponential", 1e-4): "4bdf2b9d676fcc23",
     ("exponential", 1e-3): "f067b5c57bb7d89d",
     ("exponential", 3e-2): "431937435fb695cc",
     ("squared-exponential", 1e-3): "e31f7c2cb1baad1c",
-    ("squared-exponential", 3e-2): "95c2d0f2131012c9",
+    ("squared-exponential", 3e-2): "51d1bce656d4ef97",
     ("exponential", 1e-6): "107e48fb0bff8f48",
 }
 _GAUSSIAN_BEFORE = {
@@ -128,7 +129,7 @@ _GAUSSIAN_BEFORE = {
     ("exponential", 1e-3): "96a6ba3474427979",
     ("exponential", 3e-2): "8c49e9352e9b73b0",
     ("squared-exponential", 1e-3): "3ba0136c67b5f2c0",
-    ("squared-exponential", 3e-2): "d826b301da811dc1",
+    ("squared-exponential", 3e-2): "f426b695c9bc8f18",  # Kronecker factors by pivoted Cholesky since (CHANGELOG)
     ("exponential", 1e-6): "7b72edcd65c4b4f1",
 }
 _BEFORE_STUDY = "ab73740b21231f36"
