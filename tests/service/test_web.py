@@ -81,7 +81,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
     key = create_key(env, "web")
     with (
         service_process(env, tmp / "server.log") as server,
-        httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=60) as api,
+        httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {key}"}, timeout=GIVE_UP_S) as api,
     ):
         yield Site(server=server, env=env, key=key, api=api, artefacts=artefacts, downloads=tmp / "downloads")
 
@@ -134,11 +134,16 @@ def page(site: Site, browser: WebDriver) -> Iterator[WebDriver]:
 # ------------------------------------------------------------------ helpers
 
 
-def wait(driver: WebDriver, cond: Callable[[WebDriver], Any], timeout: float = 60, what: str = "") -> Any:
+# How long a wait may last before the test gives up. Every wait is on a state of the page, so this only
+# bounds a failing run: a loaded CI machine (load 10, two CPU burners) took more than 30 s for a sweep.
+GIVE_UP_S = 900.0
+
+
+def wait(driver: WebDriver, cond: Callable[[WebDriver], Any], timeout: float = GIVE_UP_S, what: str = "") -> Any:
     return WebDriverWait(driver, timeout, poll_frequency=0.05).until(cond, what)
 
 
-def wait_visible(driver: WebDriver, css: str, timeout: float = 30) -> WebElement:
+def wait_visible(driver: WebDriver, css: str, timeout: float = GIVE_UP_S) -> WebElement:
     found: WebElement = wait(
         driver,
         lambda d: next((e for e in d.find_elements(By.CSS_SELECTOR, css) if e.is_displayed()), False),
@@ -225,7 +230,7 @@ def all_studies(site: Site) -> list[dict[str, Any]]:
             return out
 
 
-def api_wait(site: Site, sid: str, status: str, timeout: float = 120) -> dict[str, Any]:
+def api_wait(site: Site, sid: str, status: str, timeout: float = GIVE_UP_S) -> dict[str, Any]:
     deadline = time.monotonic() + timeout
     while True:
         study: dict[str, Any] = site.api.get(f"/v1/studies/{sid}").json()
@@ -440,7 +445,7 @@ def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
     page.find_element(By.CSS_SELECTOR, "#study-submit").click()
     wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
     sid = page.current_url.rsplit("/", 1)[1]
-    wait(page, shows("#study-status", "succeeded"), timeout=180, what="correlated study finished")
+    wait(page, shows("#study-status", "succeeded"), what="correlated study finished")
     study = site.api.get(f"/v1/studies/{sid}").json()
     assert study["grid"]["correlation_mm"] == [1.0, 3.0] and study["grid"]["kernel"] == "exponential"
     assert "correlation 1, 3 mm (exponential kernel, lognormal marginal)" in text(page, "#study-facts")
@@ -482,7 +487,7 @@ def test_seven_running_studies_leave_connections_for_cancel(site: Site, page: We
     time.sleep(1.0)
     for sid in ids:
         page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
-        wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), timeout=15, what=f"{sid} cancelled")
+        wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), what=f"{sid} cancelled")
     assert {site.api.get(f"/v1/studies/{sid}").json()["status"] for sid in ids} == {"cancelled"}
 
 
@@ -537,7 +542,7 @@ def test_the_study_page_rides_out_a_server_restart(
         wait(browser, lambda d: d.execute_script("return document.querySelector('#study-progress').value > 0"))
         first.kill()
     with service_process(env, tmp / "second.log", port=port):
-        wait(browser, shows("#study-status", "succeeded"), timeout=180, what="finished after the restart")
+        wait(browser, shows("#study-status", "succeeded"), what="finished after the restart")
     assert "204800 of 204800 samples" in text(browser, "#study-progress-text")
     assert "(polling)" in text(browser, "#study-progress-text")
 

@@ -36,7 +36,7 @@ def test_uq_view_shows_inputs_probability_and_sobol_bars(site: Site, page: WebDr
     # the text, not a parsed object: the order of the inputs is the order of the draws
     spec = json.loads(page.execute_script("return document.getElementById('uq-spec').value"))
     page.find_element(By.CSS_SELECTOR, "#uq-submit").click()
-    wait_visible(page, "#uq-sobol-plot", timeout=120)
+    wait_visible(page, "#uq-sobol-plot")
     expected = _api_result(site, {"spec": spec, "method": "sobol", "samples": 64, "seed": 3})
     rows = [
         [td.text for td in tr.find_elements(By.TAG_NAME, "td")]
