@@ -45,8 +45,17 @@ import numpy as np
 
 from ._checks import real
 from .analysis import sweep
-from .contact import assemble_stiffness, solve_equilibrium_batch
-from .errors import InvalidParameterError, SingularSystemError
+from .contact import (
+    EquilibriumBatch,
+    _active_runs,
+    _consistent,
+    _RunSums,
+    _solve,
+    assemble_stiffness,
+    load_vector,
+    solve_equilibrium_batch,
+)
+from .errors import InvalidParameterError, SingularSystemError, SquealError
 from .fields import column_stiffness as _column_stiffness
 from .fields import homogeneous_field, validate_field
 from .modes import DEFAULT_INSTABILITY_TOLERANCE, complex_modes_batch, damping_diagonal, mass_diagonal
@@ -80,6 +89,10 @@ MAX_OUTPUT_SAMPLES = 10_000_000
 DEFAULT_RAMP_STEP_S = 2e-6
 #: Largest friction coefficient of a transient (the lock-in windows of the presets lie below 0.5).
 MAX_MU = 2.0
+#: Active-set iterations of a warm-started equilibrium before it falls back to the cold solve.
+_NEAR_ITERATIONS = 4
+#: Holds whose equilibria one batch solves (a ramped run stopped at its first peak).
+_EQUILIBRIUM_CHUNK = 512
 
 
 # --------------------------------------------------------------------------------------
@@ -307,6 +320,9 @@ class TransientSystem:
             ]
         )
         self._tables: dict[tuple[float, float], _Tables] = {}
+        self._run_sums: _RunSums | None = None  # the equilibrium's run sums, made on first use
+        self._run_sum_cache: dict[tuple[int, int], np.ndarray] = {}  # (1, 3) sums of the runs met
+        self._params_u: ModelParams = params  # the parameters at the last support displacement asked
 
     # -- active sets ---------------------------------------------------------------------
     def sums(self, lo: int, hi: int) -> tuple[float, float, float]:
@@ -335,9 +351,12 @@ class TransientSystem:
         key = (mu, u)
         found = self._tables.get(key)
         if found is None:
-            if len(self._tables) >= 16:
-                self._tables.pop(next(iter(self._tables)))
-            found = self._tables[key] = _Tables(self.m)
+            if len(self._tables) >= 16:  # the oldest hold's tables are reused, emptied (no fresh memory per hold)
+                found = self._tables.pop(next(iter(self._tables)))
+                found.have[:] = False
+            else:
+                found = _Tables(self.m)
+            self._tables[key] = found
         return found
 
     def hold(
@@ -390,6 +409,63 @@ class TransientSystem:
         return TransientState(float(clock[0]), z, lo, hi), status == _kernel().STOPPED
 
     # -- equilibria ----------------------------------------------------------------------
+    def _with_displacement(self, u: float) -> ModelParams:
+        if u != self._params_u.support_displacement_m:
+            p = self.params
+            self._params_u = p if u == p.support_displacement_m else p.with_displacement(u)
+        return self._params_u
+
+    def static_equilibrium(self, mu: float, u: float, near: EquilibriumBatch | None = None) -> EquilibriumBatch:
+        """The static equilibrium at ``mu`` and ``u``: :func:`squeal_model.solve_equilibrium_batch`'s, one sample.
+
+        ``near`` is an equilibrium found before (at a nearby ``mu`` or ``u``): the active-set
+        iteration starts from its run of columns instead of the mean field's (an FMU master's
+        next step). The run sums, matrix and solve are those of the batch solver, and the
+        iteration ends at the same consistent run, so the result is the same number for
+        number; when it does not settle within a few iterations the cold solve runs.
+
+        Raises
+        ------
+        NoContactError, SingularSystemError
+            As :func:`squeal_model.solve_equilibrium_batch`.
+        """
+        p = self._with_displacement(u)
+        if near is not None:
+            found = self._settle(p, mu, int(near.start[0]), int(near.stop[0]))
+            if found is not None:
+                return found
+        return solve_equilibrium_batch(p, self.k_full[None, :], mu)
+
+    def _settle(self, p: ModelParams, mu: float, start: int, stop: int) -> EquilibriumBatch | None:
+        """The batch solver's active-set iteration of one sample from the run ``start..stop``; None if unsettled."""
+        if self._run_sums is None:
+            k = self.k_full[None, :]
+            self._run_sums = _RunSums(k * p.spring_columns if p.has_removed_columns else k, p.column_x_m)
+        x = p.column_x_m
+        f = load_vector(p)
+        rows = np.zeros(1, dtype=np.int64)
+        mu_a = np.array([float(mu)])
+        run = (np.array([start]), np.array([stop]))
+        for _ in range(_NEAR_ITERATIONS):
+            key = (int(run[0][0]), int(run[1][0]))
+            S = self._run_sum_cache.get(key)
+            if S is None:  # a run's sums do not depend on mu or u
+                if len(self._run_sum_cache) >= 64:
+                    self._run_sum_cache.pop(next(iter(self._run_sum_cache)))
+                S = self._run_sum_cache[key] = self._run_sums.between(rows, *run)
+            K = assemble_stiffness(p, S[:, 0], S[:, 1], S[:, 2], mu_a)
+            q, singular = _solve(K, f)
+            if singular[0]:
+                return None
+            new = _active_runs(q, x)
+            if new[0][0] == run[0][0] and new[1][0] == run[1][0]:
+                if not _consistent(q, x, *run)[0]:
+                    return None
+                normal = S[:, 0] * (q[:, 0] - q[:, 1]) - S[:, 1] * q[:, 2]
+                return EquilibriumBatch(q=q, start=run[0], stop=run[1], stiffness=K, normal_force_n=normal, mu=mu_a)
+            run = new
+        return None
+
     def equilibrium(self, mu: float, u: float) -> tuple[np.ndarray, int, int]:
         """The static equilibrium ``q`` at ``mu`` and ``u`` and its run ``(lo, hi)`` of spring columns.
 
@@ -398,8 +474,7 @@ class TransientSystem:
         NoContactError, SingularSystemError
             As :func:`squeal_model.solve_equilibrium_batch`.
         """
-        p = self.params if u == self.params.support_displacement_m else self.params.with_displacement(u)
-        eq = solve_equilibrium_batch(p, self.k_full[None, :], mu)
+        eq = self.static_equilibrium(mu, u)
         q = eq.q[0]
         active = np.zeros(self.params.nx, dtype=bool)
         active[int(eq.start[0]) : int(eq.stop[0])] = True
@@ -743,8 +818,9 @@ def transient(
     eq_columns = int(np.count_nonzero(system.compression(q_eq) > 0))
     holds = _holds([mu_table, u_table], duration, step)
     stopped = False
+    y_refs = _HoldEquilibria(system, holds) if ramped and stop_at_first_peak else None
     for k, (_, t1, (mu_h, u_h)) in enumerate(holds):
-        y_ref = _equilibrium_disc(system, [mu_h], [u_h])[0] if ramped and stop_at_first_peak else y_eq0
+        y_ref = y_eq0 if y_refs is None else y_refs[k]
         state, stopped = system.hold(
             state, t1, mu_h, u_h, buffers, last=k == len(holds) - 1, y_eq=y_ref, stop_at_first_peak=stop_at_first_peak
         )
@@ -814,6 +890,33 @@ def transient(
         dominant_frequency_hz=dom,
         dominant_branch=branch,
     )
+
+
+class _HoldEquilibria:
+    """``y_d`` of the static equilibrium of each hold, solved a chunk of holds at a time as the run reaches them.
+
+    A batch gives each sample the numbers it gets alone (:func:`squeal_model.solve_equilibrium_batch`).
+    A chunk that fails (a hold without contact ahead of where the run may stop) is solved hold
+    by hold, so that the error comes, as before, only when the run reaches that hold.
+    """
+
+    def __init__(self, system: TransientSystem, holds: Sequence[tuple[float, float, list[float]]]) -> None:
+        self.system, self.holds = system, holds
+        self.values: list[float] = []
+        self.chunk = _EQUILIBRIUM_CHUNK
+
+    def __getitem__(self, k: int) -> float:
+        while k >= len(self.values):
+            chunk = self.holds[len(self.values) : len(self.values) + self.chunk]
+            try:
+                y = _equilibrium_disc(self.system, [h[2][0] for h in chunk], [h[2][1] for h in chunk])
+            except SquealError:
+                if self.chunk == 1:
+                    raise
+                self.chunk = 1
+                continue
+            self.values.extend(y.tolist())
+        return self.values[k]
 
 
 def _equilibrium_disc(system: TransientSystem, mus: Sequence[float], us: Sequence[float]) -> np.ndarray:
