@@ -3,7 +3,10 @@
 :class:`SquealUnit` holds the FMU's variable values, builds the core objects when
 initialisation ends and advances one communication step at a time. All physics comes
 from :mod:`squeal_model`: the outputs are those of :func:`squeal_model.analyse` for the
-current inputs, and the time response is the core's linearised response
+current inputs (the same numbers, computed by its parts: the static equilibrium of
+:meth:`squeal_model.transient.TransientSystem.static_equilibrium`, warm-started from the last
+step's run of columns, and :func:`squeal_model.modes.complex_modes_batch` of its stiffness),
+and the time response is the core's linearised response
 (:mod:`squeal_model.response`: ``x' = A x`` with ``A = [[0, I], [-M^-1 K, -M^-1 C]]``,
 the damping ``C`` of spec section 10 zero unless a damping ratio is set), propagated
 exactly over a step by ``expm(A dt)``. ``A`` is re-linearised whenever an input
@@ -38,19 +41,18 @@ import numpy as np
 
 from squeal_model import (
     PRESETS,
-    Analysis,
+    EquilibriumBatch,
     FieldShapeError,
     InvalidParameterError,
     ModelParams,
     SquealError,
-    analyse,
     column_stiffness,
     homogeneous_field,
     make_params,
 )
-from squeal_model._checks import real, whole
+from squeal_model._checks import non_negative_real, real, whole
 from squeal_model.field_source import ArrayField, FileField, PatchField
-from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, validate_tolerance
+from squeal_model.modes import DEFAULT_INSTABILITY_TOLERANCE, ModesBatch, complex_modes_batch, validate_tolerance
 from squeal_model.response import state_matrix, transition_matrix
 from squeal_model.transient import TransientState, TransientSystem, advance_transient
 
@@ -150,13 +152,14 @@ class SquealUnit:
         self._limit = float(_DEFAULTS["response_limit_m"])
         self._config: tuple[Any, ...] | None = None
         self._key: tuple[float, float] | None = None
-        self._step_params: ModelParams | None = None
         self._A: np.ndarray | None = None
         self._expm: OrderedDict[tuple[float, float, float], np.ndarray] = OrderedDict()
         self._nonlinear = True
         self._system: TransientSystem | None = None
         self._state: TransientState | None = None  # the nonlinear transient's state (absolute q, q')
         self._q_eq = np.zeros(3)  # static equilibrium of the current inputs
+        self._eq: EquilibriumBatch | None = None  # the last analysis's equilibrium (the next one's first guess)
+        self._column_max_pa = np.zeros(0)  # (nx,) largest cell modulus of each column (Pa)
 
     # -- variable access ----------------------------------------------------------------
     @property
@@ -267,12 +270,12 @@ class SquealUnit:
         field, params = self._make_field(params)
         self._params, self._field, self._tolerance, self._limit = params, field, tolerance, limit
         self._nonlinear = model == "nonlinear"
-        self._system = TransientSystem(
-            params, column_stiffness(params, homogeneous_field(params) if field is None else field)
-        )
+        cells = homogeneous_field(params) if field is None else field
+        self._system = TransientSystem(params, column_stiffness(params, cells))
+        self._column_max_pa = cells.max(axis=0)
         self._config = self._configuration()
         self._key = None
-        self._step_params = None
+        self._eq = None
         self._expm.clear()
 
     def _make_field(self, params: ModelParams) -> tuple[np.ndarray | None, ModelParams]:
@@ -347,37 +350,58 @@ class SquealUnit:
         return mu, u
 
     def _relinearise(self) -> None:
-        """Analyse the current inputs when they changed since the last analysis."""
-        assert self._params is not None
+        """Analyse the current inputs when they changed since the last analysis.
+
+        The numbers of :func:`squeal_model.analyse` (equilibrium, modes with vectors, pressure),
+        without its pressure map and per-mode objects, and with the equilibrium's active-set
+        iteration started from the last analysis's run (the same consistent run, so the same
+        numbers): a master that moves ``mu`` every step pays a 3 x 3 solve, not a cold solve.
+        """
+        assert self._params is not None and self._system is not None
         mu, u = self._inputs()
         key = (mu, u)
         if key == self._key:
             return
         u_value = real("support_displacement_m", u)
-        if self._step_params is None or self._step_params.support_displacement_m != u_value:
-            self._step_params = self._params.with_displacement(u_value)
-        params = self._step_params
-        analysis = analyse(params, mu=mu, modulus_pa=self._field, tolerance=self._tolerance)
-        self._A, self._key = state_matrix(params, analysis.equilibrium.stiffness), key
-        self._q_eq = np.array(analysis.equilibrium.q, dtype=float)
-        self._write_analysis(analysis)
+        mu_value = non_negative_real("mu", mu, what="friction coefficient")
+        eq = self._system.static_equilibrium(mu_value, u_value, near=self._eq)
+        params = self._params
+        modes = complex_modes_batch(params, eq.stiffness, tolerance=self._tolerance, vectors=True)
+        if not self._nonlinear:
+            self._A = state_matrix(params, eq.stiffness[0])
+        self._key, self._eq = key, eq
+        self._q_eq = np.array(eq.q[0], dtype=float)
+        self._write_analysis(eq, modes)
 
-    def _write_analysis(self, analysis: Analysis) -> None:
+    def _write_analysis(self, eq: EquilibriumBatch, modes: ModesBatch) -> None:
         out = self._outputs
-        for k, mode in enumerate(analysis.modes, start=1):
-            out[f"mode{k}_frequency_hz"] = mode.frequency_hz
-            out[f"mode{k}_growth_rate_per_s"] = mode.growth_rate_per_s
-            out[f"mode{k}_damping_ratio"] = mode.damping_ratio
-        unstable = [m for m in analysis.modes if m.unstable]
-        out["unstable"] = bool(unstable)
-        out["max_growth_rate_per_s"] = max(m.growth_rate_per_s for m in analysis.modes)
-        out["unstable_frequency_hz"] = (
-            max(unstable, key=lambda m: m.growth_rate_per_s).frequency_hz if unstable else 0.0
-        )
-        eq = analysis.equilibrium
-        out["normal_force_n"] = eq.normal_force_n
-        out["contact_length_m"] = eq.contact_length_m
-        out["max_pressure_pa"] = eq.max_pressure_pa
+        params = self._params
+        assert params is not None
+        frequency = modes.frequency_hz[0].tolist()
+        growth = modes.growth_rate_per_s[0].tolist()
+        damping = modes.damping_ratio[0].tolist()
+        unstable = modes.unstable[0].tolist()
+        for k in range(3):
+            out[f"mode{k + 1}_frequency_hz"] = frequency[k]
+            out[f"mode{k + 1}_growth_rate_per_s"] = growth[k]
+            out[f"mode{k + 1}_damping_ratio"] = damping[k]
+        fastest = [k for k in range(3) if unstable[k]]
+        out["unstable"] = bool(fastest)
+        out["max_growth_rate_per_s"] = max(growth)
+        out["unstable_frequency_hz"] = frequency[max(fastest, key=lambda k: growth[k])] if fastest else 0.0
+        out["normal_force_n"] = float(eq.normal_force_n[0])
+        out["contact_length_m"] = float(eq.contact_columns(params)[0] * params.dx_m)
+        # analyse's max of E delta / t over the cells in contact, from each column's largest modulus
+        # (rounding is monotone: the same number without the nz x nx map)
+        q = eq.q[0]
+        start, stop = int(eq.start[0]), int(eq.stop[0])
+        delta = q[0] - q[1] - params.column_x_m[start:stop] * q[2]
+        closed = params.spring_columns[start:stop]
+        loads = self._column_max_pa[start:stop][closed] * delta[closed]
+        largest = float(loads.max()) if loads.size else 0.0
+        if stop - start < params.nx or not closed.all():
+            largest = max(largest, 0.0)  # an open cell's pressure is 0
+        out["max_pressure_pa"] = largest / params.pad_thickness_m
 
     def _write_response(self) -> None:
         system = self._system
