@@ -160,6 +160,8 @@ class SquealUnit:
         self._q_eq = np.zeros(3)  # static equilibrium of the current inputs
         self._eq: EquilibriumBatch | None = None  # the last analysis's equilibrium (the next one's first guess)
         self._column_max_pa = np.zeros(0)  # (nx,) largest cell modulus of each column (Pa)
+        self._column_x = np.zeros(0)  # (nx,) column centres (m)
+        self._springs = np.zeros(0, dtype=bool)  # (nx,) columns with springs
 
     # -- variable access ----------------------------------------------------------------
     @property
@@ -273,6 +275,7 @@ class SquealUnit:
         cells = homogeneous_field(params) if field is None else field
         self._system = TransientSystem(params, column_stiffness(params, cells))
         self._column_max_pa = cells.max(axis=0)
+        self._column_x, self._springs = params.column_x_m, params.spring_columns
         self._config = self._configuration()
         self._key = None
         self._eq = None
@@ -395,8 +398,8 @@ class SquealUnit:
         # (rounding is monotone: the same number without the nz x nx map)
         q = eq.q[0]
         start, stop = int(eq.start[0]), int(eq.stop[0])
-        delta = q[0] - q[1] - params.column_x_m[start:stop] * q[2]
-        closed = params.spring_columns[start:stop]
+        delta = q[0] - q[1] - self._column_x[start:stop] * q[2]
+        closed = self._springs[start:stop]
         loads = self._column_max_pa[start:stop][closed] * delta[closed]
         largest = float(loads.max()) if loads.size else 0.0
         if stop - start < params.nx or not closed.all():

@@ -293,7 +293,8 @@ class TransientSystem:
         self.columns = np.flatnonzero(springs)  # spring columns, leading edge first
         if self.columns.size == 0:
             raise InvalidParameterError("column_stiffness", "no column carries a spring")
-        self.x = params.column_x_m[self.columns]
+        self._x_all = params.column_x_m  # every column's x (the equilibrium's)
+        self.x = self._x_all[self.columns]
         self.k = k[self.columns]
         self.m = int(self.columns.size)
         zero = np.zeros(1)
@@ -372,41 +373,42 @@ class TransientSystem:
         stop_at_first_peak: bool = False,
     ) -> tuple[TransientState, bool]:
         """Propagate ``state`` to ``t_end`` with ``mu`` and ``u`` held; ``(state, stopped at the first peak)``."""
+        kernel = _kernel()
         tab = self.tables(mu, u)
         z = np.array(state.z, dtype=float)
         run = np.array([state.lo, state.hi], dtype=np.int64)
         clock = np.array([state.t_s])
         while True:
             if buffers is None:
-                status = _kernel().run_hold(
+                status = kernel.run_hold(
                     self.x, self._c0, self._c1, self._c2, self._sysv, mu, u, t_end, z, run, clock,
                     tab.have, tab.lam, tab.V, tab.Vinv, tab.zp, tab.s,
                     False, _NO_TIMES, _NO_Z, _NO_TIMES, _NO_INT, _NO_INT.copy(), False,
-                    _NO_TIMES, _NO_TIMES, _NO_INT.copy(), np.full(_kernel().N_STATS, math.inf), 0.0, False,
+                    _NO_TIMES, _NO_TIMES, _NO_INT.copy(), np.full(kernel.N_STATS, math.inf), 0.0, False,
                 )  # fmt: skip
             else:
                 b = buffers
-                status = _kernel().run_hold(
+                status = kernel.run_hold(
                     self.x, self._c0, self._c1, self._c2, self._sysv, mu, u, t_end, z, run, clock,
                     tab.have, tab.lam, tab.V, tab.Vinv, tab.zp, tab.s,
                     True, b.t, b.z, b.force, b.cols, b.next, last,
                     b.ext_t, b.ext_y, b.ext_n, b.stats, y_eq, stop_at_first_peak,
                 )  # fmt: skip
-            if status == _kernel().FULL:
+            if status == kernel.FULL:
                 assert buffers is not None
                 buffers.grow()
                 continue
             break
         lo, hi = int(run[0]), int(run[1])
-        if status == _kernel().SINGULAR:
+        if status == kernel.SINGULAR:
             raise SingularSystemError(
                 f"the linear piece with spring columns {lo}..{hi} of {self.m} in contact is singular or defective "
                 f"at mu = {mu:g} (t = {clock[0]:g} s): a transient needs both supports stiff where the pad may "
                 "separate, and no two modes exactly at their exceptional point (move mu or a damping ratio a little)"
             )
-        if status == _kernel().STUCK:
+        if status == kernel.STUCK:
             raise SingularSystemError(f"the transient is stuck at t = {clock[0]:g} s: a column cannot settle")
-        return TransientState(float(clock[0]), z, lo, hi), status == _kernel().STOPPED
+        return TransientState(float(clock[0]), z, lo, hi), status == kernel.STOPPED
 
     # -- equilibria ----------------------------------------------------------------------
     def _with_displacement(self, u: float) -> ModelParams:
@@ -441,7 +443,7 @@ class TransientSystem:
         if self._run_sums is None:
             k = self.k_full[None, :]
             self._run_sums = _RunSums(k * p.spring_columns if p.has_removed_columns else k, p.column_x_m)
-        x = p.column_x_m
+        x = self._x_all
         f = load_vector(p)
         rows = np.zeros(1, dtype=np.int64)
         mu_a = np.array([float(mu)])
