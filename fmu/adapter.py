@@ -355,8 +355,8 @@ class SquealUnit:
     def _relinearise(self) -> None:
         """Analyse the current inputs when they changed since the last analysis.
 
-        The numbers of :func:`squeal_model.analyse` (equilibrium, modes with vectors, pressure),
-        without its pressure map and per-mode objects, and with the equilibrium's active-set
+        The numbers of :func:`squeal_model.analyse` (equilibrium, modes, pressure), without its
+        pressure map, eigenvectors and per-mode objects, and with the equilibrium's active-set
         iteration started from the last analysis's run (the same consistent run, so the same
         numbers): a master that moves ``mu`` every step pays a 3 x 3 solve, not a cold solve.
         """
@@ -369,7 +369,9 @@ class SquealUnit:
         mu_value = non_negative_real("mu", mu, what="friction coefficient")
         eq = self._system.static_equilibrium(mu_value, u_value, near=self._eq)
         params = self._params
-        modes = complex_modes_batch(params, eq.stiffness, tolerance=self._tolerance, vectors=True)
+        # without vectors: LAPACK's eigenvalues are the same with or without them (the QR iteration on the
+        # active block is the same; tested against analyse, which asks for them, in the FMU tests)
+        modes = complex_modes_batch(params, eq.stiffness, tolerance=self._tolerance, vectors=False)
         if not self._nonlinear:
             self._A = state_matrix(params, eq.stiffness[0])
         self._key, self._eq = key, eq

@@ -16,7 +16,7 @@ import pytest
 
 import squeal_model.contact as contact
 from fmu.adapter import SquealUnit
-from squeal_model import analyse, analyse_many, make_params
+from squeal_model import analyse, analyse_many, make_params, sweep
 from squeal_model.transient import transient
 
 pytestmark = pytest.mark.fmu
@@ -127,3 +127,15 @@ def test_the_stepped_transient_is_squeal_transients(ramped: bool) -> None:
     assert error.max() <= 1e-6 * peak, error.max() / peak
     np.testing.assert_allclose(np.array(v)[:m], core.q_dot[:, 0], rtol=0, atol=1e-6 * core.peak_disc_velocity_m_per_s)
     assert core.min_contact_columns < core.equilibrium_contact_columns  # kinks were crossed
+
+
+def test_the_analysis_outputs_at_the_lock_in_windows_edges_are_analyses_numbers() -> None:
+    """Where two modes coalesce the eigenvalues are most sensitive: still the same numbers as analyse."""
+    windows = sweep(PAPER, np.round(np.arange(0.2, 0.45, 1e-3), 6)).lock_in
+    assert windows
+    mus = [w_edge + 1e-6 * k for w in windows for w_edge in (w.mu_start, w.mu_end) for k in range(-15, 16)]
+    unit = _unit(mus[0])
+    for k, mu in enumerate(mus):
+        unit.set("mu", float(mu))
+        unit.step(k * 1e-6, 1e-6)
+        assert {n: unit.get(n) for n in ANALYSIS_OUTPUTS} == _expected(analyse(PAPER, mu=float(mu))), mu
