@@ -1,6 +1,7 @@
 """Benchmark: the nonlinear transient (spec section 15) against the reference integrator, and a transient study point.
 
-Run: .venv/bin/python benchmarks/transient.py [--repeat N] [--samples N] [--skip-reference]
+Run: .venv/bin/python benchmarks/transient.py [--repeat 7] [--samples 1000] [--threads 2] [--skip-reference]
+     [--skip-study]
 
 1. A 25 ms transient of the ``paper`` pad at ``mu = 0.3`` at the default output rate, as
    ``squeal transient --mu 0.3 --duration-ms 25`` computes it (equilibrium, modes, the
@@ -10,9 +11,10 @@ Run: .venv/bin/python benchmarks/transient.py [--repeat N] [--samples N] [--skip
    numba's cache) is timed apart: the first call, and the median of ``--repeat`` calls.
    The issue-24 target: at least 100 times faster than the reference.
 2. A 1000-sample transient study point (``mu = 0.3``, sigma 500 MPa, patches 1.5 mm, each
-   sample to its first peak or 200 ms) on two threads. Target: 120 s.
+   sample to its first peak or 200 ms) on ``--threads`` threads. Target: 120 s of wall time.
 
-The machine is shared: the load average is printed before and after each part.
+The machine is shared: the load average is printed before and after each part, and the study
+CPU time (``time.process_time``, all threads) beside each wall time, and the speed-up in both.
 """
 
 from __future__ import annotations
@@ -68,46 +70,48 @@ def main() -> int:
     t0 = time.perf_counter()
     r = transient(params, mu=0.3, duration_s=duration)
     first = time.perf_counter() - t0
-    times = []
+    times, cpu_times = [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = transient(params, mu=0.3, duration_s=duration)
         times.append(time.perf_counter() - t0)
-    ours = statistics.median(times)
+        cpu_times.append(time.process_time() - c0)
+    ours, ours_cpu = statistics.median(times), statistics.median(cpu_times)
     print(
         f"transient 25 ms at {DEFAULT_OUTPUT_RATE_HZ:g} Hz ({r.t_s.size} samples): first call {first:.3f} s "
         f"(loads the compiled loop), median of {args.repeat} {ours * 1e3:.1f} ms "
-        f"(min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})"
+        f"(min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f}); CPU median {ours_cpu * 1e3:.1f} ms"
     )
     if not args.skip_reference:
         k = sm.column_stiffness(params, sm.homogeneous_field(params))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         eq = sm.analyse(params, mu=0.3)
         q0 = eq.equilibrium.q.copy()
         q0[0] += 1e-9
         ref = reference_transient(params, k, eq.equilibrium.q, q0, r.t_s, mu=0.3)
-        reference = time.perf_counter() - t0
+        reference, reference_cpu = time.perf_counter() - t0, time.process_time() - c0
         until = r.t_s <= r.first_peak_time_s
         error = np.abs(ref[until, 0] - r.q[until, 0]).max() / r.first_peak_disc_displacement_m
         print(
-            f"reference DOP853 rtol 1e-10: {reference:.2f} s; disc displacement until the first peak within {error:.1e}"
+            f"reference DOP853 rtol 1e-10: {reference:.2f} s ({reference_cpu:.2f} s CPU); disc displacement until the "
+            f"first peak within {error:.1e}"
         )
         ratio = reference / ours
         print(
             f"speed-up {ratio:.0f}x (target {SPEED_TARGET:.0f}x: {'met' if ratio >= SPEED_TARGET else 'NOT met'}); "
-            f"with the first call {reference / first:.0f}x"
+            f"with the first call {reference / first:.0f}x; in CPU time {reference_cpu / ours_cpu:.0f}x"
         )
         print(f"load average after part 1: {_load()}")
 
     if not args.skip_study:
         point = sm.StudyPoint(mu=0.3, sigma_pa=500e6, patch_m=1.5e-3, n_samples=args.samples, seed=1)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         study = run_transient_study(params, point, max_duration_s=0.2, threads=args.threads)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         d = study.to_dict()
         t = d["transient"]
         print(
-            f"transient study {args.samples} samples on {args.threads} threads: {wall:.1f} s "
+            f"transient study {args.samples} samples on {args.threads} threads: {wall:.1f} s ({cpu:.1f} s CPU) "
             f"(target {STUDY_TARGET_S:.0f} s: {'met' if wall <= STUDY_TARGET_S else 'NOT met'}); "
             f"unstable {d['unstable']}, audible {t['audible']}, unstable quiet {t['unstable_quiet']}, "
             f"unsaturated {t['unstable_unsaturated']}, stable audible {t['stable_audible']}"

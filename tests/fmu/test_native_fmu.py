@@ -24,8 +24,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu.adapter import SquealUnit
-from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler
-from fmu.variables import BASE_VARIABLES, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, value_references
+from fmu.native.build import MODEL_IDENTIFIER, build_native_fmus, linux_compiler, source_files
+from fmu.variables import ALL_OUTPUTS, FMI3_ARRAYS, OUTPUTS, TRANSIENT_VARIABLES, VARIABLES
 from squeal_model import SquealError, column_stiffness, make_params
 
 from .c_harness import ExtractedFmu, run_harness
@@ -43,8 +43,8 @@ SMALL = {"nx": 30, "nz": 20}
 ANALYSIS = [v.name for v in OUTPUTS if v.kind == "Real" and not v.name.endswith(("_m", "_rad"))]
 ANALYSIS += ["contact_length_m"]
 RESPONSE = ("disc_displacement_m", "pad_displacement_m", "pad_rotation_rad")
-REAL_OUTPUTS = [v.name for v in OUTPUTS if v.kind == "Real"]
-_TRANSIENT = frozenset(v.name for v in TRANSIENT_VARIABLES)
+REAL_OUTPUTS = [v.name for v in ALL_OUTPUTS if v.kind == "Real"]
+INT_OUTPUTS = [v.name for v in ALL_OUTPUTS if v.kind == "Integer"]
 
 
 @pytest.fixture(scope="module")
@@ -109,19 +109,27 @@ def test_linux_binary_needs_no_python(native_unzipped: dict[int, Path], version:
 
 def test_fmu_carries_sources_and_build_description(native_paths: dict[int, Path], version: int, tmp_path: Path) -> None:
     names = set(zipfile.ZipFile(native_paths[version]).namelist())
-    sources = {"sources/squeal_fmu.c", "sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
+    # the Reference-FMUs layout: the physics, the field reader, the shared instance layer, this version's entry points
+    layout = {"model.c", "model.h", "field.c", "field.h", "instance.c", "instance.h", f"fmi{version}.c"}
+    sources = {f"sources/{n}" for n in layout} | {"sources/squeal_fmu_vars.h", "sources/buildDescription.xml"}
     headers = {f"sources/fmi{version}Functions.h", f"sources/fmi{version}FunctionTypes.h"}
     assert sources | headers <= names
+    assert f"sources/fmi{5 - version}.c" not in names
     # a tool can rebuild the binary from sources/ alone, with the flags of buildDescription.xml
     zipfile.ZipFile(native_paths[version]).extractall(tmp_path)
     build = ElementTree.parse(tmp_path / "sources" / "buildDescription.xml").getroot()
     files = [f.attrib["name"] for f in build.iter("SourceFile")]
-    assert files == ["squeal_fmu.c"]
+    assert files == [p.name for p in source_files(version)]
+    assert {n for n in layout if n.endswith(".c")} <= set(files)
+    assert sorted(n.removeprefix("sources/") for n in names if n.startswith("sources/") and n.endswith(".c")) == files
+    if version == 2:
+        description = ElementTree.parse(tmp_path / "modelDescription.xml").getroot()
+        assert [f.attrib["name"] for f in description.iter("File")] == files
     out = tmp_path / "rebuilt.so"
     cc = linux_compiler()
     assert cc is not None
     cmd = [cc, "-std=c99", "-shared", "-fPIC", "-ffp-contract=off", "-I", str(tmp_path / "sources")]
-    subprocess.run([*cmd, str(tmp_path / "sources" / files[0]), "-o", str(out), "-lm"], check=True)
+    subprocess.run([*cmd, *(str(tmp_path / "sources" / f) for f in files), "-o", str(out), "-lm"], check=True)
     assert out.stat().st_size > 0
 
 
@@ -149,14 +157,12 @@ def test_variables_are_those_of_the_pythonfmu_fmu(
 ) -> None:
     """Same names, value references, causalities, variabilities, types (and dimensions) as pythonfmu's."""
     native, python = _variables(native_unzipped[version]), _variables(unzipped[version])
-    # the native FMUs have the linearised response only: the nonlinear transient's variables are not theirs yet
-    python = {n: a for n, a in python.items() if n not in _TRANSIENT}
     assert list(native) == list(python)
     keys = ("valueReference", "causality", "variability", "type", "dims")
     for name, attrs in python.items():
         assert {k: native[name].get(k) for k in keys} == {k: attrs.get(k) for k in keys}, name
     # units and limits from fmu/variables.py on every variable that has them
-    specs = {v.name: v for v in (*BASE_VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
+    specs = {v.name: v for v in (*VARIABLES, *(FMI3_ARRAYS if version == 3 else ()))}
     for name, spec in specs.items():
         attrs = native[name]
         if spec.unit and spec.kind == "Real":
@@ -183,14 +189,11 @@ def test_units_experiment_and_structure_are_those_of_the_pythonfmu_fmu(
     native_unzipped: dict[int, Path], unzipped: dict[int, Path], version: int
 ) -> None:
     native, python = _structure(native_unzipped[version]), _structure(unzipped[version])
-    transient_units = {v.unit for v in TRANSIENT_VARIABLES} - {v.unit for v in BASE_VARIABLES}
-    assert native["units"] == {u: d for u, d in python["units"].items() if u not in transient_units}
+    assert native["units"] == python["units"]
     assert {k: float(v) for k, v in native["experiment"].items()} == {
         k: float(v) for k, v in python["experiment"].items()
     }
-    vr = value_references(version)
-    transient = {str(vr[n] + (1 if version == 2 else 0)) for n in _TRANSIENT}  # FMI 2.0: 1-based indices
-    assert native["outputs"] == {o for o in python["outputs"] if o[1] not in transient}
+    assert native["outputs"] == python["outputs"]
 
 
 def test_model_description_has_units_experiment_and_no_feedthrough(
@@ -198,7 +201,7 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
 ) -> None:
     root = ElementTree.parse(native_unzipped[version] / "modelDescription.xml").getroot()
     units = {u.attrib["name"] for u in root.iter("Unit")}
-    assert {v.unit for v in BASE_VARIABLES if v.unit} <= units
+    assert {v.unit for v in VARIABLES if v.unit} <= units
     assert root.find("DefaultExperiment") is not None
     cs = root.find("CoSimulation")
     assert cs is not None and cs.attrib["modelIdentifier"] == MODEL_IDENTIFIER
@@ -208,7 +211,7 @@ def test_model_description_has_units_experiment_and_no_feedthrough(
     outputs = root.find("ModelStructure/Outputs") if version == 2 else root.find("ModelStructure")
     assert outputs is not None
     deps = [e.attrib.get("dependencies") for e in outputs.iter(tag)]
-    assert len(deps) == len(OUTPUTS) and all(d == "" for d in deps)
+    assert len(deps) == len(ALL_OUTPUTS) and all(d == "" for d in deps)
 
 
 # -- outputs and time response against the core -------------------------------------------------
@@ -226,9 +229,12 @@ def test_outputs_follow_mu_and_u_as_the_core(native: Driver, geometry: dict[str,
         assert_outputs(native, expected(params.with_displacement(u), mu), f"mu = {mu}, u = {u}")
 
 
+TRANSIENT_OUTPUTS = tuple(v.name for v in TRANSIENT_VARIABLES if v.causality == "output")
+
+
 def _adapter_run(values: dict[str, Any], schedule: list[tuple[float, float]], fmi3: bool) -> list[dict[str, Any]]:
     unit = SquealUnit(fmi3=fmi3)
-    for name, value in {**values, "response_model": "linear"}.items():  # the native FMUs' response so far
+    for name, value in values.items():
         unit.set(name, value)
     unit.initialise()
     rows, t = [], 0.0
@@ -236,13 +242,14 @@ def _adapter_run(values: dict[str, Any], schedule: list[tuple[float, float]], fm
         unit.set("mu", mu)
         unit.step(t, dt)
         t += dt
-        rows.append({n: unit.get(n) for n in (*RESPONSE, "response_saturated")})
+        rows.append({n: unit.get(n) for n in (*RESPONSE, *TRANSIENT_OUTPUTS, "response_saturated")})
     return rows
 
 
 SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.6, 2e-5)] * 30
 
 
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
 @pytest.mark.parametrize(
     "values",
     [
@@ -250,21 +257,36 @@ SCHEDULE = [(0.25, 1e-5)] * 40 + [(0.3, 1e-5)] * 200 + [(0.3, 3e-5)] * 50 + [(0.
         {**SMALL, "response_limit_m": 2e-6},
         {**SMALL, "disc_damping_ratio": 0.01, "pad_damping_ratio": 0.005},
         {**SMALL, "chamfer_leading_m": 3e-3, "slot_width_m": 2e-3, "slot_position_m": 4e-3},
+        {**SMALL, "initial_disc_displacement_m": 5e-6},
     ],
-    ids=["undamped", "saturated", "damped", "chamfer-slot"],
+    ids=["undamped", "saturated", "damped", "chamfer-slot", "separating"],
 )
-def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any]) -> None:
+def test_time_response_matches_the_pythonfmu_unit(native: Driver, values: dict[str, Any], model: str) -> None:
+    """Both responses, step by step: the linear one to 1e-9 relative, the nonlinear one to 1e-9 of its amplitude.
+
+    From the default 1e-6 m the nonlinear response opens columns and separates the pad at times.
+    """
+    values = {**values, "response_model": model}
     want = _adapter_run(values, SCHEDULE, native.version == 3)
     native.start(**values)
+    scale = {n: 1e-300 for n in (*RESPONSE, *TRANSIENT_OUTPUTS)}
+    if model == "nonlinear":  # kinks: each quantity judged on the size of its own motion
+        scale = {n: max(abs(float(r[n])) for r in want) for n in scale}
     t = 0.0
     for (mu, dt), row in zip(SCHEDULE, want, strict=True):
         native.set("mu", mu)
         native.step(t, dt)
         t += dt
-        for name in RESPONSE:
-            assert close(native.get(name), row[name], scale=1e-300), (t, name, native.get(name), row[name])
+        for name in (*RESPONSE, *TRANSIENT_OUTPUTS):
+            got = native.get(name)
+            assert close(got, row[name], scale=scale[name]), (t, name, got, row[name])
         assert native.get("response_saturated") == row["response_saturated"]
-    assert want[-1]["response_saturated"] == ("response_limit_m" in values)
+    assert want[-1]["response_saturated"] == ("response_limit_m" in values and model == "linear")
+    if model == "nonlinear":
+        columns = {r["contact_columns"] for r in want}
+        assert len(columns) > 2 and min(columns) < SMALL["nx"]  # columns opened and closed
+        if "initial_disc_displacement_m" in values:
+            assert 0 in columns  # the pad left the disc: no column in contact, then contact again
 
 
 def test_fmi3_cell_field_array_matches_the_core(native_unzipped: dict[int, Path]) -> None:
@@ -447,7 +469,7 @@ def _trace(d: Driver, t0: float, n: int) -> list[list[float]]:
     for i in range(n):
         d.set("mu", 0.25 + 0.01 * (i % 7))
         d.step(t0 + i * 1e-5, 1e-5)
-        rows.append([d.get(name) for name in REAL_OUTPUTS])
+        rows.append([d.get(name) for name in (*REAL_OUTPUTS, *INT_OUTPUTS)])
     return rows
 
 
