@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import gc
 import logging
 import threading
@@ -19,6 +20,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import Request
 from starlette.routing import Match
@@ -193,6 +195,66 @@ class _BodyChecks:
         await self.app(scope, checked, send)
 
 
+@dataclasses.dataclass(frozen=True)
+class _RouteName:
+    """What the latency histogram reads of a route: its path template."""
+
+    path: str
+
+
+_STATUS_ROUTE = _RouteName("/v1/studies/{study_id}")
+
+
+class _StatusPolls:
+    """Answer ``GET /v1/studies/{id}``, the route every client polls, without FastAPI's routing.
+
+    Under load the time of a status poll went to the framework, not to its work (a snapshot read
+    and its JSON rendered once per snapshot, :class:`.jobs.reads.StudyReads`): matching the path
+    against every route in turn, the exception and dependency layers, building a ``Request``. This
+    middleware, behind the key check, answers exactly what the route does (``200`` with the
+    study, ``404``, ``503`` when the database is away) and names the route in ``scope`` for the
+    latency histogram. Anything else (another method, a body, a ``root_path``) goes the usual way.
+    """
+
+    _PREFIX = "/v1/studies/"
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path: str = scope.get("path", "")
+        if (
+            scope["type"] != "http"
+            or scope["method"] != "GET"
+            or not path.startswith(self._PREFIX)
+            or "/" in path[len(self._PREFIX) :]
+            or len(path) == len(self._PREFIX)
+            or scope.get("root_path")
+            or any(k == b"content-length" or k == b"transfer-encoding" for k, _ in scope["headers"])
+        ):
+            await self.app(scope, receive, send)
+            return
+        state = scope["app"].state
+        scope["route"] = _STATUS_ROUTE
+        study_id = path[len(self._PREFIX) :]
+        key = scope["state"]["api_key"]
+        reads: StudyReads = state.reads
+        try:
+            study = await reads.get(study_id)
+        except DATABASE_ERRORS as exc:
+            error = database_unavailable(exc)
+            response: Response = JSONResponse(
+                {"detail": error.detail}, status_code=error.status_code, headers=error.headers
+            )
+        else:
+            if study is None or study.key_id != key.id:
+                response = JSONResponse({"detail": f"no study {study_id!r} for this API key"}, status_code=404)
+            else:
+                body = reads.rendered(study, lambda s: studies.study_public(s).model_dump_json())
+                response = Response(body, media_type="application/json")
+        await response(scope, receive, send)
+
+
 async def _no_receive() -> Message:
     return {"type": "http.disconnect"}
 
@@ -205,6 +267,7 @@ class _Latency:
 
     def __init__(self, app: ASGIApp, metrics: ServiceMetrics) -> None:
         self.app, self.metrics = app, metrics
+        self._children: dict[tuple[str, str, str], Any] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -227,7 +290,11 @@ class _Latency:
             # bounded labels: any method outside HTTP's own is "other", any path outside the routes "unmatched"
             method = scope["method"] if scope["method"] in _HTTP_METHODS else "other"
             status_label = str(status) if 100 <= status <= 599 else "other"
-            self.metrics.latency.labels(method, path, status_label).observe(time.perf_counter() - start)
+            labels = (method, path, status_label)
+            child = self._children.get(labels)
+            if child is None:  # bounded: HTTP's methods x the routes x the status codes
+                child = self._children[labels] = self.metrics.latency.labels(*labels)
+            child.observe(time.perf_counter() - start)
 
 
 def _allowed_methods(app: FastAPI, scope: Scope) -> list[str]:
@@ -322,6 +389,23 @@ def _offline_docs(app: FastAPI) -> None:
         )
 
 
+def _warm_routes(routes: Any) -> None:
+    """Build FastAPI's per-route state of every included router now, before the first request.
+
+    FastAPI builds it lazily, for all the routes of a router at the first request that reaches
+    that router: 170 ms with the GIL held on the 2-core machine (pydantic schemas of every route),
+    a stall of every request under way, at the first sweep, list or ``/metrics`` after a start.
+    Uses FastAPI's lazily built lists where this version has them; a no-op otherwise.
+    """
+    for route in routes:
+        candidates = getattr(route, "effective_candidates", None)
+        if callable(candidates):
+            _warm_routes(candidates())
+            low_priority = getattr(route, "effective_low_priority_routes", None)
+            if callable(low_priority):
+                low_priority()
+
+
 def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> FastAPI:
     """Build the service.
 
@@ -372,6 +456,8 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
             app.state.uq = UQDriver(sessions, runner)
             await manager.start()
             await app.state.uq.start()
+            _warm_routes(app.router.routes)
+            await run_in_threadpool(lambda: None)  # anyio's thread machinery is imported at its first use
             if freeze_gc:
                 gc.collect()
                 gc.freeze()
@@ -442,6 +528,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
 
     app.add_middleware(_BodyChecks)
     app.add_middleware(_BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(_StatusPolls)
     app.add_middleware(_Authenticate)
     app.add_middleware(_Latency, metrics=metrics)
     app.state.settings = settings

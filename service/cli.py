@@ -173,6 +173,19 @@ def _create_key(settings: Settings, name: str) -> str:
     return key
 
 
+def http_stack() -> tuple[str, str]:
+    """The HTTP implementation and event loop of uvicorn: ``httptools`` and ``uvloop`` when installed.
+
+    Both are dependencies of the service; without them uvicorn falls back to ``h11`` (a pure-Python
+    parser, which under load took much of each status poll's time) and asyncio's own loop.
+    """
+    import importlib.util
+
+    http = "httptools" if importlib.util.find_spec("httptools") is not None else "h11"
+    loop = "uvloop" if importlib.util.find_spec("uvloop") is not None else "asyncio"
+    return http, loop
+
+
 def _serve(settings: Settings) -> None:
     import logging.config
 
@@ -201,6 +214,7 @@ def _serve(settings: Settings) -> None:
     # lifespan kills the workers (their work is abandoned; unstored chunks are recomputed at the next
     # start), so that the whole exit stays within the timeout.
     graceful = max(0.5, settings.shutdown_timeout_s - 3.0)
+    http, loop = http_stack()
     config = uvicorn.Config(
         app,
         host=settings.host,
@@ -208,6 +222,8 @@ def _serve(settings: Settings) -> None:
         log_level=settings.log_level,
         log_config=logging_config(settings.log_level, settings.log_format),
         timeout_graceful_shutdown=graceful,  # type: ignore[arg-type]  # a float works; the hint says int
+        http=http,
+        loop=loop,
     )
     _Server(config).run()
 
