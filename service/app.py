@@ -441,6 +441,7 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
                 sessions,
                 runner,
                 on_write=reads.refresh,
+                save_chunks_with=reads.save_chunks,
                 sync_limit=settings.sync_limit(),
                 sync_timeout_s=settings.sync_timeout_s,
             )

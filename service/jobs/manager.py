@@ -224,6 +224,10 @@ class JobManager:
     on_write
         Called with a study's id on the database thread after each committed write of that study
         (the app refreshes its status snapshot).
+    save_chunks_with
+        Runs each transaction that stores chunks, given it and the ``(point index, samples)`` of
+        the chunks of each study, and keeps the status snapshots (:meth:`.reads.StudyReads.save_chunks`);
+        ``on_write`` is called after those transactions when it is ``None``.
     """
 
     def __init__(
@@ -232,6 +236,7 @@ class JobManager:
         runner: Runner,
         *,
         on_write: Callable[[str], None] | None = None,
+        save_chunks_with: Callable[[Callable[[], set[str]], dict[str, list[tuple[int, int]]]], set[str]] | None = None,
         sync_limit: int = 1,
         sync_timeout_s: float = 120.0,
         db_retry_s: float = 600.0,
@@ -240,6 +245,7 @@ class JobManager:
         self.runner = runner
         self.sync = SyncWork(runner, limit=sync_limit, timeout_s=sync_timeout_s)
         self._on_write = on_write
+        self._save_chunks_with = save_chunks_with
         self._slots: dict[int, _Slots] = {}  # per API key: one key's studies cannot take every slot
         self._stopping = False
         self._tasks: dict[str, asyncio.Task[None]] = {}
@@ -314,6 +320,11 @@ class JobManager:
             self._written(study_id)
 
     def _save_chunks(self, chunks: list[store.ChunkData]) -> set[str]:
+        if self._save_chunks_with is not None:
+            added: dict[str, list[tuple[int, int]]] = {}
+            for c in chunks:
+                added.setdefault(c.study_id, []).append((c.point_index, c.stop - c.start))
+            return self._save_chunks_with(lambda: store.save_chunks(self._sessions, chunks), added)
         try:
             return store.save_chunks(self._sessions, chunks)
         finally:

@@ -8,6 +8,9 @@ the request. :class:`StudyReads` therefore keeps the latest snapshot of each stu
   has committed (the job manager refreshes it on its database thread; routes that
   write drop it before they answer), so a client always sees what was committed
   before it asked, including its own cancellation;
+- a transaction that stores chunks changes only a running study's sample counts, so the snapshot
+  taken before it plus those chunks is the committed row (:meth:`StudyReads.save_chunks`): no read
+  after each chunk, unless something else wrote the study meanwhile;
 - a missing snapshot is read once for all the requests that arrive before that read
   begins (they share it), on a thread of its own;
 - a snapshot older than ``max_age_s`` is read again, which bounds how stale an answer
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
@@ -99,6 +103,67 @@ class StudyReads:
         record = store.read_study(self._sessions, study_id)
         self._store(study_id, generation, record)
 
+    def save_chunks(self, save: Callable[[], set[str]], added: dict[str, list[tuple[int, int]]]) -> set[str]:
+        """``save()``, a transaction that stores chunks, and then the new snapshot of each of their studies.
+
+        ``added[study_id]`` lists ``(point index, samples)`` of the chunks of each study; ``save``
+        returns the studies whose chunks it stored (blocking: call it on a worker thread). Storing
+        chunks only adds to a running study's ``done_samples`` and to its points' stored samples
+        (``partial``), so the snapshot taken before the transaction plus the chunks is the row as
+        committed: no read after each commit (a read per chunk was most of the database thread's
+        time while a study ran). That holds when nothing else wrote the study meanwhile (its
+        generation is still the one noted before the transaction), and the snapshot keeps the
+        time it was read, so it is still read again after ``max_age_s``; in any other case the
+        study is read again as by :meth:`refresh`.
+        """
+        with self._lock:
+            before = {sid: (self._snapshots.get(sid), self._bump(sid, keep=True)) for sid in added}
+        stored: set[str] = set()
+        try:
+            stored = save()
+        finally:
+            for sid, (cached, generation) in before.items():
+                if sid in stored and self._add_samples(sid, cached, generation, added[sid]):
+                    continue
+                try:
+                    self.refresh(sid)
+                except Exception:
+                    self.invalidate(sid)  # read at the next request
+                    if sid in stored:
+                        raise
+        return stored
+
+    def _add_samples(
+        self,
+        study_id: str,
+        cached: tuple[float, store.StudyRecord | None] | None,
+        generation: int,
+        added: list[tuple[int, int]],
+    ) -> bool:
+        """Store ``cached`` with ``added`` samples if nothing else wrote the study since ``generation``."""
+        if cached is None:
+            return False
+        read_at, record = cached
+        if record is None or record.status != "running":
+            return False
+        with self._lock:
+            if self._generation(study_id) != generation or time.monotonic() - read_at > self._max_age:
+                return False
+            partial = dict(record.partial)
+            for index, n in added:
+                partial[index] = partial.get(index, 0) + n
+            updated = dataclasses.replace(
+                record,
+                done_samples=record.done_samples + sum(n for _, n in added),
+                partial=tuple(sorted(partial.items())),
+            )
+            self._bump(study_id)  # reads begun before are older than this snapshot: they do not store
+            if len(self._snapshots) >= self._max_entries:
+                self._empty()
+                return True
+            self._snapshots[study_id] = (read_at, updated)
+            return True
+
     def close(self) -> None:
         """Stop the reader thread."""
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -106,10 +171,11 @@ class StudyReads:
     def _generation(self, study_id: str) -> int:
         return self._generations.get(study_id, self._floor)
 
-    def _bump(self, study_id: str) -> int:
+    def _bump(self, study_id: str, *, keep: bool = False) -> int:
         if len(self._generations) >= self._max_entries:
             self._empty()
-        self._snapshots.pop(study_id, None)
+        if not keep:  # ``keep``: a write begins; what it will commit is not visible yet
+            self._snapshots.pop(study_id, None)
         self._counter += 1
         self._generations[study_id] = self._counter
         return self._counter

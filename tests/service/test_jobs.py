@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -123,6 +124,73 @@ async def test_a_read_overtaken_by_a_write_is_not_kept_and_waiting_requests_shar
     finally:
         for _, release in stalls.values():
             release.set()
+        reads.close()
+
+
+async def test_stored_chunks_update_the_snapshot_without_a_read(
+    sessions: store.Sessions, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    real_read = store.read_study
+    calls = 0
+
+    def counted_read(s: store.Sessions, study_id: str) -> store.StudyRecord | None:
+        nonlocal calls
+        calls += 1
+        return real_read(s, study_id)
+
+    monkeypatch.setattr(store, "read_study", counted_read)
+    try:
+        assert (await reads.get(sid)).done_samples == 0  # type: ignore[union-attr]
+        assert calls == 1
+        # two chunks of point 0 in one transaction, then one more: the snapshot is the row as committed
+        for chunks in (
+            [store.ChunkData(sid, 0, 0, 1024, b"a"), store.ChunkData(sid, 0, 1024, 2048, b"b")],
+            [store.ChunkData(sid, 1, 0, 1024, b"c")],
+        ):
+            added = {sid: [(c.point_index, c.stop - c.start) for c in chunks]}
+            save = functools.partial(store.save_chunks, sessions, chunks)
+            assert await asyncio.to_thread(reads.save_chunks, save, added) == {sid}
+        snapshot = await reads.get(sid)
+        assert calls == 1  # no read after the commit
+        assert snapshot == real_read(sessions, sid)
+        assert snapshot is not None and snapshot.done_samples == 3072 and snapshot.partial == ((0, 2048), (1, 1024))
+    finally:
+        reads.close()
+
+
+async def test_chunk_snapshots_fall_back_to_a_read_when_the_study_was_written_meanwhile(
+    sessions: store.Sessions,
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    try:
+        assert (await reads.get(sid)).status == "running"  # type: ignore[union-attr]
+        chunk = store.ChunkData(sid, 0, 0, 1024, b"a")
+
+        def save_while_cancelled() -> set[str]:
+            stored = store.save_chunks(sessions, [chunk])
+            # another write of the study, reported while the chunk's transaction was under way
+            key_id = store.read_study(sessions, sid).key_id  # type: ignore[union-attr]
+            store.cancel_study(sessions, sid, key_id)
+            reads.invalidate(sid)
+            return stored
+
+        await asyncio.to_thread(reads.save_chunks, save_while_cancelled, {sid: [(0, 1024)]})
+        snapshot = await reads.get(sid)
+        assert snapshot == store.read_study(sessions, sid)
+        assert snapshot is not None and snapshot.status == "cancelled" and snapshot.done_samples == 1024
+        # chunks of a study that is not running are not stored, and its snapshot stays the row
+        late = store.ChunkData(sid, 0, 1024, 2048, b"b")
+        stored = await asyncio.to_thread(
+            reads.save_chunks, lambda: store.save_chunks(sessions, [late]), {sid: [(0, 1024)]}
+        )
+        assert stored == set()
+        assert await reads.get(sid) == store.read_study(sessions, sid)
+    finally:
         reads.close()
 
 
