@@ -112,9 +112,9 @@ class StudyReads:
         (``partial``), so the snapshot taken before the transaction plus the chunks is the row as
         committed: no read after each commit (a read per chunk was most of the database thread's
         time while a study ran). That holds when nothing else wrote the study meanwhile (its
-        generation is still the one noted before the transaction), and the snapshot keeps the
-        time it was read, so it is still read again after ``max_age_s``; in any other case the
-        study is read again as by :meth:`refresh`.
+        generation is still the one noted before the transaction) and the snapshot is younger than
+        half ``max_age_s`` (it keeps the time it was read: the bound on how stale another process's
+        writes can be stays); in any other case the study is read again as by :meth:`refresh`.
         """
         with self._lock:
             before = {sid: (self._snapshots.get(sid), self._bump(sid, keep=True)) for sid in added}
@@ -147,7 +147,8 @@ class StudyReads:
         if record is None or record.status != "running":
             return False
         with self._lock:
-            if self._generation(study_id) != generation or time.monotonic() - read_at > self._max_age:
+            # past half its age the snapshot is read again here, so that polls do not find it expired
+            if self._generation(study_id) != generation or time.monotonic() - read_at > self._max_age / 2:
                 return False
             partial = dict(record.partial)
             for index, n in added:

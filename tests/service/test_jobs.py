@@ -161,6 +161,31 @@ async def test_stored_chunks_update_the_snapshot_without_a_read(
         reads.close()
 
 
+async def test_an_aging_snapshot_is_read_again_at_a_chunk_commit(
+    sessions: store.Sessions, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=0.0)  # every snapshot is past half its age at once
+    real_read = store.read_study
+    calls = 0
+
+    def counted_read(s: store.Sessions, study_id: str) -> store.StudyRecord | None:
+        nonlocal calls
+        calls += 1
+        return real_read(s, study_id)
+
+    monkeypatch.setattr(store, "read_study", counted_read)
+    try:
+        await reads.get(sid)
+        chunk = store.ChunkData(sid, 0, 0, 1024, b"a")
+        save = functools.partial(store.save_chunks, sessions, [chunk])
+        assert await asyncio.to_thread(reads.save_chunks, save, {sid: [(0, 1024)]}) == {sid}
+        assert calls == 2  # read on the database thread after the commit, not on the next poll's
+    finally:
+        reads.close()
+
+
 async def test_chunk_snapshots_fall_back_to_a_read_when_the_study_was_written_meanwhile(
     sessions: store.Sessions,
 ) -> None:
