@@ -161,6 +161,21 @@ def _stats(latencies: list[float], errors: int) -> dict[str, Any]:
     }
 
 
+#: A process that only sleeps 5 ms at a time, beside the service: how late it wakes up is the machine's
+#: own scheduling delay (other jobs' load), which every process on it, the service and the clients too, meets.
+_CANARY = """
+import json, sys, time
+stop, late = time.perf_counter() + float(sys.argv[1]), []
+while time.perf_counter() < stop:
+    t0 = time.perf_counter()
+    time.sleep(0.005)
+    over = time.perf_counter() - t0 - 0.005
+    if over > 0.03:
+        late.append((t0, over))
+print(json.dumps(late))
+"""
+
+
 def _cpu_s(pid: int) -> float:
     """User + system CPU time of process ``pid`` (all its threads; not its children) in seconds."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -220,6 +235,9 @@ def run_once(args: argparse.Namespace, code_env: dict[str, str] | None = None) -
                 time.sleep(0.2)
             poll = poll_raw if args.client == "raw" else poll_httpx
             started: list[float] = []
+            canary = subprocess.Popen(
+                [sys.executable, "-c", _CANARY, str(args.duration)], stdout=subprocess.PIPE, text=True
+            )
             load0, cpu0, server_cpu0 = os.getloadavg()[0], time.process_time(), _cpu_s(server.proc.pid)
             t_start = time.perf_counter()
 
@@ -234,6 +252,7 @@ def run_once(args: argparse.Namespace, code_env: dict[str, str] | None = None) -
             client_cpu = time.process_time() - cpu0
             server_cpu = _cpu_s(server.proc.pid) - server_cpu0
             load1 = os.getloadavg()[0]
+            stalls = json.loads(canary.communicate(timeout=60)[0])
             status = httpx.get(f"{server.url}/v1/studies/{sid}", headers=headers).json()
             httpx.delete(f"{server.url}/v1/studies/{sid}", headers=headers)
     a = np.array(lat) * 1e3
@@ -250,6 +269,10 @@ def run_once(args: argparse.Namespace, code_env: dict[str, str] | None = None) -
         "load_average_1min_before_after": [round(load0, 2), round(load1, 2)],
         # when the slowest polls began (s after the start): stalls at one time, or spread out
         "slowest_10_at_s": sorted(round(started[i] - t_start, 2) for i in np.argsort(a)[-10:]),
+        # (s after the start, ms) of the 5 longest oversleeps (> 30 ms) of an idle process beside the service
+        "idle_process_late_ms": sorted(
+            (round(t - t_start, 2), round(1e3 * over)) for t, over in sorted(stalls, key=lambda x: -x[1])[:5]
+        ),
         "study_status_at_end": status["status"],
         "study_samples_done_at_end": status["progress"]["done"],
     }

@@ -39,7 +39,7 @@ from . import store
 from .runners import Runner
 from .specs import study_point
 from .sync import SyncWork
-from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
+from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks
 from .transient_tasks import summarise_transient_chunk_file, summarise_transient_chunks, transient_sample_chunk
 
 __all__ = ["JobManager", "error_message"]
@@ -507,18 +507,16 @@ class JobManager:
         field: tuple[Any, StudyPoint] | None = None,
         transient: dict[str, float] | None = None,
     ) -> None:
-        chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
-        if sum(c.stop - c.start for c in chunks) != n_samples:
-            raise RuntimeError(f"grid point {index}: the stored chunks do not cover its {n_samples} samples")
-        encoded = [(c.start, c.stop, c.data) for c in chunks]
-        del chunks
+        uncovered = f"grid point {index}: the stored chunks do not cover its {n_samples} samples"
         if self.runner.shares_files:
-            # Pickling megabytes would hold the interpreter lock (and stall every request) for tens of ms.
+            # Pickling megabytes would hold the interpreter lock (and stall every request) for tens of ms;
+            # the database thread streams the chunks into a file that the worker reads.
             fd, path = tempfile.mkstemp(prefix="squeal-point-", suffix=".chunks")
             os.close(fd)
             try:
-                layout = await asyncio.to_thread(write_chunk_file, path, encoded)
-                del encoded
+                layout = await self._db(store.write_point_file, self._sessions, study_id, index, path)
+                if sum(b - a for a, b, _ in layout) != n_samples:
+                    raise RuntimeError(uncovered)
                 if transient is not None:
                     fut = self.runner.submit_for(owner, summarise_transient_chunk_file, path, layout, **transient)
                 else:
@@ -528,6 +526,11 @@ class JobManager:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
+            chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
+            if sum(c.stop - c.start for c in chunks) != n_samples:
+                raise RuntimeError(uncovered)
+            encoded = [(c.start, c.stop, c.data) for c in chunks]
+            del chunks
             if transient is not None:
                 fut = self.runner.submit_for(owner, summarise_transient_chunks, encoded, **transient)
             else:

@@ -489,6 +489,28 @@ def save_chunks(sessions: Sessions, chunks: Sequence[ChunkData]) -> set[str]:
     return stored
 
 
+def write_point_file(sessions: Sessions, study_id: str, point_index: int, path: str) -> list[tuple[int, int, int]]:
+    """Write the stored chunks of a point, in sample order, one after the other to ``path``.
+
+    Returns their ``(start, stop, size)``: the file and layout of :func:`.tasks.write_chunk_file`
+    for :func:`.tasks.summarise_chunk_file`. The rows are streamed a few at a time, so the
+    service never holds a point's data (some 50 MB at a million samples) at once: loading it all
+    and then writing it stalled the event loop for up to 0.3 s when the point ended.
+    """
+    engine = sessions.kw["bind"]
+    layout: list[tuple[int, int, int]] = []
+    query = (
+        select(_chunks.c.start, _chunks.c.stop, _chunks.c.data)
+        .where(_chunks.c.study_id == study_id, _chunks.c.point_index == point_index)
+        .order_by(_chunks.c.start)
+    )
+    with engine.connect() as conn, open(path, "wb") as f:
+        for a, b, data in conn.execution_options(yield_per=32).execute(query):
+            f.write(data)
+            layout.append((int(a), int(b), len(data)))
+    return layout
+
+
 def load_chunks(sessions: Sessions, study_id: str, point_index: int) -> list[ChunkData]:
     """The stored chunks of a point, in sample order."""
     with sessions() as s:

@@ -274,6 +274,28 @@ def test_worker_tasks_are_bitwise_the_library(tmp_path: Path) -> None:
     assert summarise_chunk_file(str(tmp_path / "point.chunks"), layout) == run_study(params, point).to_dict()
 
 
+def test_a_points_chunks_stream_from_the_database_into_the_file_the_worker_reads(
+    sessions: store.Sessions, tmp_path: Path
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    params = make_params("paper", SMALL)
+    point = StudyPoint(mu=0.3, sigma_pa=100e6, patch_m=3e-3, n_samples=2048, seed=3)
+    chunks = [
+        store.ChunkData(sid, 0, a, a + 1024, sample_chunk(params, point, a, a + 1024, tolerance=1e-6))
+        for a in (1024, 0)
+    ]
+    for c in chunks:  # stored out of order, as workers finish them
+        assert store.save_chunks(sessions, [c]) == {sid}
+    streamed = tmp_path / "streamed.chunks"
+    layout = store.write_point_file(sessions, sid, 0, str(streamed))
+    loaded = [(c.start, c.stop, c.data) for c in store.load_chunks(sessions, sid, 0)]
+    assert layout == write_chunk_file(str(tmp_path / "loaded.chunks"), loaded)
+    assert streamed.read_bytes() == (tmp_path / "loaded.chunks").read_bytes()
+    assert summarise_chunk_file(str(streamed), layout) == run_study(params, point).to_dict()
+    assert store.write_point_file(sessions, sid, 1, str(tmp_path / "none.chunks")) == []
+
+
 async def test_database_calls_wait_for_the_database_then_give_up(sessions: store.Sessions) -> None:
     from sqlalchemy.exc import OperationalError
 
