@@ -16,8 +16,9 @@ any error fails the run.
 from ``git archive``, in the same virtual environment) alternately with this tree's, ``--rounds``
 times each, so that both meet the same machine load; ``--baseline-hide httptools,uvloop`` keeps
 dependencies that ``REF`` did not have out of its server. Every run reports the machine's load
-average before and after, and the server process's CPU time per request (all its threads, all
-requests, the study's chunk ingestion included): unlike the latencies, that hardly depends on the load.
+average before and after, the server process's CPU time per request (all its threads, all
+requests, the study's chunk ingestion included, which grows with the samples the workers get done)
+and the longest late wake-ups of an idle process beside the service (the machine's own delays).
 
 Each client holds its own keep-alive HTTP/1.1 connection. ``--client raw`` (the default) speaks
 HTTP/1.1 over asyncio streams (about 0.1 ms of client CPU per request), so that the latencies are the
