@@ -39,7 +39,7 @@ from . import store
 from .runners import Runner
 from .specs import study_point
 from .sync import SyncWork
-from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks, write_chunk_file
+from .tasks import sample_chunk, summarise_chunk_file, summarise_chunks
 from .transient_tasks import summarise_transient_chunk_file, summarise_transient_chunks, transient_sample_chunk
 
 __all__ = ["JobManager", "error_message"]
@@ -224,6 +224,10 @@ class JobManager:
     on_write
         Called with a study's id on the database thread after each committed write of that study
         (the app refreshes its status snapshot).
+    save_chunks_with
+        Runs each transaction that stores chunks, given it and the ``(point index, samples)`` of
+        the chunks of each study, and keeps the status snapshots (:meth:`.reads.StudyReads.save_chunks`);
+        ``on_write`` is called after those transactions when it is ``None``.
     """
 
     def __init__(
@@ -232,6 +236,7 @@ class JobManager:
         runner: Runner,
         *,
         on_write: Callable[[str], None] | None = None,
+        save_chunks_with: Callable[[Callable[[], set[str]], dict[str, list[tuple[int, int]]]], set[str]] | None = None,
         sync_limit: int = 1,
         sync_timeout_s: float = 120.0,
         db_retry_s: float = 600.0,
@@ -240,6 +245,7 @@ class JobManager:
         self.runner = runner
         self.sync = SyncWork(runner, limit=sync_limit, timeout_s=sync_timeout_s)
         self._on_write = on_write
+        self._save_chunks_with = save_chunks_with
         self._slots: dict[int, _Slots] = {}  # per API key: one key's studies cannot take every slot
         self._stopping = False
         self._tasks: dict[str, asyncio.Task[None]] = {}
@@ -314,6 +320,11 @@ class JobManager:
             self._written(study_id)
 
     def _save_chunks(self, chunks: list[store.ChunkData]) -> set[str]:
+        if self._save_chunks_with is not None:
+            added: dict[str, list[tuple[int, int]]] = {}
+            for c in chunks:
+                added.setdefault(c.study_id, []).append((c.point_index, c.stop - c.start))
+            return self._save_chunks_with(lambda: store.save_chunks(self._sessions, chunks), added)
         try:
             return store.save_chunks(self._sessions, chunks)
         finally:
@@ -496,18 +507,16 @@ class JobManager:
         field: tuple[Any, StudyPoint] | None = None,
         transient: dict[str, float] | None = None,
     ) -> None:
-        chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
-        if sum(c.stop - c.start for c in chunks) != n_samples:
-            raise RuntimeError(f"grid point {index}: the stored chunks do not cover its {n_samples} samples")
-        encoded = [(c.start, c.stop, c.data) for c in chunks]
-        del chunks
+        uncovered = f"grid point {index}: the stored chunks do not cover its {n_samples} samples"
         if self.runner.shares_files:
-            # Pickling megabytes would hold the interpreter lock (and stall every request) for tens of ms.
+            # Pickling megabytes would hold the interpreter lock (and stall every request) for tens of ms;
+            # the database thread streams the chunks into a file that the worker reads.
             fd, path = tempfile.mkstemp(prefix="squeal-point-", suffix=".chunks")
             os.close(fd)
             try:
-                layout = await asyncio.to_thread(write_chunk_file, path, encoded)
-                del encoded
+                layout = await self._db(store.write_point_file, self._sessions, study_id, index, path)
+                if sum(b - a for a, b, _ in layout) != n_samples:
+                    raise RuntimeError(uncovered)
                 if transient is not None:
                     fut = self.runner.submit_for(owner, summarise_transient_chunk_file, path, layout, **transient)
                 else:
@@ -517,6 +526,11 @@ class JobManager:
                 with contextlib.suppress(OSError):
                     os.unlink(path)
         else:
+            chunks = await self._db(store.load_chunks, self._sessions, study_id, index)
+            if sum(c.stop - c.start for c in chunks) != n_samples:
+                raise RuntimeError(uncovered)
+            encoded = [(c.start, c.stop, c.data) for c in chunks]
+            del chunks
             if transient is not None:
                 fut = self.runner.submit_for(owner, summarise_transient_chunks, encoded, **transient)
             else:

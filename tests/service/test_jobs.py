@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -126,6 +127,98 @@ async def test_a_read_overtaken_by_a_write_is_not_kept_and_waiting_requests_shar
         reads.close()
 
 
+async def test_stored_chunks_update_the_snapshot_without_a_read(
+    sessions: store.Sessions, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    real_read = store.read_study
+    calls = 0
+
+    def counted_read(s: store.Sessions, study_id: str) -> store.StudyRecord | None:
+        nonlocal calls
+        calls += 1
+        return real_read(s, study_id)
+
+    monkeypatch.setattr(store, "read_study", counted_read)
+    try:
+        assert (await reads.get(sid)).done_samples == 0  # type: ignore[union-attr]
+        assert calls == 1
+        # two chunks of point 0 in one transaction, then one more: the snapshot is the row as committed
+        for chunks in (
+            [store.ChunkData(sid, 0, 0, 1024, b"a"), store.ChunkData(sid, 0, 1024, 2048, b"b")],
+            [store.ChunkData(sid, 1, 0, 1024, b"c")],
+        ):
+            added = {sid: [(c.point_index, c.stop - c.start) for c in chunks]}
+            save = functools.partial(store.save_chunks, sessions, chunks)
+            assert await asyncio.to_thread(reads.save_chunks, save, added) == {sid}
+        snapshot = await reads.get(sid)
+        assert calls == 1  # no read after the commit
+        assert snapshot == real_read(sessions, sid)
+        assert snapshot is not None and snapshot.done_samples == 3072 and snapshot.partial == ((0, 2048), (1, 1024))
+    finally:
+        reads.close()
+
+
+async def test_an_aging_snapshot_is_read_again_at_a_chunk_commit(
+    sessions: store.Sessions, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=0.0)  # every snapshot is past half its age at once
+    real_read = store.read_study
+    calls = 0
+
+    def counted_read(s: store.Sessions, study_id: str) -> store.StudyRecord | None:
+        nonlocal calls
+        calls += 1
+        return real_read(s, study_id)
+
+    monkeypatch.setattr(store, "read_study", counted_read)
+    try:
+        await reads.get(sid)
+        chunk = store.ChunkData(sid, 0, 0, 1024, b"a")
+        save = functools.partial(store.save_chunks, sessions, [chunk])
+        assert await asyncio.to_thread(reads.save_chunks, save, {sid: [(0, 1024)]}) == {sid}
+        assert calls == 2  # read on the database thread after the commit, not on the next poll's
+    finally:
+        reads.close()
+
+
+async def test_chunk_snapshots_fall_back_to_a_read_when_the_study_was_written_meanwhile(
+    sessions: store.Sessions,
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    reads = StudyReads(sessions, max_age_s=60.0)
+    try:
+        assert (await reads.get(sid)).status == "running"  # type: ignore[union-attr]
+        chunk = store.ChunkData(sid, 0, 0, 1024, b"a")
+
+        def save_while_cancelled() -> set[str]:
+            stored = store.save_chunks(sessions, [chunk])
+            # another write of the study, reported while the chunk's transaction was under way
+            key_id = store.read_study(sessions, sid).key_id  # type: ignore[union-attr]
+            store.cancel_study(sessions, sid, key_id)
+            reads.invalidate(sid)
+            return stored
+
+        await asyncio.to_thread(reads.save_chunks, save_while_cancelled, {sid: [(0, 1024)]})
+        snapshot = await reads.get(sid)
+        assert snapshot == store.read_study(sessions, sid)
+        assert snapshot is not None and snapshot.status == "cancelled" and snapshot.done_samples == 1024
+        # chunks of a study that is not running are not stored, and its snapshot stays the row
+        late = store.ChunkData(sid, 0, 1024, 2048, b"b")
+        stored = await asyncio.to_thread(
+            reads.save_chunks, lambda: store.save_chunks(sessions, [late]), {sid: [(0, 1024)]}
+        )
+        assert stored == set()
+        assert await reads.get(sid) == store.read_study(sessions, sid)
+    finally:
+        reads.close()
+
+
 async def test_slots_follow_a_changing_limit_and_survive_cancelled_waiters() -> None:
     limit = 2
     slots = _Slots(lambda: limit)
@@ -179,6 +272,28 @@ def test_worker_tasks_are_bitwise_the_library(tmp_path: Path) -> None:
     layout = write_chunk_file(str(tmp_path / "point.chunks"), encoded)
     assert layout == [(a, b, len(d)) for a, b, d in encoded]
     assert summarise_chunk_file(str(tmp_path / "point.chunks"), layout) == run_study(params, point).to_dict()
+
+
+def test_a_points_chunks_stream_from_the_database_into_the_file_the_worker_reads(
+    sessions: store.Sessions, tmp_path: Path
+) -> None:
+    sid = new_study(sessions)
+    store.start_study(sessions, sid)
+    params = make_params("paper", SMALL)
+    point = StudyPoint(mu=0.3, sigma_pa=100e6, patch_m=3e-3, n_samples=2048, seed=3)
+    chunks = [
+        store.ChunkData(sid, 0, a, a + 1024, sample_chunk(params, point, a, a + 1024, tolerance=1e-6))
+        for a in (1024, 0)
+    ]
+    for c in chunks:  # stored out of order, as workers finish them
+        assert store.save_chunks(sessions, [c]) == {sid}
+    streamed = tmp_path / "streamed.chunks"
+    layout = store.write_point_file(sessions, sid, 0, str(streamed))
+    loaded = [(c.start, c.stop, c.data) for c in store.load_chunks(sessions, sid, 0)]
+    assert layout == write_chunk_file(str(tmp_path / "loaded.chunks"), loaded)
+    assert streamed.read_bytes() == (tmp_path / "loaded.chunks").read_bytes()
+    assert summarise_chunk_file(str(streamed), layout) == run_study(params, point).to_dict()
+    assert store.write_point_file(sessions, sid, 1, str(tmp_path / "none.chunks")) == []
 
 
 async def test_database_calls_wait_for_the_database_then_give_up(sessions: store.Sessions) -> None:
