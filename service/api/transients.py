@@ -37,9 +37,10 @@ router = APIRouter(prefix="/v1", tags=["analyses"])
 #: Step of the friction sweep that names the dominant branch (that of ``squeal_model.transient``).
 BRANCH_STEP = 0.005
 #: What a ramp hold costs, in holds, when the run stops at its first peak: the core then solves the
-#: static equilibrium of every hold too (measured 2026-12-18 at the paper's resolution, 5 ms of ramp:
-#: 6.3 ms a hold against 0.29 ms without; 22 times, rounded up).
-STOP_AT_PEAK_HOLD_COST = 24
+#: static equilibrium of every hold too, 512 holds at a time (measured 2026-12-18 at the paper's
+#: resolution, a 50 ms ramp stopped at its first peak: 16 s against 15 s without the stop, load 9-10;
+#: 1.07 times, rounded up).
+STOP_AT_PEAK_HOLD_COST = 2
 
 _LOCATIONS = {
     "mu": ("body", "mu"),

@@ -263,11 +263,11 @@ async def test_long_ramps_and_long_runs_are_422_before_any_work(tmp_path: Path, 
         (error,) = r.json()["detail"]
         assert error["loc"] == ["body", "mu_ramp"] and "over 3001 intervals" in error["msg"], error
         assert "SQUEAL_MAX_TRANSIENT_RAMP_HOLDS" in error["msg"]
-        # stopping at the first peak solves every hold's equilibrium: 24 times the cost
-        ramp = {"mu": 0.25, "duration_ms": 0.5, "mu_ramp": [[0.5, 0.3]]}
+        # stopping at the first peak solves every hold's equilibrium too: twice the cost
+        ramp = {"mu": 0.25, "duration_ms": 3, "mu_ramp": [[3, 0.3]]}
         r = await c.post("/v1/transients", json={**ramp, "stop_at_first_peak": True})
         assert r.status_code == 422, r.text
-        assert "251 intervals" in r.text and "x 24 (stop_at_first_peak" in r.text and "= 6024" in r.text, r.text
+        assert "1500 intervals" in r.text and "x 2 (stop_at_first_peak" in r.text and "= 3000" in r.text, r.text
         r = await c.post("/v1/transients", json={"mu": 0.25, "duration_ms": 60})
         assert r.status_code == 422, r.text
         (error,) = r.json()["detail"]
