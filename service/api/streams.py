@@ -49,6 +49,18 @@ class JobView(Protocol):
         ...
 
 
+#: The data of a ``revoked`` event.
+_REVOKED: dict[str, Any] = {
+    "type": "object",
+    "required": ["id", "detail"],
+    "properties": {
+        "id": {"type": "string", "description": "the job's id"},
+        "detail": {"type": "string", "description": "why the stream ended (the key is no longer valid)"},
+    },
+    "additionalProperties": False,
+}
+
+
 def events_responses(schema: str, job: str) -> dict[int | str, dict[str, Any]]:
     """The OpenAPI ``200`` answer of an event stream whose ``data`` is ``schema`` (``job``: "study", ...)."""
     return {
@@ -62,19 +74,35 @@ def events_responses(schema: str, job: str) -> dict[int | str, dict[str, Any]]:
             ),
             "content": {
                 "text/event-stream": {
-                    # Open API 3.1: `schema` of an event stream describes one event
+                    # Open API 3.1: `schema` of an event stream describes one event; its `data` is a job
+                    # status, except for `revoked`, whose data is `{"id", "detail"}`
                     "schema": {
                         "type": "object",
                         "required": ["event", "data"],
                         "properties": {
                             "event": {"type": "string", "enum": list(EVENT_NAMES)},
-                            "data": {
-                                "type": "string",
-                                "description": f"the {job} status (a `{schema}` object) as JSON",
-                                "contentMediaType": "application/json",
-                                "contentSchema": {"$ref": f"#/components/schemas/{schema}"},
-                            },
+                            "data": {"type": "string", "contentMediaType": "application/json"},
                         },
+                        "oneOf": [
+                            {
+                                "properties": {
+                                    "event": {"enum": [e for e in EVENT_NAMES if e != "revoked"]},
+                                    "data": {
+                                        "description": f"the {job} status (a `{schema}` object) as JSON",
+                                        "contentSchema": {"$ref": f"#/components/schemas/{schema}"},
+                                    },
+                                },
+                            },
+                            {
+                                "properties": {
+                                    "event": {"const": "revoked"},
+                                    "data": {
+                                        "description": f"the {job}'s id and why the stream ended, as JSON",
+                                        "contentSchema": _REVOKED,
+                                    },
+                                },
+                            },
+                        ],
                     },
                     "example": 'event: progress\ndata: {"id": "...", "status": "running", ...}\n\n',
                 }

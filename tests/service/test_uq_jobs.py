@@ -81,6 +81,17 @@ async def test_the_list_is_in_the_openapi_document(api: Api) -> None:
     for path in ("/v1/uq/{job_id}/events", "/v1/studies/{study_id}/events"):
         event = doc["paths"][path]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"]
         assert event["properties"]["event"]["enum"] == ["progress", "end", "stopping", "revoked"]
+        # the data of `revoked` is {"id", "detail"}, of the others the job's status
+        by_event = {
+            tuple(b["properties"]["event"].get("enum", [b["properties"]["event"].get("const")])): b["properties"][
+                "data"
+            ]
+            for b in event["oneOf"]
+        }
+        job = "UQJobPublic" if "uq" in path else "StudyPublic"
+        assert by_event[("progress", "end", "stopping")]["contentSchema"] == {"$ref": f"#/components/schemas/{job}"}
+        revoked = by_event[("revoked",)]["contentSchema"]
+        assert revoked["required"] == ["id", "detail"] and set(revoked["properties"]) == {"id", "detail"}
 
 
 async def test_metrics_count_uq_jobs_by_status(api: Api) -> None:
