@@ -365,19 +365,20 @@ async def uq_result(job_id: str, key: CurrentKey, sessions: SessionsDep) -> dict
 async def uq_result_csv(job_id: str, key: CurrentKey, sessions: SessionsDep) -> Response:
     """One row per model run: ``run``, the uncertain inputs, the quantity (``sobol``: the Saltelli design).
 
-    ``subset`` keeps no runs: its CSV is the one-row summary (``method``, ``probability``,
-    ``ci95_low``, ``ci95_high``, ``model_evaluations``).
+    Streamed from the database a few blocks of runs at a time. ``subset`` keeps no runs: its CSV
+    is the one-row summary (``method``, ``probability``, ``ci95_low``, ``ci95_high``, ``model_evaluations``).
     """
     job = await _owned(sessions, job_id, key.id, with_result=True)
     _succeeded(job)
-    text = job.samples_csv
-    if text is None:
-        r = job.result or {}
-        low, high = r.get("interval", [None, None])
-        text = (
-            "method,probability,ci95_low,ci95_high,model_evaluations\n"
-            f"{r.get('method')},{r.get('probability')!r},{low!r},{high!r},{r.get('model_evaluations')}\n"
+    headers = {"Content-Disposition": f'attachment; filename="uq-{job.id}.csv"'}
+    if job.run_blocks is not None:
+        return StreamingResponse(
+            jobs.stream_runs(sessions, job.id, job.run_blocks), media_type="text/csv", headers=headers
         )
-    return Response(
-        text, media_type="text/csv", headers={"Content-Disposition": f'attachment; filename="uq-{job.id}.csv"'}
+    r = job.result or {}
+    low, high = r.get("interval", [None, None])
+    text = (
+        "method,probability,ci95_low,ci95_high,model_evaluations\n"
+        f"{r.get('method')},{r.get('probability')!r},{low!r},{high!r},{r.get('model_evaluations')}\n"
     )
+    return Response(text, media_type="text/csv", headers=headers)

@@ -3,7 +3,11 @@
 A job is one :func:`squeal_model.uq.run_uq` call, run as a single task on the service's runner
 (the studies' :class:`.pool.WorkerPool`, in the submitting key's lane, so keys share the workers
 with their studies), never in the API process. The row holds the request and, once the task
-returns, the result (``UQResult.to_dict``) and the per-sample CSV. A job found queued or running
+returns, the result (``UQResult.to_dict``, no per-run data); the per-run CSV is stored as blocks
+of at most :data:`RUN_BLOCK_ROWS` rows (:class:`UQRunBlock`): the task writes them to a file (on a
+runner on this host; a runner elsewhere returns them) that the driver copies to the database a few
+blocks at a time, and ``result.csv`` streams them back the same way, so the API process never
+holds all runs of a job (ten million runs are about a gigabyte of CSV). A job found queued or running
 at start runs again from the beginning (its task had died with the previous process; run_uq is
 deterministic in its seed, so the result is the same). Progress: on a runner on this host the
 task writes its ``(done, total)`` model runs to a file that the driver reads every half second
@@ -24,7 +28,8 @@ import math
 import os
 import tempfile
 import uuid
-from collections.abc import Callable, Sequence
+import zlib
+from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -32,11 +37,11 @@ from typing import Any
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import defer
 
-from squeal_model.uq import SUBSET_REPLICATES, UQModel, run_uq
+from squeal_model.uq import SUBSET_REPLICATES, UQModel, UQResult, run_uq
 
 from ..errors import DATABASE_ERRORS
 from ..models import ApiKey, utcnow
-from ..uq_models import UQJob
+from ..uq_models import RUN_BLOCK_ROWS, UQJob, UQRunBlock
 from . import store
 from .manager import error_message
 from .runners import Runner
@@ -52,7 +57,13 @@ __all__ = [
     "list_jobs",
     "model_evaluations",
     "prune_jobs",
+    "read_blocks",
+    "read_runs",
+    "run_blocks",
+    "store_runs",
+    "stream_runs",
     "uq_task",
+    "write_blocks",
 ]
 
 log = logging.getLogger("squeal.service.uq")
@@ -119,6 +130,49 @@ def _write_progress(path: str, done: int, total: int) -> None:
     os.replace(tmp, path)
 
 
+def run_blocks(result: UQResult) -> Iterator[bytes]:
+    """The model runs of ``result`` as CSV, zlib-compressed, :data:`RUN_BLOCK_ROWS` rows a block.
+
+    Block 0 starts with the header (``run``, the uncertain inputs, the quantity); a method that
+    keeps no runs has no blocks. Only one block's rows exist as text at a time.
+    """
+    if result.X is None or result.Y is None:
+        return
+    n = len(result.Y)
+    for start in range(0, max(n, 1), RUN_BLOCK_ROWS):
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        if start == 0:
+            writer.writerow(["run", *result.inputs, result.quantity])
+        stop = min(start + RUN_BLOCK_ROWS, n)
+        xs, ys = result.X[start:stop].tolist(), result.Y[start:stop].tolist()
+        for i, (x, y) in enumerate(zip(xs, ys, strict=True), start):
+            writer.writerow([i, *(repr(float(v)) for v in x), repr(float(y))])
+        yield zlib.compress(buf.getvalue().encode("utf-8"), 6)
+
+
+def write_blocks(path: str, blocks: Iterable[bytes]) -> int:
+    """Write ``blocks`` to the file ``path``, each after its length (8 bytes, big-endian); return how many."""
+    count = 0
+    with open(path, "wb") as f:
+        for data in blocks:
+            f.write(len(data).to_bytes(8, "big"))
+            f.write(data)
+            count += 1
+    return count
+
+
+def read_blocks(path: str) -> Iterator[bytes]:
+    """The blocks of a file of :func:`write_blocks`, one at a time."""
+    with open(path, "rb") as f:
+        while head := f.read(8):
+            size = int.from_bytes(head, "big")
+            data = f.read(size)
+            if len(head) != 8 or len(data) != size:
+                raise OSError(f"the runs file {path} is truncated")
+            yield data
+
+
 def uq_task(
     spec: dict[str, Any],
     method: str,
@@ -126,14 +180,18 @@ def uq_task(
     seed: int,
     progress_path: str | None = None,
     stop_path: str | None = None,
-) -> bytes:
-    """Run the propagation; return JSON ``{"result": to_dict(), "csv": per-sample CSV or null}``.
+    runs_path: str | None = None,
+) -> tuple[bytes, list[bytes] | None]:
+    """Run the propagation; return the JSON of ``{"result": to_dict(), "run_blocks": n or null}`` and the blocks.
 
     ``progress_path``: a file the task writes ``done total`` to; ``stop_path``: a file whose
-    removal stops the task between batches (a cancelled job on a runner that cannot kill it).
+    removal stops the task between batches (a cancelled job on a runner that cannot kill it);
+    ``runs_path``: a file the task writes the blocks of its runs to (:func:`write_blocks`; on a
+    runner on this host), else they are returned (a runner elsewhere, Dask).
 
-    The CSV has one row per model run (``run``, the uncertain inputs, the quantity) when the
-    method keeps its runs (``mc``, ``qmc``, ``sobol``: the Saltelli design, ``pce``), else ``null``.
+    The runs (:func:`run_blocks`: one CSV row per model run, ``run``, the uncertain inputs, the
+    quantity) exist when the method keeps them (``mc``, ``qmc``, ``sobol``: the Saltelli design,
+    ``pce``); ``run_blocks`` is then their number of blocks, else ``null``.
     """
 
     def progress(done: int, total: int) -> None:
@@ -145,15 +203,16 @@ def uq_task(
         return stop_path is not None and not os.path.exists(stop_path)
 
     result = run_uq(spec, method=method, samples=samples, seed=seed, threads=1, progress=progress, cancelled=cancelled)
-    table: str | None = None
-    if result.X is not None and result.Y is not None:
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["run", *result.inputs, result.quantity])
-        for i, (x, y) in enumerate(zip(result.X.tolist(), result.Y.tolist(), strict=True)):
-            writer.writerow([i, *(repr(float(v)) for v in x), repr(float(y))])
-        table = buf.getvalue()
-    return json.dumps({"result": _finite(result.to_dict()), "csv": table}, allow_nan=False).encode("utf-8")
+    kept = result.X is not None and result.Y is not None
+    blocks: list[bytes] | None = None
+    count: int | None = None
+    if kept and runs_path is not None:
+        count = write_blocks(runs_path, run_blocks(result))
+    elif kept:
+        blocks = list(run_blocks(result))
+        count = len(blocks)
+    head = {"result": _finite(result.to_dict()), "run_blocks": count}
+    return json.dumps(head, allow_nan=False).encode("utf-8"), blocks
 
 
 def _read_progress(path: str) -> tuple[int, int] | None:
@@ -221,18 +280,64 @@ def create_job(
     return job, True
 
 
-#: The columns a status needs not: the result and the per-run CSV (megabytes for large jobs).
-_HEAVY = (defer(UQJob.result), defer(UQJob.samples_csv))
+#: The column a status needs not: the result (the runs are rows of their own, :class:`UQRunBlock`).
+_HEAVY = (defer(UQJob.result),)
 
 
 def get_job(sessions: store.Sessions, job_id: str, *, with_result: bool = False) -> UQJob | None:
-    """The job ``job_id`` (detached), or ``None``; its ``result`` and ``samples_csv`` only ``with_result``."""
+    """The job ``job_id`` (detached), or ``None``; its ``result`` only ``with_result``."""
     with sessions() as s:
         q = select(UQJob).where(UQJob.id == job_id)
         job = s.scalar(q if with_result else q.options(*_HEAVY))
         if job is not None:
             s.expunge(job)
         return job
+
+
+#: Blocks of runs written in one transaction (each at most :data:`RUN_BLOCK_ROWS` runs, ~0.3 MB compressed).
+_BLOCKS_PER_WRITE = 8
+
+
+def store_runs(sessions: store.Sessions, job_id: str, blocks: Iterable[bytes]) -> int:
+    """Store the blocks of a job's runs, a few per transaction (never all of them in memory); return how many."""
+    count = 0
+    batch: list[bytes] = []
+
+    def flush() -> None:
+        with sessions.begin() as s:
+            s.add_all(UQRunBlock(job_id=job_id, block=count - len(batch) + i, data=d) for i, d in enumerate(batch))
+        batch.clear()
+
+    for data in blocks:
+        batch.append(data)
+        count += 1
+        if len(batch) >= _BLOCKS_PER_WRITE:
+            flush()
+    if batch:
+        flush()
+    return count
+
+
+def read_runs(sessions: store.Sessions, job_id: str, start: int, count: int) -> list[bytes]:
+    """Blocks ``start`` to ``start + count - 1`` of a job's runs (compressed), in order."""
+    with sessions() as s:
+        q = (
+            select(UQRunBlock.data)
+            .where(UQRunBlock.job_id == job_id, UQRunBlock.block >= start, UQRunBlock.block < start + count)
+            .order_by(UQRunBlock.block)
+        )
+        return [bytes(d) for d in s.scalars(q)]
+
+
+async def stream_runs(sessions: store.Sessions, job_id: str, blocks: int) -> AsyncIterator[bytes]:
+    """The CSV of a job's ``blocks`` blocks of runs, block by block (a few read from the database at a time)."""
+    for start in range(0, blocks, _BLOCKS_PER_WRITE):
+        for data in await asyncio.to_thread(read_runs, sessions, job_id, start, _BLOCKS_PER_WRITE):
+            yield zlib.decompress(data)
+
+
+def _drop_runs(s: Any, job_ids: Any) -> None:
+    s.execute(delete(UQRunBlock).where(UQRunBlock.job_id.in_(job_ids)))
 
 
 def list_jobs(
@@ -290,6 +395,8 @@ def prune_jobs(sessions: store.Sessions, before: datetime, statuses: Sequence[st
     if bad:
         raise ValueError(f"only finished jobs can be pruned ({', '.join(store.TERMINAL)}), not {sorted(bad)}")
     with sessions.begin() as s:
+        old = select(UQJob.id).where(UQJob.status.in_(list(statuses)), UQJob.finished_at < before)
+        _drop_runs(s, old.scalar_subquery())
         done = s.execute(delete(UQJob).where(UQJob.status.in_(list(statuses)), UQJob.finished_at < before))
         return int(done.rowcount)  # type: ignore[attr-defined]
 
@@ -307,12 +414,15 @@ def _unfinished(sessions: store.Sessions) -> list[str]:
 
 
 def _start(sessions: store.Sessions, job_id: str) -> bool:
+    """Mark the job running; drop the runs a previous attempt stored before it died."""
     with sessions.begin() as s:
         done = s.execute(
             update(UQJob)
             .where(UQJob.id == job_id, UQJob.status.in_(store.ACTIVE))
-            .values(status="running", started_at=utcnow(), done_evaluations=0)
+            .values(status="running", started_at=utcnow(), done_evaluations=0, run_blocks=None)
         )
+        if done.rowcount:  # type: ignore[attr-defined]
+            _drop_runs(s, [job_id])
         return bool(done.rowcount)  # type: ignore[attr-defined]
 
 
@@ -327,22 +437,25 @@ def _progress(sessions: store.Sessions, job_id: str, done: int | None) -> bool:
         return bool(wrote.rowcount)  # type: ignore[attr-defined]
 
 
-def _finish(sessions: store.Sessions, job_id: str, payload: bytes) -> None:
-    data = json.loads(payload)
+def _finish(sessions: store.Sessions, job_id: str, head: bytes, stored: int | None) -> None:
+    """Mark the job succeeded with its result and ``stored`` blocks of runs (dropped if it ended meanwhile)."""
+    data = json.loads(head)
     result = data["result"]
     with sessions.begin() as s:
-        s.execute(
+        done = s.execute(
             update(UQJob)
             .where(UQJob.id == job_id, UQJob.status == "running")
             .values(
                 status="succeeded",
                 result=result,
-                samples_csv=data["csv"],
+                run_blocks=stored,
                 done_evaluations=int(result["model_evaluations"]),
                 evaluations=int(result["model_evaluations"]),
                 finished_at=utcnow(),
             )
         )
+        if not done.rowcount:  # type: ignore[attr-defined]
+            _drop_runs(s, [job_id])
 
 
 def _fail(sessions: store.Sessions, job_id: str, message: str) -> None:
@@ -418,28 +531,39 @@ class UQDriver:
             return
         if not await self._db(_start, job_id):
             return
-        path = stop = None
-        if self.runner.same_host:
+        path = stop = runs = None
+        if self.runner.same_host:  # the task sees this host's files: progress, stop token and runs go through them
             fd, path = tempfile.mkstemp(prefix="squeal-uq-", suffix=".progress")
             os.close(fd)
             fd, stop = tempfile.mkstemp(prefix="squeal-uq-", suffix=".run")
             os.close(fd)
+            fd, runs = tempfile.mkstemp(prefix="squeal-uq-", suffix=".runs")
+            os.close(fd)
         try:
             fut = self.runner.submit_for(
-                f"key:{job.key_id}", uq_task, job.spec, job.method, int(job.samples), int(job.seed), path, stop
+                f"key:{job.key_id}", uq_task, job.spec, job.method, int(job.samples), int(job.seed), path, stop, runs
             )
-            payload = await self._follow(job_id, fut, path)
+            head, blocks = await self._follow(job_id, fut, path)
+            count = json.loads(head)["run_blocks"]
+            stored: int | None = None
+            if count is not None:  # stored a few blocks at a time: the API process never holds all runs
+                source = blocks if blocks is not None else read_blocks(runs) if runs is not None else []
+                stored = await self._db(store_runs, job_id, source)
+                if stored != count:
+                    raise OSError(f"the task wrote {count} blocks of runs, {stored} were read back")
+            await self._db(_finish, job_id, head, stored)
         except _EndedElsewhereError:
             log.info("uncertainty job %s was cancelled meanwhile; its task is stopped", job_id)
             return
         finally:
-            for p in (path, stop, None if path is None else f"{path}.tmp"):
+            for p in (path, stop, runs, None if path is None else f"{path}.tmp"):
                 if p is not None:
                     with contextlib.suppress(OSError):
                         os.unlink(p)
-        await self._db(_finish, job_id, payload)
 
-    async def _follow(self, job_id: str, fut: concurrent.futures.Future[bytes], path: str | None) -> bytes:
+    async def _follow(
+        self, job_id: str, fut: concurrent.futures.Future[tuple[bytes, list[bytes] | None]], path: str | None
+    ) -> tuple[bytes, list[bytes] | None]:
         """Wait for the task, storing its progress; stop it in its worker when cancelled (not at shutdown).
 
         A job cancelled in the database by another process (``squeal-service studies cancel --key``)

@@ -5,6 +5,7 @@ Both cover the uncertainty jobs (``/v1/uq``) as well as the studies.
 
 from __future__ import annotations
 
+import zlib
 from datetime import timedelta
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from service.db import make_engine, make_sessionmaker, migrate
 from service.jobs import store
 from service.jobs import uq as uq_jobs
 from service.models import PointResult, SampleChunk, Study, utcnow
-from service.uq_models import UQJob
+from service.uq_models import UQJob, UQRunBlock
 
 from .conftest import SMALL
 
@@ -61,9 +62,11 @@ def _uq_job(sessions: store.Sessions, key_id: int, status: str, age_days: float)
     when = utcnow() - timedelta(days=age_days)
     values: dict[str, object] = {"status": status, "finished_at": when}
     if status == "succeeded":
-        values |= {"result": {"probability": 0.5}, "samples_csv": "run,mu,unstable\n"}
+        values |= {"result": {"probability": 0.5}, "run_blocks": 1}
     with sessions.begin() as s:
         s.execute(update(UQJob).where(UQJob.id == job.id).values(**values))
+        if status == "succeeded":
+            s.add(UQRunBlock(job_id=job.id, block=0, data=zlib.compress(b"run,mu,unstable\n")))
     return job.id
 
 
@@ -116,6 +119,7 @@ def test_prune_deletes_old_finished_uq_jobs_with_their_results(
     assert main(["prune", "--older-than", "30", "--database-url", url]) == 0  # every finished status
     assert "deleted 0 studies and 1 uncertainty jobs" in capsys.readouterr().out
     assert _uq_status(sessions) == {new_failed: "failed", running: "running"}  # the result went with its row
+    assert _rows(sessions, UQRunBlock) == 0  # and its runs
     assert {old_cancelled, old_failed, study}.isdisjoint(_uq_status(sessions).keys() | _ids(sessions))
 
 

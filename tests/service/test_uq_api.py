@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import time
+import zlib
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
@@ -174,3 +175,71 @@ async def test_a_job_found_unfinished_at_start_runs_again(tmp_path: Path) -> Non
             assert (await c.get(f"/v1/uq/{job.id}/result")).json() == (
                 await c.get(f"/v1/uq/{first['id']}/result")
             ).json()
+
+
+async def test_the_runs_are_stored_and_served_in_blocks(api: Api, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 23, item 1: a job's runs are blocks of rows (the JSON result holds none); the CSV streams them back."""
+    monkeypatch.setattr(jobs, "RUN_BLOCK_ROWS", 50)  # 120 runs: three blocks, the last one short
+    body = {"spec": SPEC, "method": "mc", "samples": 120, "seed": 5}
+    async with api.client() as c:
+        job = (await c.post("/v1/uq", json=body)).json()
+        assert (await wait_uq(c, job["id"], ("succeeded", "failed")))["status"] == "succeeded"
+        result = (await c.get(f"/v1/uq/{job['id']}/result")).json()
+        table = (await c.get(f"/v1/uq/{job['id']}/result.csv")).text
+    sessions = api.app.state.sessions
+    assert jobs.get_job(sessions, job["id"]).run_blocks == 3  # type: ignore[union-attr]
+    assert [len(zlib.decompress(b).splitlines()) for b in jobs.read_runs(sessions, job["id"], 0, 10)] == [51, 50, 20]
+    assert "csv" not in result and "X" not in result
+    ref = run_uq(SPEC, method="mc", samples=120, seed=5)
+    assert ref.X is not None and ref.Y is not None
+    rows = list(csv.reader(io.StringIO(table)))
+    assert rows[0] == ["run", "mu", "unstable"] and [int(r[0]) for r in rows[1:]] == list(range(120))
+    assert [[float(v) for v in row[1:]] for row in rows[1:]] == [[*x, y] for x, y in zip(ref.X, ref.Y, strict=True)]
+
+
+def test_a_task_without_a_runs_file_returns_its_blocks() -> None:
+    """On a runner elsewhere (Dask) the blocks come back with the task's answer; the same CSV as through a file."""
+    head, blocks = jobs.uq_task(SPEC, "mc", 40, 3)
+    assert blocks is not None and json.loads(head)["run_blocks"] == len(blocks) == 1
+    assert "csv" not in json.loads(head)
+    text = zlib.decompress(blocks[0]).decode()
+    assert text.startswith("run,mu,unstable\n") and len(text.splitlines()) == 41
+
+
+def test_the_migration_splits_an_old_jobs_csv_into_blocks(tmp_path: Path) -> None:
+    """A job stored before the blocks (its CSV one text value) keeps its runs after the upgrade."""
+    from alembic import command
+    from alembic.config import Config
+    from sqlalchemy import text
+
+    import service.db
+
+    url = sqlite_url(tmp_path)
+    engine = make_engine(url)
+    config = Config(str(Path(service.db.__file__).parent / "alembic.ini"))
+    config.set_main_option("script_location", str(Path(service.db.__file__).parent / "migrations"))
+    old_csv = "run,mu,unstable\n" + "".join(f"{i},0.{i:05d},1.0\n" for i in range(45_000))
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.upgrade(config, "0004")
+        connection.execute(
+            text("INSERT INTO api_keys (name, prefix, key_hash, created_at) VALUES ('a', 'p', 'h', '2026-12-18')")
+        )
+        connection.execute(
+            text(
+                "INSERT INTO uq_jobs (id, key_id, status, method, samples, seed, spec, evaluations, done_evaluations,"
+                " request_hash, result, samples_csv, created_at) VALUES ('old', 1, 'succeeded', 'mc', 45000, 1, '{}',"
+                " 45000, 45000, 'h', '{}', :csv, '2026-12-18'), ('sub', 1, 'succeeded', 'subset', 8, 1, '{}', 8, 8,"
+                " 'h', '{}', NULL, '2026-12-18')"
+            ),
+            {"csv": old_csv},
+        )
+    service.db.migrate(engine)
+    sessions = make_sessionmaker(engine)
+    old = jobs.get_job(sessions, "old")
+    assert old is not None and old.run_blocks == 3 and jobs.get_job(sessions, "sub").run_blocks is None  # type: ignore[union-attr]
+    assert b"".join(zlib.decompress(b) for b in jobs.read_runs(sessions, "old", 0, 3)).decode() == old_csv
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, "0004")
+        assert connection.execute(text("SELECT samples_csv FROM uq_jobs WHERE id = 'old'")).scalar_one() == old_csv
