@@ -459,12 +459,15 @@ def _finish(sessions: store.Sessions, job_id: str, head: bytes, stored: int | No
 
 
 def _fail(sessions: store.Sessions, job_id: str, message: str) -> None:
+    """Mark the job failed; drop the runs it may have stored before it failed."""
     with sessions.begin() as s:
-        s.execute(
+        done = s.execute(
             update(UQJob)
             .where(UQJob.id == job_id, UQJob.status.in_(store.ACTIVE))
             .values(status="failed", error=message, finished_at=utcnow())
         )
+        if done.rowcount:  # type: ignore[attr-defined]
+            _drop_runs(s, [job_id])
 
 
 # -- the driver -------------------------------------------------------------------------------

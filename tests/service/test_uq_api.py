@@ -243,3 +243,25 @@ def test_the_migration_splits_an_old_jobs_csv_into_blocks(tmp_path: Path) -> Non
         config.attributes["connection"] = connection
         command.downgrade(config, "0004")
         assert connection.execute(text("SELECT samples_csv FROM uq_jobs WHERE id = 'old'")).scalar_one() == old_csv
+
+
+async def test_a_job_whose_runs_cannot_be_read_back_fails_and_keeps_no_blocks(
+    api: Api, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A runs file cut short (a full disk): the job fails saying so, and the blocks stored before are dropped."""
+    monkeypatch.setattr(jobs, "RUN_BLOCK_ROWS", 10)  # 120 runs: 12 blocks, 8 stored before the cut one is read
+    write = jobs.write_blocks
+
+    def cut(path: str, blocks: Any) -> int:
+        count = write(path, blocks)
+        with open(path, "r+b") as f:
+            f.truncate(Path(path).stat().st_size - 5)
+        return count
+
+    monkeypatch.setattr(jobs, "write_blocks", cut)
+    async with api.client() as c:
+        job = (await c.post("/v1/uq", json={"spec": SPEC, "method": "mc", "samples": 120, "seed": 5})).json()
+        done = await wait_uq(c, job["id"], ("succeeded", "failed"))
+        assert done["status"] == "failed" and "truncated" in done["error"], done
+        assert (await c.get(f"/v1/uq/{job['id']}/result.csv")).status_code == 409
+    assert jobs.read_runs(api.app.state.sessions, job["id"], 0, 100) == []
