@@ -5,16 +5,27 @@ The slave modules import only pythonfmu/pythonfmu3, the standard library, this m
 (:func:`load_unit`). A missing module then fails ``Instantiate`` with a message instead of
 failing the import of the slave module, which pythonfmu3's wrapper does not survive (it
 clears the Python error and then uses the missing module: a segmentation fault).
+
+Before it imports the core, :func:`load_unit` makes the bundled ``squeal_model`` importable from
+a per-user folder named by the sources' digest (:func:`use_cached_core`): importers extract an
+FMU into a new temporary folder each time, and numba's on-disk cache of the nonlinear
+response's compiled kernel (``__pycache__`` next to the kernel's source, keyed by that
+source's path) would otherwise never be found again.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 __all__ = [
+    "CORE_PACKAGE",
     "STOCK_WINDOWS_REASON",
     "TOKEN_FILE",
     "VERSION_FILE",
@@ -23,13 +34,17 @@ __all__ = [
     "Lifecycle",
     "SlaveGuards",
     "StepFailure",
+    "cached_core",
     "classify",
+    "core_cache_root",
+    "core_digest",
     "describe",
     "has_squeal_wrapper",
     "load_unit",
     "model_version",
     "running_platform",
     "state_from_bytes",
+    "use_cached_core",
 ]
 
 #: File in the FMU's resources naming the wrapper binary inside, one line per platform:
@@ -256,8 +271,107 @@ def model_version(resources: str | None = None) -> str:
         return "unknown"
 
 
-def load_unit(*, fmi3: bool) -> Any:
-    """A new :class:`fmu.adapter.SquealUnit`; ``ImportError`` (:func:`missing_module_message`) when it cannot load."""
+#: The package copied into the per-user cache (the one whose numba kernel is cached next to its source).
+CORE_PACKAGE = "squeal_model"
+
+
+def core_cache_root() -> Path | None:
+    """The folder holding the cached copies: ``$XDG_CACHE_HOME/squeal``, else ``~/.cache/squeal``.
+
+    A relative ``XDG_CACHE_HOME`` is ignored, as the XDG base directory specification says;
+    ``None`` when there is no absolute home folder either.
+    """
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    if xdg and Path(xdg).is_absolute():
+        return Path(xdg) / "squeal"
+    try:
+        home = Path.home()
+    except (RuntimeError, KeyError):  # no HOME and no password entry
+        return None
+    return home / ".cache" / "squeal" if home.is_absolute() else None
+
+
+def _source_files(package: Path) -> list[Path]:
+    """The package's files, sorted, without the caches Python and numba write (``__pycache__``, ``*.pyc``)."""
+    return sorted(
+        f
+        for f in package.rglob("*")
+        if f.is_file() and "__pycache__" not in f.relative_to(package).parts and f.suffix != ".pyc"
+    )
+
+
+def core_digest(package: Path) -> str:
+    """The sha256 of the package's sources: their paths relative to it and their contents."""
+    digest = hashlib.sha256()
+    for f in _source_files(package):
+        name = f.relative_to(package).as_posix().encode()
+        data = f.read_bytes()
+        digest.update(b"%d:%s%d:" % (len(name), name, len(data)))
+        digest.update(data)
+    return digest.hexdigest()
+
+
+def cached_core(resources: str | None) -> Path | None:
+    """The cache folder ``core_cache_root()/fmu-<digest>`` holding a copy of the FMU's ``squeal_model``, or ``None``.
+
+    The copy is made once per content: into a temporary folder beside it, then renamed into place
+    (atomic), so concurrent instantiations each see either no folder or a complete one; the one
+    that loses the race drops its copy. A folder whose sources no longer match its name (edited
+    by hand) is not used. ``None``, and nothing raised, when the FMU has no bundled core or the
+    cache cannot be written or read: the bundled copy is then imported as it is.
+    """
+    if not resources:
+        return None
+    bundled = Path(resources) / CORE_PACKAGE
+    try:
+        if not bundled.is_dir():
+            return None
+        digest = core_digest(bundled)
+        root = core_cache_root()
+        if root is None:
+            return None
+        final = root / f"fmu-{digest}"
+        if not final.is_dir():
+            root.mkdir(parents=True, exist_ok=True)
+            staging = Path(tempfile.mkdtemp(prefix=f".fmu-{digest[:16]}-", dir=root))
+            try:
+                caches = shutil.ignore_patterns("__pycache__", "*.pyc")
+                shutil.copytree(bundled, staging / CORE_PACKAGE, ignore=caches)
+                os.rename(staging, final)
+            except OSError:
+                if not final.is_dir():  # not a lost race: the cache is not writable
+                    raise
+            finally:
+                shutil.rmtree(staging, ignore_errors=True)
+        if core_digest(final / CORE_PACKAGE) != digest:
+            return None
+    except OSError:
+        return None
+    return final
+
+
+def use_cached_core(resources: str | None) -> Path | None:
+    """Put :func:`cached_core`'s folder first on ``sys.path``, unless a ``squeal_model`` is already imported.
+
+    An importer that has imported squeal itself (fmpy in a Python with squeal installed) keeps
+    its own core, as does a second instance in the same process. Returns the folder put on the
+    path, or ``None``.
+    """
+    if CORE_PACKAGE in sys.modules:
+        return None
+    folder = cached_core(resources)
+    if folder is not None:
+        sys.path.insert(0, str(folder))
+    return folder
+
+
+def load_unit(*, fmi3: bool, resources: str | None = None) -> Any:
+    """A new :class:`fmu.adapter.SquealUnit`; ``ImportError`` (:func:`missing_module_message`) when it cannot load.
+
+    The core is imported from the per-user cache of the FMU's ``resources`` (:func:`use_cached_core`)
+    when that can be written, else from ``resources`` itself.
+    """
+    use_cached_core(resources)
     try:
         from fmu.adapter import SquealUnit
     except ImportError as exc:

@@ -61,7 +61,7 @@ class SquealPinOnDisc(SlaveGuards, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.version = model_version(kwargs.get("resources"))  # the build's version, also in an importer's Python
-        self.unit = load_unit(fmi3=False)  # ImportError (fatal: no instance) naming what is missing
+        self.unit = load_unit(fmi3=False, resources=kwargs.get("resources"))  # ImportError (fatal: no instance)
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         self.lifecycle = Lifecycle()
         for spec in VARIABLES:

@@ -88,7 +88,7 @@ class SquealPinOnDisc(SlaveGuards, Fmi3Slave):
             "Dufrénoy 2014): complex modes, mode lock-in and the linearised time response for mu and u inputs"
         )
         self.version = model_version(kwargs.get("resources"))  # the build's version, also in an importer's Python
-        self.unit = load_unit(fmi3=True)  # ImportError (fatal: no instance) naming what is missing
+        self.unit = load_unit(fmi3=True, resources=kwargs.get("resources"))  # ImportError (fatal: no instance)
         self.raises_errors = has_squeal_wrapper(kwargs.get("resources"))
         self.lifecycle = Lifecycle()
         self.time = 0.0
