@@ -2,7 +2,9 @@
 
 Markers ``fmu`` and ``slow`` (CI runs both): 20 fresh interpreters per FMU under
 ``MALLOC_PERTURB_=1``, and the C importer under valgrind, where every invalid read or write
-in the process counts (valgrind is installed by ``.ci/run``).
+in the process counts (valgrind is installed by ``.ci/run``). The interpreters of one FMU share
+a kernel cache (``XDG_CACHE_HOME`` in the test's folder, :func:`fmu.slave_support.use_cached_core`):
+the first compiles the nonlinear response's kernel alone, the others load it.
 """
 
 from __future__ import annotations
@@ -39,20 +41,22 @@ _SIMULATE_AND_EXIT = textwrap.dedent(
 def test_twenty_fresh_interpreters_exit_cleanly_under_malloc_perturb(
     fmu_paths: dict[int, Path], v: int, tmp_path: Path
 ) -> None:
-    env = {**os.environ, "MALLOC_PERTURB_": "1", "PYTHONWARNINGS": "ignore"}
+    cache = str(tmp_path / "cache")  # one kernel compilation, not one per interpreter
+    env = {**os.environ, "MALLOC_PERTURB_": "1", "PYTHONWARNINGS": "ignore", "XDG_CACHE_HOME": cache}
 
     def run(_: int) -> subprocess.CompletedProcess[str]:
         cmd = [sys.executable, "-c", _SIMULATE_AND_EXIT, str(fmu_paths[v])]
         return subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
 
+    runs = [run(0)]  # alone: it fills the cache the others load
     with ThreadPoolExecutor(max_workers=2) as pool:
-        runs = list(pool.map(run, range(RUNS)))
+        runs += list(pool.map(run, range(1, RUNS)))
     abnormal = [(r.returncode, r.stderr[-500:]) for r in runs if r.returncode != 0 or "simulated" not in r.stdout]
     assert abnormal == [], f"{len(abnormal)} of {RUNS} runs ended abnormally: {abnormal[:3]}"
 
 
 def test_c_importer_under_valgrind_has_no_invalid_access(
-    c_harness: Path, unzipped: dict[int, Path], version: int
+    c_harness: Path, unzipped: dict[int, Path], version: int, tmp_path: Path
 ) -> None:
     valgrind = shutil.which("valgrind")
     if valgrind is None:
@@ -75,7 +79,7 @@ def test_c_importer_under_valgrind_has_no_invalid_access(
     wrapper = [valgrind, "--leak-check=no", "--num-callers=30"]
     # the nonlinear response's numba kernel runs as plain Python here: compiling it with LLVM under
     # memcheck took most of the 900 s (the wrapper's memory accesses, not LLVM's, are what this checks)
-    env = {"PYTHONMALLOC": "malloc", "NUMBA_DISABLE_JIT": "1"}
+    env = {"PYTHONMALLOC": "malloc", "NUMBA_DISABLE_JIT": "1", "XDG_CACHE_HOME": str(tmp_path / "cache")}
     result = run_harness(c_harness, fmu, script, wrapper=wrapper, env=env, timeout=900)
     assert result.ok, result.describe()
     assert "ERROR SUMMARY" in result.stderr, result.stderr[-2000:]
