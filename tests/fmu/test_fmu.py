@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -425,7 +426,8 @@ _FRESH = textwrap.dedent(
 def _fresh(path: Path, v: int, block_scipy: bool, cwd: Path) -> dict[str, Any]:
     repo = str(Path(__file__).resolve().parents[2])
     code = _FRESH.format(repo=repo, block_scipy=block_scipy, path=str(path), v=v)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=120)
+    env = {**os.environ, "XDG_CACHE_HOME": str(cwd / "cache")}  # the slaves' copy of the core (docs/fmu.md)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
     assert out.returncode == 0, out.stderr  # FMI 3.0 with scipy missing used to end with a segmentation fault
     report: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     report["output"] = out.stdout + out.stderr  # fmpy prints an FMI 3.0 FMU's log messages
@@ -436,7 +438,8 @@ def _fresh(path: Path, v: int, block_scipy: bool, cwd: Path) -> dict[str, Any]:
 def test_core_travels_inside_the_fmu(fmu_paths: dict[int, Path], v: int, tmp_path: Path) -> None:
     report = _fresh(fmu_paths[v], v, block_scipy=False, cwd=tmp_path)
     assert report["ok"], report["messages"]
-    assert "/resources/squeal_model/" in report["core"]
+    # the FMU's resources/squeal_model, imported from the slaves' per-user copy (fmu.slave_support.use_cached_core)
+    assert Path(report["core"]).is_relative_to(tmp_path / "cache" / "squeal"), report["core"]
 
 
 @pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
