@@ -6,9 +6,7 @@ Run: .venv/bin/python benchmarks/correlated_study.py [--samples N] [--repeat N] 
 Two targets (spec section 11, amendment of 2026-12-18): an exact point takes at most twice
 the time of drawing its own normals alone (``floor_s``: the same units' generators and
 normals on the same threads, nothing else; ``ratio`` = ``cpu_s / floor_s``, target <= 2; the floors
-and ratios in CPU seconds of all threads, as a busy machine stretches wall times unevenly; ``np_s`` and
-``r_np``: the same normals drawn by numpy's ``Generator.standard_normal``, which the sampler's compiled
-draw replaces).
+and ratios in CPU seconds of all threads, as a busy machine stretches wall times unevenly).
 Methods that draw fewer normals than there are cells (the sparse circulants of smooth kernels,
 Kronecker factors) have almost no such floor; theirs is the normals plus the marginal transform
 and column sums of the 60 000 cells, which every method pays (``floor2_s``, ``ratio2``;
@@ -45,7 +43,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import squeal_model as sm
-from squeal_model._field_kernel import standard_normal
 from squeal_model._threads import study_threads
 from squeal_model.correlated import KERNELS, CorrelatedSampler, _redraw_beyond_truncation, unit_generator
 
@@ -75,7 +72,7 @@ def _stages(params: sm.ModelParams, kernel: str, length_m: float, marginal: str)
     rngs = [unit_generator(1, u) for u in range(units)]
     c1 = time.process_time()
     for u, rng in enumerate(rngs):
-        standard_normal(rng, w[u])
+        rng.standard_normal(out=w[u])
     c2 = time.process_time()
     g = plan.fields(w)
     c3 = time.process_time()
@@ -93,12 +90,8 @@ def _stages(params: sm.ModelParams, kernel: str, length_m: float, marginal: str)
     return "seed {:.2f} normals {:.2f} fields {:.2f} transform+sums {:.2f} ms".format(*ms)
 
 
-def _normals_alone(sampler: CorrelatedSampler, samples: int, threads: int, *, numpy: bool = False) -> None:
-    """Draw the normals of ``samples`` samples as the sampler does (units, generators, redraws), nothing else.
-
-    ``numpy``: with numpy's ``Generator.standard_normal`` (the same numbers; the sampler's compiled draw is faster).
-    """
-    normals = (lambda rng, out: rng.standard_normal(out=out)) if numpy else standard_normal
+def _normals_alone(sampler: CorrelatedSampler, samples: int, threads: int) -> None:
+    """Draw the normals of ``samples`` samples as the sampler does (units, generators, redraws), nothing else."""
     plan = sampler._plan
     spu, npu = plan.samples_per_unit, plan.numbers_per_unit
     units = -(-samples // spu)
@@ -109,7 +102,7 @@ def _normals_alone(sampler: CorrelatedSampler, samples: int, threads: int, *, nu
         for u0 in range(a, b, buffer.shape[0]):
             for k in range(min(b, u0 + buffer.shape[0]) - u0):
                 rng = unit_generator(1, u0 + k)
-                normals(rng, buffer[k])
+                rng.standard_normal(out=buffer[k])
                 if sampler._redraws:
                     _redraw_beyond_truncation(rng, buffer[k])
 
@@ -178,8 +171,8 @@ def main() -> int:
         CorrelatedSampler(params, 500e6, *warm, args.marginal, field_tolerance=tol).columns(0, 0, 4)
     print(
         f"{'kernel':>19} {'l_mm':>6} | exact: {'method':>16} {'normals':>8} {'study_s':>7} {'cpu_s':>6} {'floor_s':>7} "
-        f"{'np_s':>7} {'floor2_s':>8} {'ratio':>5} {'r_np':>5} {'ratio2':>6} | T={tol:g}: {'method':>16} "
-        f"{'normals':>7} {'bound':>8} {'tol_s':>6} {'cpu_s':>6} {'<=1s':>4}"
+        f"{'floor2_s':>8} {'ratio':>5} {'ratio2':>6} | T={tol:g}: {'method':>16} {'normals':>7} {'bound':>8} "
+        f"{'tol_s':>6} {'cpu_s':>6} {'<=1s':>4}"
     )
     worst_ratio = worst_tol = 0.0
     for kernel in args.kernel or KERNELS:
@@ -200,17 +193,14 @@ def main() -> int:
                 t, cpu = _time(lambda point=point: sm.run_study(params, point, threads=args.threads), args.repeat)
                 # the floors and ratios in CPU time of all threads (a busy machine stretches wall times unevenly)
                 _, floor = _time(lambda s=sampler: _normals_alone(s, args.samples, args.threads), args.repeat)
-                _, floor_np = _time(
-                    lambda s=sampler: _normals_alone(s, args.samples, args.threads, numpy=True), args.repeat
-                )
                 _, cells = _time(lambda s=sampler: _transform_alone(s, args.samples, args.threads), args.repeat)
                 floor2 = floor + cells
                 # the floor that applies: the normals alone, or with the cells' transform when fewer than the cells
                 judged = cpu / floor if e.numbers_per_sample >= params.nz * params.nx else cpu / floor2
                 worst_ratio = max(worst_ratio, judged)
                 exact = (
-                    f"{e.method:>16} {e.numbers_per_sample:>8} {t:>7.2f} {cpu:>6.2f} {floor:>7.2f} {floor_np:>7.2f} "
-                    f"{floor2:>8.2f} {cpu / floor:>5.2f} {cpu / floor_np:>5.2f} {cpu / floor2:>6.2f}"
+                    f"{e.method:>16} {e.numbers_per_sample:>8} {t:>7.2f} {cpu:>6.2f} {floor:>7.2f} {floor2:>8.2f} "
+                    f"{cpu / floor:>5.2f} {cpu / floor2:>6.2f}"
                 )
             fast = sm.StudyPoint(
                 mu=0.3,
@@ -226,7 +216,7 @@ def main() -> int:
             e_tol = CorrelatedSampler(params, 500e6, kernel, l_mm * 1e-3, args.marginal, field_tolerance=tol).embedding
             worst_tol = max(worst_tol, t_tol)
             print(
-                f"{kernel:>19} {l_mm:>6g} | {exact:>92} | {e_tol.method:>16} {e_tol.numbers_per_sample:>7} "
+                f"{kernel:>19} {l_mm:>6g} | {exact:>78} | {e_tol.method:>16} {e_tol.numbers_per_sample:>7} "
                 f"{e_tol.covariance_error:>8.2e} {t_tol:>6.2f} {cpu_tol:>6.2f} {'ok' if t_tol <= 1.0 else 'MISS':>4}",
                 flush=True,
             )

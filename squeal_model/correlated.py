@@ -64,9 +64,8 @@ the circulant methods) draws its normals from its own generator,
 child ``u % 256`` of block ``u // 256`` of the studies' scheme, ``squeal_model._streams``).
 A sample's field therefore does not depend on how a study is chunked, and the units
 of a range are drawn and transformed on several threads (``threads``) with the same
-result. ``SFC64`` draws normals about twice as fast as ``PCG64`` here; the sampler draws them with
-numpy's ziggurat compiled and SFC64's step inlined (:func:`._field_kernel.standard_normal`: the
-same numbers as ``Generator.standard_normal``).
+result. ``SFC64`` draws normals about twice as fast as ``PCG64`` here (``Generator.standard_normal``
+into the unit's row of a preallocated block).
 """
 
 from __future__ import annotations
@@ -81,7 +80,7 @@ import scipy.fft as sfft
 from scipy.special import ndtr, ndtri
 
 from ._checks import real, whole
-from ._field_kernel import COMPILED, dft_rows, standard_normal, truncated_polynomials
+from ._field_kernel import COMPILED, dft_rows, truncated_transform
 from ._streams import RNG_BLOCK
 from ._threads import Threads, study_threads
 from .errors import InvalidParameterError
@@ -129,11 +128,7 @@ _PHI_SPAN = float(ndtr(TRUNCATION) - ndtr(-TRUNCATION))
 _POLY_CUT = 2.0
 #: Degree of that polynomial (odd: the transform is odd).
 _POLY_DEGREE = 27
-#: ``|g|`` up to which the tails are a second polynomial (beyond it, 0.05 % of the cells: ``ndtr`` and ``ndtri``).
-_TAIL_CUT = 3.5
-#: Degree of that polynomial.
-_TAIL_DEGREE = 28
-#: Largest error of the polynomials against ``ndtri(Phi_lo + span ndtr(g))`` in double precision,
+#: Largest error of the polynomial against ``ndtri(Phi_lo + span ndtr(g))`` in double precision,
 #: in units of sigma (checked on a dense grid by the tests).
 TRANSFORM_ERROR = 1e-13
 #: Cells transformed per vectorised pass (a few arrays of this size stay in cache).
@@ -166,50 +161,23 @@ def _odd_transform_coefficients() -> np.ndarray:
 _TRANSFORM_ODD = _odd_transform_coefficients()
 
 
-def _tail_transform_coefficients() -> np.ndarray:
-    """Coefficients (lowest first) of ``F^-1(Phi(g)) ~ q(y)`` on ``_POLY_CUT <= g <= _TAIL_CUT``, ``y`` in ``[-1, 1]``.
-
-    The Chebyshev interpolant of degree ``_TAIL_DEGREE`` of the exact transform, as a polynomial
-    in ``y = (g - mid) / half`` (``mid``, ``half``: the interval's centre and half-width).
-    """
-    cheb = np.polynomial.Chebyshev.interpolate(
-        lambda g: _exact_truncated_unit(np.array(g, dtype=float)), _TAIL_DEGREE, domain=[_POLY_CUT, _TAIL_CUT]
-    )
-    mono = cheb.convert(kind=np.polynomial.Polynomial, domain=[_POLY_CUT, _TAIL_CUT], window=[-1.0, 1.0])
-    return np.asarray(mono.coef, dtype=float)
-
-
-_TRANSFORM_TAIL = _tail_transform_coefficients()
-
-
 def truncated_unit(g: np.ndarray) -> np.ndarray:
     """``F^-1(Phi(g))``, ``F`` the standard normal truncated to +-3 (in place if ``g`` is C-contiguous).
 
     For ``|g| <= 2`` (95 % of the cells) an odd polynomial of degree 27, the Chebyshev
-    interpolant of ``ndtri(Phi(-3) + (Phi(3) - Phi(-3)) ndtr(g))``; for ``2 < |g| <= 3.5``
-    (4.6 %) the Chebyshev interpolant of degree 28 of the same formula on ``[2, 3.5]``
-    (odd extension), each within :data:`TRANSFORM_ERROR` (1e-13) of the formula; beyond
-    ``|g| = 3.5`` (0.05 %) the formula itself. ``Phi(g)`` is used directly: near ``Phi = 1``
-    its absolute precision (1e-16) moves ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14),
-    the truncation keeping every value inside ``ndtri``'s well-conditioned range. The
-    polynomials run compiled (numba, :mod:`._field_kernel`: one pass over the cells; near zero
-    bit for bit the numpy reference :func:`_truncated_unit_numpy`, which evaluates the formula
-    itself beyond ``|g| = 2``); the result of a cell does not depend on the chunking.
+    interpolant of ``ndtri(Phi(-3) + (Phi(3) - Phi(-3)) ndtr(g))``, within
+    :data:`TRANSFORM_ERROR` (1e-13) of that formula; beyond ``|g| = 2`` the formula itself
+    (scipy's ``ndtr`` and ``ndtri``). ``Phi(g)`` is used directly: near ``Phi = 1`` its
+    absolute precision (1e-16) moves ``F^-1`` by at most ``1e-16 span / phi(3)`` (2e-14), the
+    truncation keeping every value inside ``ndtri``'s well-conditioned range. The pass runs
+    compiled (numba, :mod:`._field_kernel`: one pass over the cells, calling scipy's ``ndtr``
+    and ``ndtri`` beyond ``|g| = 2``), bit for bit the numpy reference
+    :func:`_truncated_unit_numpy`; the result of a cell does not depend on the chunking.
     """
     if not COMPILED:  # pragma: no cover - numba missing
         return _truncated_unit_numpy(g)
     g = np.ascontiguousarray(g, dtype=float)
-    flat = g.reshape(-1)
-    size = min(flat.size, _TRANSFORM_CHUNK)
-    far_buf, tail_index, tail_y = np.empty(size, dtype=np.intp), np.empty(size, dtype=np.intp), np.empty(size)
-    for a in range(0, flat.size, _TRANSFORM_CHUNK):
-        x = flat[a : a + _TRANSFORM_CHUNK]
-        count = truncated_polynomials(
-            x, _TRANSFORM_ODD, _POLY_CUT * _POLY_CUT, _TRANSFORM_TAIL, _POLY_CUT, _TAIL_CUT, far_buf, tail_index, tail_y
-        )
-        if count:
-            far = far_buf[:count]
-            x[far] = _exact_truncated_unit(x[far])
+    truncated_transform(g.reshape(-1), _TRANSFORM_ODD, _POLY_CUT * _POLY_CUT, _PHI_LO, _PHI_SPAN)
     return g
 
 
@@ -955,7 +923,7 @@ class CorrelatedSampler:
                 w = buffer[: u1 - u0]
                 for k in range(u1 - u0):
                     rng = unit_generator(seed, u0 + k)
-                    standard_normal(rng, w[k])  # rng.standard_normal(out=w[k]), compiled
+                    rng.standard_normal(out=w[k])
                     if self._redraws:
                         _redraw_beyond_truncation(rng, w[k])
                 g = plan.fields(w)

@@ -229,15 +229,13 @@ def test_transform_polynomial_meets_its_bound() -> None:
     # dense in the polynomial's range (spacing 2e-6), the switch at |g| = 2, the tails and saturation
     g = np.concatenate([np.linspace(-2.0, 2.0, 2_000_001), np.linspace(-40.0, 40.0, 400_001)])
     g = np.concatenate([g, np.nextafter(2.0, 0.0) * np.array([1, -1]), np.nextafter(2.0, 3.0) * np.array([1, -1])])
-    # the tail polynomial's range (2 < |g| <= 3.5) densely, both signs, and its switch at 3.5
-    tail = np.linspace(2.0, 3.5, 1_500_001)
-    g = np.concatenate([g, tail, -tail, np.nextafter(3.5, 4.0) * np.array([1, -1])])
     fast, exact = truncated_unit(g.copy()), _exact_truncated_unit(g.copy())
     err = np.abs(fast - exact)
     assert err.max() <= TRANSFORM_ERROR, err.max()
     assert err.max() > 0  # it is an approximation: the test compares two different computations
-    assert np.all(np.diff(fast[:2_000_001]) >= 0)  # monotone on the dense grids
-    assert np.all(np.diff(truncated_unit(tail.copy())) >= 0)
+    assert np.all(np.diff(fast[:2_000_001]) >= 0)  # monotone on the dense grid
+    tails = np.abs(g) > 2.0
+    np.testing.assert_array_equal(fast[tails], exact[tails])  # beyond |g| = 2: scipy's ndtr and ndtri themselves
     assert np.abs(fast).max() <= 3.0 + 1e-15  # saturates at the truncation (as the formula does)
     # in place on a contiguous array, whatever the chunk boundaries (odd length, 3-D)
     field = np.random.default_rng(0).standard_normal((3, 7, 1171))
@@ -247,15 +245,18 @@ def test_transform_polynomial_meets_its_bound() -> None:
     np.testing.assert_allclose(out, ref, atol=TRANSFORM_ERROR, rtol=0)
 
 
-def test_compiled_transform_is_the_numpy_reference_near_zero() -> None:
-    """The compiled pass gives bit for bit the numpy polynomial where |g| <= 2 (the results of a seed stay)."""
-    from squeal_model.correlated import _truncated_unit_numpy, truncated_unit
+def test_compiled_transform_is_the_numpy_reference_bit_for_bit() -> None:
+    """The compiled pass gives bit for bit the numpy reference: its polynomial where |g| <= 2, and beyond it
+    scipy's own ndtr and ndtri (called from numba), so the cells of a seed are those of the numpy path."""
+    from squeal_model.correlated import _exact_truncated_unit, _truncated_unit_numpy, truncated_unit
 
-    g = np.random.default_rng(3).standard_normal((5, 211, 307)) * 1.2  # odd sizes: chunk and block ends
-    near = np.abs(g) <= 2.0
-    assert near.sum() < g.size  # both pieces are exercised
+    g = np.random.default_rng(3).standard_normal((5, 211, 307)) * 1.2  # odd sizes: block ends
+    g.flat[:6] = [np.nextafter(2.0, 3.0), -np.nextafter(2.0, 3.0), 2.0, -2.0, 40.0, -40.0]  # switch, saturation
+    far = np.abs(g) > 2.0
+    assert 0 < far.sum() < g.size  # both pieces are exercised
     fast, reference = truncated_unit(g.copy()), _truncated_unit_numpy(g.copy())
-    np.testing.assert_array_equal(fast[near], reference[near])
+    np.testing.assert_array_equal(fast, reference)
+    np.testing.assert_array_equal(fast[far], _exact_truncated_unit(g[far]))
 
 
 @pytest.mark.parametrize(
@@ -381,22 +382,3 @@ def test_circulant_layouts_give_the_same_fields(paper: ModelParams) -> None:
     full = dataclasses.replace(plan, layout="scatter").fields(noise.copy())
     np.testing.assert_allclose(rows, full, atol=1e-13, rtol=0)
     assert CorrelatedSampler(paper, 500e6, "squared-exponential", 3e-4)._plan.layout == "scatter"  # type: ignore[union-attr]
-
-
-def test_compiled_normals_are_numpys_bit_for_bit() -> None:
-    """The sampler's compiled SFC64 normals are Generator.standard_normal's numbers, leaving the same state behind."""
-    from squeal_model._field_kernel import standard_normal
-
-    for seed, n in ((0, 1_000_000), (1, 1), (2, 0), (3, 12_345)):
-        ours = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(1, 2))))
-        theirs = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(1, 2))))
-        a, b = np.empty(n), np.empty(n)
-        standard_normal(ours, a)
-        theirs.standard_normal(out=b)
-        np.testing.assert_array_equal(a, b)
-        if n > 100_000:  # the tail beyond the ziggurat's base layer (|x| > 3.65) and the wedges were exercised
-            assert (np.abs(a) > 3.7).sum() > 50
-        np.testing.assert_array_equal(
-            ours.bit_generator.state["state"]["state"], theirs.bit_generator.state["state"]["state"]
-        )
-        np.testing.assert_array_equal(ours.standard_normal(7), theirs.standard_normal(7))  # the streams go on alike

@@ -112,16 +112,16 @@ def test_sample_covariance_is_within_bound_and_sampling_error(kernel: str, lengt
 
 
 #: sha256 (first 16 hex digits) of ``cells(7, 3, 6)`` on the paper grid, and of a 40-sample study: tolerance 0 must
-#: not change a bit. Pinned before ``field_tolerance`` existed (commit af12d7a) and pinned again when the transform's
-#: tails became a polynomial (``2 < |g| <= 3.5``, within 1e-13 sigma of the formula they replace; CHANGELOG): the
-#: Gaussian fields ``gaussian(7, 3, 6)`` are still those of af12d7a (``_GAUSSIAN_BEFORE``) but for the Kronecker
-#: method's, whose factors became a pivoted Cholesky decomposition at the same time (the same law, other numbers).
+#: not change a bit. Pinned before ``field_tolerance`` existed (commit af12d7a); the fields ``gaussian(7, 3, 6)``
+#: (``_GAUSSIAN_BEFORE``) and the cells are still those of af12d7a but for the Kronecker method's, whose factors
+#: became a pivoted Cholesky decomposition (e092179: the same law, other numbers; CHANGELOG). The cells are the
+#: numpy transform of those fields bit for bit (scipy's ``ndtr``/``ndtri`` beyond ``|g| = 2``, numpy's normals).
 _BEFORE = {
-    ("exponential", 1e-4): "4bdf2b9d676fcc23",
-    ("exponential", 1e-3): "f067b5c57bb7d89d",
-    ("exponential", 3e-2): "431937435fb695cc",
-    ("squared-exponential", 1e-3): "e31f7c2cb1baad1c",
-    ("squared-exponential", 3e-2): "51d1bce656d4ef97",
+    ("exponential", 1e-4): "40355a6f83c09ab2",
+    ("exponential", 1e-3): "03403dcf915801b4",
+    ("exponential", 3e-2): "bfe6bbdfc13b2b52",
+    ("squared-exponential", 1e-3): "b47f26e10bd55f70",
+    ("squared-exponential", 3e-2): "51d1bce656d4ef97",  # Kronecker: pivoted Cholesky factors since e092179
     ("exponential", 1e-6): "107e48fb0bff8f48",
 }
 _GAUSSIAN_BEFORE = {
@@ -132,7 +132,7 @@ _GAUSSIAN_BEFORE = {
     ("squared-exponential", 3e-2): "f426b695c9bc8f18",  # Kronecker factors by pivoted Cholesky since (CHANGELOG)
     ("exponential", 1e-6): "7b72edcd65c4b4f1",
 }
-_BEFORE_STUDY = "ab73740b21231f36"
+_BEFORE_STUDY = "cf3a261ae2527e1d"
 
 
 def _digest(*arrays: np.ndarray) -> str:
@@ -147,11 +147,11 @@ def test_tolerance_zero_is_the_exact_sampler_bit_for_bit(paper: ModelParams, ker
         assert sampler.embedding.field_tolerance == 0.0 and sampler.embedding.covariance_error <= 1e-9
     g = sampler.gaussian(7, 3, 6)
     assert _digest(g) == _GAUSSIAN_BEFORE[(kernel, length)]
-    if sampler.embedding.method != "independent":  # the cells: the transform of those fields, within its bound
-        from squeal_model.correlated import TRANSFORM_ERROR, _exact_truncated_unit
+    if sampler.embedding.method != "independent":  # the cells: the numpy transform of those fields, bit for bit
+        from squeal_model.correlated import _truncated_unit_numpy
 
-        reference = 500e6 * _exact_truncated_unit(g.copy()) + paper.young_modulus_pa
-        np.testing.assert_allclose(sampler.cells(7, 3, 6), reference, rtol=0, atol=500e6 * TRANSFORM_ERROR * 1.01)
+        reference = 500e6 * _truncated_unit_numpy(g.copy()) + paper.young_modulus_pa
+        np.testing.assert_array_equal(sampler.cells(7, 3, 6), reference)
 
 
 def test_tolerance_zero_study_is_unchanged(paper: ModelParams) -> None:
