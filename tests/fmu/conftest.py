@@ -31,6 +31,23 @@ from fmu.build import build_fmus
 from .c_harness import HarnessError, compile_harness
 
 
+@pytest.fixture(scope="session", autouse=True)
+def kernel_cache_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One per-user cache folder for the session (the slaves' copy of the core and numba's cache in it).
+
+    Fresh interpreters that load an FMU (C importer, fmpy in a child) compile the kernel once per
+    session instead of once per FMU version, and the tests write nothing into the home folder.
+    """
+    home = tmp_path_factory.mktemp("xdg_cache")
+    before = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(home)
+    yield home
+    if before is None:
+        os.environ.pop("XDG_CACHE_HOME", None)
+    else:
+        os.environ["XDG_CACHE_HOME"] = before
+
+
 @pytest.fixture(scope="session")
 def fmu_paths(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
     """``{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}``, built by ``build_fmus`` into a temporary folder."""
