@@ -62,6 +62,9 @@ FIELD_INPUTS = ("sigma_mpa", "patch_mm", "correlation_mm")
 _MAX_SAMPLES = 10_000_000
 #: Samples per vectorised batch of the model function (bounds its memory; does not change a result).
 _CHUNK = 4096
+#: Rows per block of the input draws and of the quantile functions (bounds their temporaries: OpenTURNS
+#: copies of whole columns took gigabytes for millions of runs; does not change a result).
+_DRAW_BLOCK = 65_536
 #: Spawn keys of the input draws and the bootstrap (field blocks use ``(block,)`` with block < 2**32).
 _INPUT_KEY = 2**40
 _BOOTSTRAP_KEY = 2**40 + 1
@@ -478,14 +481,32 @@ class UQModel:
         joint.setDescription(list(self.names))
         return joint
 
-    def transform(self, u: np.ndarray) -> np.ndarray:
-        """Inputs ``(n, d)`` from uniforms ``(n, d)`` on ``(0, 1)`` (each marginal's quantile function)."""
+    def transform(self, u: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+        """Inputs ``(n, d)`` from uniforms ``(n, d)`` on ``(0, 1)`` (each marginal's quantile function).
+
+        The quantile functions run over blocks of rows, so their temporaries (OpenTURNS copies
+        each column it is given, and its result) do not grow with ``n``; elementwise, the numbers
+        are those of whole columns. ``out`` (may be ``u`` itself) receives the inputs.
+        """
         ot = _ot()
         u = np.atleast_2d(np.asarray(u, dtype=float))
-        out = np.empty_like(u)
-        for j, name in enumerate(self.names):
-            marginal = _ot_marginal(self.spec.inputs[name])
-            out[:, j] = np.asarray(marginal.computeQuantile(ot.Point(u[:, j]))).ravel()
+        if out is None:
+            out = np.empty_like(u)
+        elif out.shape != u.shape:
+            raise InvalidParameterError("out", f"expected shape {u.shape}, got {out.shape}")
+        marginals = [_ot_marginal(self.spec.inputs[name]) for name in self.names]
+        try:
+            for a in range(0, u.shape[0], _DRAW_BLOCK):
+                b = min(u.shape[0], a + _DRAW_BLOCK)
+                for j, marginal in enumerate(marginals):
+                    # the column goes in as a Sample: ot.Point(array) keeps a Python float object per
+                    # element for ever (32 bytes each: 1.3 GB for 3 million runs of 14 inputs)
+                    column = ot.Sample(u[a:b, j : j + 1]).asPoint()  # read before out (may be u) is written
+                    out[a:b, j] = np.asarray(marginal.computeQuantile(column)).ravel()
+        except RuntimeError as exc:  # OpenTURNS reports a failed C++ allocation as a RuntimeError
+            if "bad_alloc" in str(exc):
+                raise MemoryError(f"the inputs of {u.shape[0]} runs did not fit in memory") from exc
+            raise
         return out
 
     # -- the model -----------------------------------------------------------------------
@@ -1068,10 +1089,15 @@ class UQResult:
 
 
 def _uniforms(seed: int, key: int, n: int, d: int) -> np.ndarray:
+    """``(n, d)`` uniforms on ``(0, 1)``, drawn in blocks of rows (the numbers of one ``(n, d)`` draw)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(key,)))
-    u = rng.random((n, d))
-    # a quantile function is finite on (0, 1): 0 (probability 2**-53) is moved in
-    return np.where(u > 0.0, u, 2.0**-54)
+    u = np.empty((n, d))
+    for a in range(0, n, _DRAW_BLOCK):
+        block = u[a : a + _DRAW_BLOCK]
+        rng.random(out=block)
+        # a quantile function is finite on (0, 1): 0 (probability 2**-53) is moved in
+        block[block == 0.0] = 2.0**-54
+    return u
 
 
 def _checkpoints(n: int) -> list[int]:
@@ -1239,7 +1265,9 @@ def _run_mc(
     progress: Callable[[int, int], None] | None,
     cancelled: Callable[[], bool] | None,
 ) -> UQResult:
-    X = model.transform(_uniforms(model.seed, _INPUT_KEY, n, len(model.names)))
+    U = _uniforms(model.seed, _INPUT_KEY, n, len(model.names))
+    X = model.transform(U, out=U)  # in place: one (n, d) array
+    del U
     out = _evaluate(model, X, np.arange(n), workers, progress, cancelled)
     event = model.event(out)
     hits = int(event.sum())

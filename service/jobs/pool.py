@@ -96,16 +96,18 @@ def _worker_main(conn: multiprocessing.connection.Connection, parent: int, memor
             fn, args, kwargs = pickle.loads(data)
             del data
             reply = ("ok", fn(*args, **kwargs))
-        except MemoryError:
-            reply = (
-                "err",
-                WorkerMemoryError(
-                    f"the task needed more memory than a worker may use ({_limit_text(memory_limit)}, "
-                    "SQUEAL_WORKER_MEMORY_MB); make the request smaller"
-                ),
-            )
         except BaseException as exc:
-            reply = ("err", exc)
+            # a C++ library (OpenTURNS) reports a failed allocation as RuntimeError("... bad_alloc")
+            if isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "bad_alloc" in str(exc)):
+                reply = (
+                    "err",
+                    WorkerMemoryError(
+                        f"the task needed more memory than a worker may use ({_limit_text(memory_limit)}, "
+                        "SQUEAL_WORKER_MEMORY_MB); make the request smaller"
+                    ),
+                )
+            else:
+                reply = ("err", exc)
         try:
             out = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
         except MemoryError:
