@@ -56,7 +56,11 @@ largest error of any covariance entry, which comes from round-off only):
 the error of any covariance entry: :func:`_tolerant_plan` picks the cheapest plan whose computed
 bound is within it (smallest eigenvalues dropped, a smaller periodic grid, independent cells,
 low-rank Kronecker factors, single-precision transforms whose rounding a tenth of the budget
-covers: :func:`_single_rounding`), and :class:`Embedding` reports the bound reached.
+covers: :func:`_single_rounding`), and :class:`Embedding` reports the bound reached. For the
+exponential kernel at long ``l`` (a periodic grid of at least ``2 (n - 1)`` points per axis: four
+times the cells' normals) it may split ``rho`` into a short-range part on a small periodic grid and
+a smooth long-range part with few frequencies (``split-circulant``, :func:`_split_plan`), whose
+bound is measured at every lag between two cells.
 
 Random numbers: each *unit* (one sample, or a pair of samples ``2u, 2u + 1`` for
 the circulant methods) draws its normals from its own generator,
@@ -77,7 +81,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.fft as sfft
-from scipy.special import ndtr, ndtri
+from scipy.special import erfc, erfcx, ndtr, ndtri
 
 from ._checks import real, whole
 from ._field_kernel import COMPILED, dft_rows, truncated_transform
@@ -284,10 +288,11 @@ class Embedding:
     Attributes
     ----------
     method
-        ``"independent"``, ``"circulant"``, ``"cutoff-circulant"`` or ``"kronecker"``.
+        ``"independent"``, ``"circulant"``, ``"cutoff-circulant"``, ``"kronecker"`` or (tolerant plans of the
+        exponential kernel only) ``"split-circulant"``.
     shape
-        Periodic grid ``(mz, mx)`` of a circulant method, factor ranks ``(rz, rx)``
-        of ``kronecker``, the cell grid ``(nz, nx)`` of ``independent``.
+        Periodic grid ``(mz, mx)`` of a circulant method (the short part's of ``split-circulant``),
+        factor ranks ``(rz, rx)`` of ``kronecker``, the cell grid ``(nz, nx)`` of ``independent``.
     min_eigenvalue_ratio
         Smallest over largest eigenvalue of the embedding (or factors) before clipping.
     covariance_error
@@ -339,7 +344,8 @@ class _Circulant:
     shift: float
     nz: int
     nx: int
-    layout: str  # "dense" (every frequency), "scatter" (into the full grid), "rows" (only rows with one), "dft"
+    #: "dense" (every frequency), "scatter" (into the full grid), "rows" (only rows with one), "dft", "matmul"
+    layout: str
     #: ``field_tolerance`` plans only: transforms in single precision (complex64), and for the ``dft`` layout the
     #: ``(nz, kz)`` matrix ``exp(-2 pi i kz z / mz)`` that replaces the FFT along ``z`` (few rows of the spectrum)
     single: bool = False
@@ -352,12 +358,45 @@ class _Circulant:
         return 2 * self.scale.size + (2 if self.shift > 0 else 0)
 
     def fields(self, w: np.ndarray) -> np.ndarray:
-        u, (mz, mx), k = w.shape[0], self.shape, self.scale.size
-        ctype = np.complex64 if self.single else complex
+        u, k = w.shape[0], self.scale.size
+        if self.layout == "dft":  # few rows: the DFT along z as sums (compiled), straight into the fields
+            a = self._row_transforms(w)
+            out = np.empty((u, 2, self.nz, self.nx))
+            shift = np.zeros((u, 2))
+            if self.shift > 0:
+                shift[:] = math.sqrt(self.shift) * w[:, 2 * k :]
+            ar, ai = np.ascontiguousarray(a.real), np.ascontiguousarray(a.imag)
+            assert self.dft_z is not None
+            dft_rows(self.dft_z.real.copy(), self.dft_z.imag.copy(), ar, ai, out, shift)
+            return out.reshape(2 * u, self.nz, self.nx)
+        y = self.transform(w)
+        out = np.empty((u, 2, self.nz, self.nx))
+        out[:, 0] = y.real
+        out[:, 1] = y.imag
+        if self.shift > 0:
+            out += math.sqrt(self.shift) * w[:, 2 * k :, None, None]
+        return out.reshape(2 * u, self.nz, self.nx)
+
+    def _noise(self, w: np.ndarray) -> np.ndarray:
+        """The weighted white noise ``sqrt(lambda / M) xi`` of the kept frequencies, ``(units, K)`` (in ``w``)."""
         # consecutive pairs of normals are the real and imaginary parts of the white noise
-        xi = w[:, : 2 * k].view(complex)
+        xi = w[:, : 2 * self.scale.size].view(complex)
         xi *= self.scale  # in place: ``w`` is the sampler's scratch buffer
+        return xi
+
+    def _row_transforms(self, w: np.ndarray) -> np.ndarray:
+        """Sparse spectrum: the FFT along ``x`` of the rows that hold a kept frequency, ``(units, rows, nx)``."""
+        ctype = np.complex64 if self.single else complex
+        a = np.zeros((w.shape[0], self.kz.size, self.shape[1]), dtype=ctype)
+        a[:, self.row_of, self.cols] = self._noise(w)
+        return sfft.fft(a, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
+
+    def transform(self, w: np.ndarray) -> np.ndarray:
+        """The complex field ``(units, nz, nx)`` (real and imaginary parts: two samples) without the shift."""
+        u, (mz, mx) = w.shape[0], self.shape
+        ctype = np.complex64 if self.single else complex
         if self.layout in ("dense", "scatter"):
+            xi = self._noise(w)
             if self.layout == "dense":
                 grid = xi.reshape(u, mz, mx).astype(ctype, copy=False)
             else:
@@ -365,29 +404,55 @@ class _Circulant:
                 grid[:, self.rows, self.cols] = xi
             # two 1-D passes: only the first nz rows are needed from the second
             y = sfft.fft(grid, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
-            y = sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
-        else:
-            # sparse spectrum: FFT along x of the rows that hold a kept frequency, then along z
-            a = np.zeros((u, self.kz.size, mx), dtype=ctype)
-            a[:, self.row_of, self.cols] = xi
-            a = sfft.fft(a, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
-            if self.dft_z is not None:  # few rows: the DFT along z as sums (compiled), straight into the fields
-                out = np.empty((u, 2, self.nz, self.nx))
-                shift = np.zeros((u, 2))
-                if self.shift > 0:
-                    shift[:] = math.sqrt(self.shift) * w[:, 2 * k :]
-                ar, ai = np.ascontiguousarray(a.real), np.ascontiguousarray(a.imag)
-                dft_rows(self.dft_z.real.copy(), self.dft_z.imag.copy(), ar, ai, out, shift)
-                return out.reshape(2 * u, self.nz, self.nx)
-            full = np.zeros((u, mz, self.nx), dtype=ctype)
-            full[:, self.kz] = a
-            y = sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
-        out = np.empty((u, 2, self.nz, self.nx))
+            return sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
+        a = self._row_transforms(w)
+        if self.layout == "matmul":  # few rows: the DFT along z as matrix products (BLAS), in single precision
+            assert self.dft_z is not None
+            y = np.empty((u, self.nz, self.nx), dtype=ctype)
+            # blocks small enough for OpenBLAS to compute each on the calling thread (complex products: a
+            # quarter of the real products' size), about four times taller than wide (the fastest measured)
+            cells = max(1, _BLAS_ONE_THREAD // 4 // self.kz.size)
+            cols = max(1, min(self.nx, math.isqrt(cells // 4)))
+            step = max(1, cells // cols)
+            for z0 in range(0, self.nz, step):
+                for x0 in range(0, self.nx, cols):
+                    np.matmul(
+                        self.dft_z[z0 : z0 + step], a[:, :, x0 : x0 + cols], out=y[:, z0 : z0 + step, x0 : x0 + cols]
+                    )
+            return y
+        full = np.zeros((u, mz, self.nx), dtype=ctype)
+        full[:, self.kz] = a
+        return sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
+
+
+@dataclass(frozen=True, slots=True)
+class _Split:
+    """The sum of two independent circulant fields (``short`` and ``long``) drawn from one unit's normals.
+
+    ``field_tolerance`` plans of the exponential kernel only (:func:`_split_plan`): ``short`` draws
+    the short-range part of ``rho`` on a small periodic grid, ``long`` its smooth long-range part
+    (a sparse spectrum: ``matmul`` layout; its shift, if any, is the cut-off embedding's constant).
+    """
+
+    short: _Circulant
+    long: _Circulant
+
+    samples_per_unit = 2
+
+    @property
+    def numbers_per_unit(self) -> int:
+        return self.short.numbers_per_unit + self.long.numbers_per_unit
+
+    def fields(self, w: np.ndarray) -> np.ndarray:
+        u, n, (nz, nx) = w.shape[0], self.short.numbers_per_unit, (self.short.nz, self.short.nx)
+        y = self.short.transform(w[:, :n])
+        y += self.long.transform(w[:, n:])
+        out = np.empty((u, 2, nz, nx))
         out[:, 0] = y.real
         out[:, 1] = y.imag
-        if self.shift > 0:
-            out += math.sqrt(self.shift) * w[:, 2 * k :, None, None]
-        return out.reshape(2 * u, self.nz, self.nx)
+        if self.long.shift > 0:
+            out += math.sqrt(self.long.shift) * w[:, n + 2 * self.long.scale.size :, None, None]
+        return out.reshape(2 * u, nz, nx)
 
 
 @dataclass(frozen=True, slots=True)
@@ -430,7 +495,7 @@ class _Independent:
         return w.reshape(w.shape[0], self.nz, self.nx)
 
 
-_Plan = _Circulant | _Kronecker | _Independent
+_Plan = _Circulant | _Split | _Kronecker | _Independent
 
 
 def unit_generator(seed: int, unit: int) -> np.random.Generator:
@@ -585,9 +650,14 @@ def _cost(plan: _Plan) -> float:
     if isinstance(plan, _Kronecker):
         (nz, rz), (rx, nx) = (int(n) for n in plan.az.shape), (int(n) for n in plan.ax_t.shape)
         return _NS_NORMAL * rz * rx + _NS_MULTIPLY_ADD * (nz * rz * rx + nz * nx * rx)
+    if isinstance(plan, _Split):  # both parts, and adding them (a pass over the cells)
+        return _cost(plan.short) + _cost(plan.long) - _NS_COPY * plan.short.nz * plan.short.nx
     mz, mx = plan.shape
     dft = 0.0
-    if plan.layout == "dft":
+    if plan.layout == "matmul":
+        fft = plan.kz.size * mx * math.log2(mx)
+        dft = _NS_CMAC * plan.nz * plan.kz.size * plan.nx
+    elif plan.layout == "dft":
         fft = plan.kz.size * mx * math.log2(mx)
         dft = _NS_DFT * plan.nz * plan.kz.size * plan.nx
     elif plan.layout == "rows":
@@ -719,6 +789,207 @@ def _steps_below(rho: Callable[[np.ndarray], np.ndarray], step: float, level: fl
     return hi
 
 
+# -- the exponential kernel as a short-range plus a smooth long-range part (field_tolerance > 0 only) --
+#: Width ``s`` of the split (:func:`_exponential_split`), in steps of the grid (the larger of ``dz``, ``dx``).
+_SPLIT_WIDTH = 10.0
+#: The split is tried when the cheapest other plan costs more (:func:`_cost`) than this many normals per cell.
+_SPLIT_ABOVE = 1.5
+#: Part of the tolerance at which a part's periodic grid may stop (the lags that wrap around are measured).
+_SPLIT_WRAP = 0.05
+#: Part of the tolerance that a part's clipped negative eigenvalues may take (else a larger or cut-off grid).
+_SPLIT_NEGATIVE = 0.1
+#: Smallest tolerance for which the split is tried (its single-precision rounding alone is about 1e-5 to 1e-4).
+_SPLIT_MIN_TOLERANCE = 1e-4
+#: ns per complex multiply-add of the ``matmul`` layout (BLAS, single precision), for :func:`_cost`.
+_NS_CMAC = 0.12
+#: Allowance for the round-off of computing the measured covariance error (double-precision FFTs of ``lambda``).
+_MEASURE_ROUNDOFF = 1e-12
+
+
+def _exponential_split(
+    length: float, width: float
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
+    """``exp(-r / l) = short(r) + long(r)``, both positive-definite mixtures of squared exponentials (any dimension).
+
+    ``exp(-r / l) = int_0^inf exp(-t r^2) w(t) dt`` with ``w(t) = t^(-3/2) exp(-1 / (4 l^2 t)) / (2 l sqrt(pi))``
+    (``exp(-a sqrt(s))`` is the Laplace transform of the Levy density). The components narrower than
+    ``width`` (``t >= 1 / width^2``) make ``short``, in closed form (``b = width / (2 l)``, ``x = r / width``)::
+
+        short(r) = exp(-r / l) erfc(x - b) / 2 - exp(-b^2 - x^2) erfcx(x + b) / 2
+                 = exp(-b^2 - x^2) (erfcx(x - b) - erfcx(x + b)) / 2          (x >= b, no overflow)
+
+    the others ``long = exp(-r / l) - short``: smooth (its spectrum falls like a Gaussian's) and
+    long-range. ``short`` falls like ``exp(-x^2)``, so a periodic grid a few ``width`` larger than
+    the cells embeds it; ``short(0) = erf(b)`` is its variance.
+    """
+    b = width / (2.0 * length)
+
+    def short(r_m: np.ndarray) -> np.ndarray:
+        r = np.asarray(r_m, dtype=float)
+        x = r / width
+        tail = np.exp(-b * b - x * x)
+        far = 0.5 * tail * (erfcx(np.maximum(x - b, 0.0)) - erfcx(x + b))
+        near = 0.5 * np.exp(-r / length) * erfc(x - b) - 0.5 * tail * erfcx(x + b)
+        return np.asarray(np.where(x >= b, far, near))
+
+    def long(r_m: np.ndarray) -> np.ndarray:
+        return np.asarray(correlation("exponential", r_m, length) - short(r_m))
+
+    return short, long
+
+
+def _pairs(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Clipped ``lambda / M`` (flat), each frequency's partner ``-k``, one frequency of each pair, the pairs' values."""
+    m = lam.size
+    mz, mx = lam.shape
+    flat = np.clip(lam, 0.0, None).ravel() / m
+    index = np.arange(m)
+    rz, rx = np.divmod(index, mx)
+    partner = ((-rz) % mz) * mx + (-rx) % mx
+    orbit = np.flatnonzero(index <= partner)
+    value = flat[orbit] + np.where(partner[orbit] != orbit, flat[partner[orbit]], 0.0)
+    return flat, partner, orbit, value
+
+
+def _part_plan(
+    lam: np.ndarray,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    threshold: float,
+    shift: float,
+    nz: int,
+    nx: int,
+    matmul: bool,
+) -> _Circulant:
+    """Single-precision circulant plan of ``lam`` without the pairs of frequencies valued below ``threshold``."""
+    flat, partner, orbit, value = pairs
+    mz, mx = lam.shape
+    keep_mask = np.ones(lam.size, dtype=bool)
+    gone = orbit[value < threshold]
+    keep_mask[gone] = False
+    keep_mask[partner[gone]] = False
+    keep = np.flatnonzero(keep_mask)
+    rows, cols = np.divmod(keep, mx)
+    kz, row_of = np.unique(rows, return_inverse=True)
+    if matmul:
+        z = np.arange(nz)[:, None] * kz[None, :] % mz  # exact integer phases
+        dft_z = np.exp((-2j * math.pi / mz) * z).astype(np.complex64)
+        return _Circulant(np.sqrt(flat[keep]), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, "matmul", True, dft_z)
+    layout = "dense" if keep.size == lam.size else "scatter"
+    return _Circulant(np.sqrt(flat[keep]), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, layout, True)
+
+
+def _lag_covariance(plan: _Circulant, nz: int, nx: int) -> np.ndarray:
+    """Covariance of ``plan``'s field at every lag ``(i, j)`` between two cells, ``0 <= i < nz``, ``|j| < nx``.
+
+    ``Re ifft2`` of the kept ``lambda`` (the drawn field's covariance on its periodic grid, exactly) plus the shift.
+    """
+    mz, mx = plan.shape
+    power = np.zeros((mz, mx))
+    power[plan.rows, plan.cols] = plan.scale**2 * (mz * mx)
+    cov = sfft.ifft2(power, workers=1).real
+    j = np.arange(-(nx - 1), nx) % mx
+    return np.asarray(cov[:nz][:, j] + plan.shift)
+
+
+def _split_rounding(plan: _Split) -> float:
+    """Bound on any covariance entry's error from drawing ``plan`` in single precision (as :func:`_single_rounding`).
+
+    ``eps`` of each part (``8 u (log2 M + 2)`` for the short part's FFTs, ``8 u (log2 mx + 2 + kz)`` for the
+    long part's FFT along ``x`` and sums of ``kz`` products along ``z``), each relative to a unit-variance
+    field (both parts' variances are below 1), plus ``8 u`` for adding the two: ``2 eps + eps^2``.
+    """
+    s, g = plan.short, plan.long
+    eps = 8.0 * _SINGLE_U * (math.log2(s.shape[0] * s.shape[1]) + 2.0)
+    eps += 8.0 * _SINGLE_U * (math.log2(g.shape[1]) + 2.0 + g.kz.size) + 8.0 * _SINGLE_U
+    return 2.0 * eps + eps * eps
+
+
+def _cutoff_function(
+    rho: Callable[[np.ndarray], np.ndarray], D: float, R: float
+) -> tuple[Callable[[np.ndarray], np.ndarray], float] | None:
+    """Cut-off embedding of a decreasing ``rho``: ``rho(r) - c`` up to ``D``, ``b (R - r)^2 / r`` to 0 at ``R``.
+
+    Value and slope continuous at ``D`` (the slope by a central difference: it only shapes the function beyond
+    ``D``, which no two cells are apart; the eigenvalues decide). None when ``c`` would be negative.
+    """
+    f, h = float(rho(np.array(D))[()]), 1e-5 * D
+    slope = float((rho(np.array(D + h)) - rho(np.array(D - h)))[()]) / (2.0 * h)
+    kappa = 2.0 / (R - D) + 1.0 / D
+    shift = f + slope / kappa
+    if shift < 0:
+        return None
+    b = (f - shift) * D / (R - D) ** 2
+
+    def psi(r: np.ndarray) -> np.ndarray:
+        return np.asarray(np.where(r <= D, rho(r) - shift, np.where(r < R, b * (R - r) ** 2 / np.maximum(r, D), 0.0)))
+
+    return psi, shift
+
+
+def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Split, float] | None:
+    """The exponential kernel as two independent fields, ``short`` and ``long`` (:func:`_exponential_split`).
+
+    ``short`` on a periodic grid of ``n - 1 + reach`` points per axis (``reach``: where it falls to
+    ``_SPLIT_WRAP`` of the tolerance), ``long`` on the same kind of grid when its clipped negative
+    eigenvalues stay within ``_SPLIT_NEGATIVE`` of it, else on the cut-off embedding's grid. The smallest
+    pairs of eigenvalues of both are dropped together, as many as the budget allows, and the bound is
+    *measured*: the largest difference, over every lag between two cells, between ``rho`` and the two
+    kept spectra's covariance (``Re ifft2``, :func:`_lag_covariance`; the drawn fields' covariance exactly),
+    plus the single-precision rounding (:func:`_split_rounding`) and the round-off of that measurement.
+    Returns the plan and its bound (at most ``limit``), or None.
+    """
+    nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
+    width = _SPLIT_WIDTH * max(dz, dx)
+    if width >= length:  # nearly all of rho would be short-range: nothing to gain
+        return None
+    short, long = _exponential_split(length, width)
+    spectra: list[tuple[np.ndarray, float]] = []
+    for part in (short, long):
+        level = _SPLIT_WRAP * limit
+        mz = sfft.next_fast_len(min(2 * (nz - 1), nz - 1 + _steps_below(part, dz, level)))
+        mx = sfft.next_fast_len(min(2 * (nx - 1), nx - 1 + _steps_below(part, dx, level)))
+        lam, _, negative = _symmetric_plan(part, nz, nx, dz, dx, mz, mx)
+        shift = 0.0
+        if part is long and negative > _SPLIT_NEGATIVE * limit:
+            D = math.hypot((nx - 1) * dx, (nz - 1) * dz)
+            for factor in _CUTOFF_RADII:
+                cut = _cutoff_function(long, D, factor * D)
+                cz = sfft.next_fast_len(max(2 * (nz - 1), math.ceil(2 * factor * D / dz)))
+                cx = sfft.next_fast_len(max(2 * (nx - 1), math.ceil(2 * factor * D / dx)))
+                if cut is None or cz * cx > _MAX_EMBEDDING:
+                    continue
+                lam, _, negative = _symmetric_plan(cut[0], nz, nx, dz, dx, cz, cx)
+                shift = cut[1]
+                if negative <= _SPLIT_NEGATIVE * limit:
+                    break
+            else:
+                return None
+        elif negative > _SPLIT_NEGATIVE * limit:
+            return None
+        spectra.append((lam, shift))
+    pairs = [_pairs(lam) for lam, _ in spectra]
+    ascending = np.sort(np.concatenate([p[3] for p in pairs]))
+    running = np.cumsum(ascending)
+    i, j = np.arange(nz)[:, None], np.arange(-(nx - 1), nx)[None, :]
+    target = correlation("exponential", np.hypot(i * dz, j * dx), length)
+    budget = limit
+    for _ in range(4):
+        # drop every pair (of both parts) below the first value whose running sum passes the budget
+        first_kept = min(int(np.searchsorted(running, budget, side="right")), ascending.size - 1)
+        threshold = float(ascending[first_kept])
+        short_plan = _part_plan(spectra[0][0], pairs[0], threshold, 0.0, nz, nx, False)
+        long_plan = _part_plan(spectra[1][0], pairs[1], threshold, spectra[1][1], nz, nx, True)
+        plan = _Split(short_plan, long_plan)
+        cov = _lag_covariance(short_plan, nz, nx) + _lag_covariance(long_plan, nz, nx)
+        bound = float(np.abs(cov - target).max()) + _MEASURE_ROUNDOFF + _split_rounding(plan)
+        if bound <= limit:
+            return plan, bound
+        budget -= (bound - limit) + 0.05 * limit
+        if budget <= 0:
+            return None
+    return None
+
+
 def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: float) -> tuple[_Plan, Embedding]:
     """The cheapest plan (by :func:`_cost`) whose bound on every covariance entry's error is at most ``tolerance``.
 
@@ -734,7 +1005,9 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
       negative eigenvalues take at most half the tolerance);
     - for the squared exponential, the Kronecker product of low-rank factors of ``C_z`` and
       ``C_x`` (pivoted Cholesky: each factor's remainder is positive semi-definite with diagonal
-      entries of at most ``tolerance / 2``, so the bound is the sum of their largest).
+      entries of at most ``tolerance / 2``, so the bound is the sum of their largest);
+    - for the exponential, when the others cost more than 1.5 normals a cell, the sum of a
+      short-range and a smooth long-range field (:func:`_split_plan`; its bound measured at every lag).
 
     In the circulant ones the smallest eigenvalues are then dropped while their sum over ``M`` keeps
     the bound within ``tolerance`` (spec section 11 amendment).
@@ -814,6 +1087,18 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
             add_circulant(lam, ratio, negative, shift, "cutoff-circulant")
             if candidates:
                 break
+    if kernel == "exponential":
+        cells = nz * nx
+        cheapest = min((_cost(c[0]) for c in candidates if c[1].covariance_error <= tolerance), default=math.inf)
+        if cheapest > _SPLIT_ABOVE * cells * _NS_NORMAL and limit >= _SPLIT_MIN_TOLERANCE:
+            split = _split_plan(params, length, limit)
+            if split is not None:
+                plan_s, bound = split
+                shape = plan_s.short.shape
+                numbers = plan_s.numbers_per_unit // 2
+                candidates.append(
+                    (plan_s, Embedding("split-circulant", shape, 0.0, bound, plan_s.long.shift, numbers, tolerance))
+                )
     candidates = [c for c in candidates if c[1].covariance_error <= tolerance]
     if not candidates:  # the exact plan (its bound: round-off, at most 1e-9), tagged with the tolerance below
         return _exact_plan(params, kernel, length)

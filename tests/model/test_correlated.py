@@ -24,10 +24,12 @@ def _implied_covariance(sampler: CorrelatedSampler) -> np.ndarray:
     first = fields[0::spu].reshape(-1, p.nz * p.nx)  # the first sample of each unit
     cov = first.T @ first
     if spu == 2:  # the second sample of a unit (imaginary part) must have the same law, independently
-        from squeal_model.correlated import _Circulant, _single_rounding
+        from squeal_model.correlated import _Circulant, _single_rounding, _Split, _split_rounding
 
         # round-off; a tolerant plan's single-precision transforms: the rounding share of its bound
         atol = _single_rounding(plan) if isinstance(plan, _Circulant) and plan.single else 1e-9
+        if isinstance(plan, _Split):
+            atol = _split_rounding(plan)
         second = fields[1::spu].reshape(-1, p.nz * p.nx)
         np.testing.assert_allclose(second.T @ second, cov, atol=atol)
         np.testing.assert_allclose(first.T @ second, 0.0, atol=atol)

@@ -18,7 +18,7 @@ from squeal_model import InvalidParameterError, ModelParams, make_params
 from squeal_model.correlated import KERNELS, CorrelatedSampler, correlation
 from squeal_model.field_source import CorrelatedField
 
-from .test_correlated import _implied_covariance, _periodic_covariance, _target_covariance
+from .test_correlated import _implied_covariance, _target_covariance
 
 LENGTHS_M = tuple(10.0**e for e in np.arange(-6.0, 3.5, 0.5))  # 1 um ... 1 km
 BAD = (-1e-3, 1.0, 1.5, math.inf, -math.inf, math.nan)
@@ -58,15 +58,120 @@ def test_bound_holds_at_every_lag_of_the_paper_grid(paper: ModelParams, kernel: 
     """300 x 200 cells: the drawn periodic field's covariance at every lag between two cells is within the bound."""
     sampler = CorrelatedSampler(paper, 500e6, kernel, length, field_tolerance=1e-3)
     e = sampler.embedding
-    assert e.method in ("circulant", "cutoff-circulant") and e.covariance_error <= 1e-3, e
+    assert e.method in ("circulant", "cutoff-circulant", "split-circulant") and e.covariance_error <= 1e-3, e
     exact = CorrelatedSampler(paper, 500e6, kernel, length).embedding
     assert e.numbers_per_sample < exact.numbers_per_sample  # the tolerance buys fewer normals
-    cov = _periodic_covariance(sampler)
-    mx = e.shape[1]
-    i, j = np.arange(paper.nz)[:, None], np.arange(paper.nx)[None, :]
+    i, j = np.arange(paper.nz)[:, None], np.arange(-(paper.nx - 1), paper.nx)[None, :]
     target = correlation(kernel, np.hypot(i * paper.dz_m, j * paper.dx_m), length)
-    error = max(np.abs(cov[i, j] - target).max(), np.abs(cov[i, (mx - j) % mx] - target).max())
+    error = np.abs(_lag_covariance_of(sampler._plan, paper) - target).max()
     assert error <= e.covariance_error * (1 + 1e-9) + 1e-13, (error, e)
+
+
+def _lag_covariance_of(plan: object, params: ModelParams) -> np.ndarray:
+    """Covariance of a circulant (or split) plan's field at every lag ``(i, j)``, ``0 <= i < nz``, ``|j| < nx``.
+
+    Computed here from the plan's weights alone (``Re ifft2`` of the kept ``lambda`` on each periodic grid, plus
+    the shift), independently of the sampler's own measurement.
+    """
+    from squeal_model.correlated import _Circulant, _Split
+
+    if isinstance(plan, _Split):
+        return _lag_covariance_of(plan.short, params) + _lag_covariance_of(plan.long, params)
+    assert isinstance(plan, _Circulant)
+    mz, mx = plan.shape
+    power = np.zeros((mz, mx))
+    power[plan.rows, plan.cols] = plan.scale.astype(float) ** 2
+    cov = np.fft.ifft2(power).real * (mz * mx) + plan.shift
+    i, j = np.arange(params.nz)[:, None], np.arange(-(params.nx - 1), params.nx)[None, :]
+    return np.asarray(cov[i, j % mx])
+
+
+@pytest.mark.parametrize("length", (3e-3, 1e-2, 3e-2, 0.1))
+def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: float) -> None:
+    """The exponential at 3-100 mm: a short-range and a smooth long-range part, far fewer normals than any single
+    periodic grid (at least 2 (n - 1) per axis: 240 000 a sample); the two parts' covariance at every lag between
+    two cells within the bound, which is the measured error plus the single-precision share."""
+    from squeal_model.correlated import _Split, _split_rounding
+
+    sampler = CorrelatedSampler(paper, 500e6, "exponential", length, field_tolerance=1e-3)
+    e, plan = sampler.embedding, sampler._plan
+    assert e.method == "split-circulant" and isinstance(plan, _Split), e
+    assert e.numbers_per_sample == plan.numbers_per_unit // 2 < 80_000, e
+    assert 0 < e.covariance_error <= 1e-3 and e.field_tolerance == 1e-3
+    assert plan.long.layout == "matmul" and plan.short.shape[0] * plan.short.shape[1] < 80_000
+    i, j = np.arange(paper.nz)[:, None], np.arange(-(paper.nx - 1), paper.nx)[None, :]
+    target = correlation("exponential", np.hypot(i * paper.dz_m, j * paper.dx_m), length)
+    error = np.abs(_lag_covariance_of(plan, paper) - target).max()
+    rounding = _split_rounding(plan)
+    assert error + rounding <= e.covariance_error * (1 + 1e-9), (error, rounding, e)
+    assert error > 0.3 * (e.covariance_error - rounding)  # the budget is used, not wasted
+
+
+def test_split_parts_are_the_exponential_and_mixtures_of_squared_exponentials() -> None:
+    """``short + long = exp(-r / l)``; ``short`` is the integral of the narrow squared exponentials, ``erf(b)`` at 0."""
+    from scipy.integrate import quad
+    from scipy.special import erf
+
+    from squeal_model.correlated import _exponential_split
+
+    length, width = 1e-2, 1e-3
+    short, long = _exponential_split(length, width)
+    r = np.linspace(0.0, 0.05, 2001)
+    np.testing.assert_allclose(short(r) + long(r), np.exp(-r / length), rtol=0, atol=2e-16)
+    assert float(short(np.array(0.0))) == pytest.approx(float(erf(width / (2 * length))), rel=1e-14)
+    assert np.all(np.diff(short(r)) <= 0) and np.all(short(r) >= 0)
+    assert np.all(np.diff(long(r)) <= 1e-16) and np.all(long(r) > 0)
+
+    def weight(u: float, x: float) -> float:  # t = 1 / u^2 over u in (0, width]: the components narrower than width
+        t = 1.0 / (u * u)
+        density = t**-1.5 * math.exp(-1.0 / (4 * length * length * t)) / (2 * length * math.sqrt(math.pi))
+        return math.exp(-t * x * x) * density * 2.0 / u**3
+
+    for x in (0.0, 1e-4, 5e-4, 1e-3, 3e-3):
+        integral = quad(weight, 0.0, width, args=(x,), limit=400, epsabs=1e-15)[0]
+        assert float(short(np.array(x))) == pytest.approx(integral, rel=1e-9, abs=1e-15), x
+
+
+@pytest.mark.slow
+def test_split_sample_covariance_is_within_bound_and_sampling_error(paper: ModelParams) -> None:
+    """2000 drawn fields of the split embedding (l = 10 mm): sample covariances at several lags within bound + 4.5 SE,
+    and the real and imaginary parts of a unit (two samples) uncorrelated."""
+    sampler = CorrelatedSampler(paper, 500e6, "exponential", 1e-2, field_tolerance=1e-3)
+    assert sampler.embedding.method == "split-circulant"
+    bound = sampler.embedding.covariance_error
+    g = sampler.gaussian(21, 0, 2000)
+    n = g.shape[0]
+    i0, j0 = 20, 30
+    for di, dj in ((0, 0), (0, 1), (1, 0), (3, 4), (0, 40), (60, 0), (150, 250)):
+        target = float(correlation("exponential", np.array(math.hypot(di * paper.dz_m, dj * paper.dx_m)), 1e-2))
+        estimate = float((g[:, i0, j0] * g[:, i0 + di, j0 + dj]).mean())
+        se = math.sqrt((1 + target**2) / n)
+        assert abs(estimate - target) <= bound + 4.5 * se, (di, dj, estimate, target, bound)
+    pair = float((g[0::2, i0, j0] * g[1::2, i0, j0]).mean())
+    assert abs(pair) <= 4.5 * math.sqrt(2 / n), pair
+
+
+def test_split_single_precision_rounding_is_within_its_share(paper: ModelParams) -> None:
+    """The split plan's fields against the same normals in double precision (exact DFT matrix): far within the
+    rounding its bound reserves."""
+    import dataclasses
+
+    from squeal_model.correlated import _Split, _split_rounding
+
+    plan = CorrelatedSampler(paper, 500e6, "exponential", 1e-2, field_tolerance=1e-3)._plan
+    assert isinstance(plan, _Split)
+    long = plan.long
+    z = np.arange(paper.nz)[:, None] * long.kz[None, :] % long.shape[0]
+    exact_dft = np.exp((-2j * math.pi / long.shape[0]) * z)
+    double = _Split(
+        dataclasses.replace(plan.short, single=False), dataclasses.replace(long, single=False, dft_z=exact_dft)
+    )
+    noise = np.random.default_rng(8).standard_normal((2, plan.numbers_per_unit))
+    diff = plan.fields(noise.copy()) - double.fields(noise.copy())
+    rounding = _split_rounding(plan)
+    eps = math.sqrt(1.0 + rounding) - 1.0
+    assert 0 < math.sqrt(float((diff**2).mean())) <= eps / 10
+    assert float(np.abs(diff).max()) <= eps
 
 
 def test_kronecker_bound_holds_on_the_paper_grid(paper: ModelParams) -> None:
@@ -164,7 +269,8 @@ def test_tolerance_zero_study_is_unchanged(paper: ModelParams) -> None:
 
 
 @pytest.mark.parametrize(
-    ("kernel", "length"), [("exponential", 1e-3), ("squared-exponential", 0.1), ("exponential", 1.0)]
+    ("kernel", "length"),
+    [("exponential", 1e-3), ("squared-exponential", 0.1), ("exponential", 1.0), ("exponential", 1e-2)],
 )
 def test_tolerant_fields_are_reproducible_from_the_seed(paper: ModelParams, kernel: str, length: float) -> None:
     """Same seed, same fields: whatever the threads or the ranges; another seed, other fields."""
