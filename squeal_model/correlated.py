@@ -350,6 +350,9 @@ class _Circulant:
     #: ``(nz, kz)`` matrix ``exp(-2 pi i kz z / mz)`` that replaces the FFT along ``z`` (few rows of the spectrum)
     single: bool = False
     dft_z: np.ndarray | None = None
+    #: ``matmul`` layout: for each pair of rows ``{kz, -kz}`` (or row 0 / ``mz / 2`` alone) the index of ``kz`` and of
+    #: ``-kz`` (-1 alone) into ``kz``; ``dft_z`` is then the real ``(nz, 2 pairs)`` matrix ``[cos | sin]``
+    pairs_z: np.ndarray | None = None
 
     samples_per_unit = 2
 
@@ -406,23 +409,60 @@ class _Circulant:
             y = sfft.fft(grid, axis=1, workers=1, overwrite_x=True)[:, : self.nz, :]
             return sfft.fft(y, axis=2, workers=1, overwrite_x=True)[:, :, : self.nx]
         a = self._row_transforms(w)
-        if self.layout == "matmul":  # few rows: the DFT along z as matrix products (BLAS), in single precision
-            assert self.dft_z is not None
-            y = np.empty((u, self.nz, self.nx), dtype=ctype)
-            # blocks small enough for OpenBLAS to compute each on the calling thread (complex products: a
-            # quarter of the real products' size), about four times taller than wide (the fastest measured)
-            cells = max(1, _BLAS_ONE_THREAD // 4 // self.kz.size)
-            cols = max(1, min(self.nx, math.isqrt(cells // 4)))
-            step = max(1, cells // cols)
-            for z0 in range(0, self.nz, step):
-                for x0 in range(0, self.nx, cols):
-                    np.matmul(
-                        self.dft_z[z0 : z0 + step], a[:, :, x0 : x0 + cols], out=y[:, z0 : z0 + step, x0 : x0 + cols]
-                    )
-            return y
+        if self.layout == "matmul":
+            return self._matmul_z(a)
         full = np.zeros((u, mz, self.nx), dtype=ctype)
         full[:, self.kz] = a
         return sfft.fft(full, axis=1, workers=1, overwrite_x=True)[:, : self.nz]
+
+    def _matmul_z(self, a: np.ndarray) -> np.ndarray:
+        """The DFT along ``z`` of the row transforms ``a`` as real matrix products (BLAS): ``(units, nz, 2 nx)``.
+
+        Rows ``kz`` and ``-kz`` have conjugate phases, so with ``P = A_kz + A_-kz``, ``Q = A_kz - A_-kz`` the
+        field is ``Re y = C Re P + S Im Q``, ``Im y = C Im P - S Re Q`` (``C``, ``S``: cosines and sines of
+        ``2 pi z kz / mz``): one real product ``[C | S] [[Re P, Im P], [Im Q, -Re Q]]``, half the work of a
+        complex one. Returns ``[Re y | Im y]`` along the last axis.
+        """
+        assert self.dft_z is not None and self.pairs_z is not None
+        u, nx = a.shape[0], self.nx
+        first, second = self.pairs_z
+        alone = second < 0
+        other = a[:, np.where(alone, first, second)]
+        other[:, alone] = 0.0
+        p = a[:, first]
+        q = p - other
+        p += other
+        n = first.size
+        b = np.empty((u, 2 * n, 2 * nx), dtype=self.dft_z.dtype)
+        b[:, :n, :nx], b[:, :n, nx:] = p.real, p.imag
+        b[:, n:, :nx], b[:, n:, nx:] = q.imag, q.real
+        np.negative(b[:, n:, nx:], out=b[:, n:, nx:])
+        y = np.empty((u, self.nz, 2 * nx), dtype=self.dft_z.dtype)
+        # blocks small enough for OpenBLAS to compute each on the calling thread, taller than wide
+        cells = max(1, _BLAS_ONE_THREAD // (2 * n))
+        cols = max(1, min(2 * nx, math.isqrt(cells // 4)))
+        step = max(1, cells // cols)
+        for z0 in range(0, self.nz, step):
+            for x0 in range(0, 2 * nx, cols):
+                np.matmul(self.dft_z[z0 : z0 + step], b[:, :, x0 : x0 + cols], out=y[:, z0 : z0 + step, x0 : x0 + cols])
+        return y
+
+
+def _dft_pairs(kz: np.ndarray, mz: int, nz: int, dtype: type) -> tuple[np.ndarray, np.ndarray]:
+    """``[cos | sin]`` of ``2 pi z kz / mz`` (``(nz, 2 pairs)``) and the pairs ``{kz, -kz}`` of rows (``_matmul_z``).
+
+    ``kz`` must hold ``-kz`` of each of its rows (the kept frequencies come in pairs ``{k, -k}``).
+    """
+    partner = (-kz) % mz
+    lead = kz <= partner
+    first = np.flatnonzero(lead)
+    second = np.searchsorted(kz, partner[first])
+    if not np.array_equal(kz[np.minimum(second, kz.size - 1)], partner[first]):
+        raise ValueError("rows of the spectrum without their partner -kz")  # pragma: no cover - by construction
+    second = np.where(partner[first] == kz[first], -1, second)
+    phase = 2.0 * math.pi * (np.arange(nz)[:, None] * kz[first][None, :] % mz) / mz  # exact integer phases
+    cs: np.ndarray = np.concatenate([np.cos(phase), np.sin(phase)], axis=1).astype(dtype)
+    return cs, np.stack([first, second])
 
 
 @dataclass(frozen=True, slots=True)
@@ -446,10 +486,10 @@ class _Split:
     def fields(self, w: np.ndarray) -> np.ndarray:
         u, n, (nz, nx) = w.shape[0], self.short.numbers_per_unit, (self.short.nz, self.short.nx)
         y = self.short.transform(w[:, :n])
-        y += self.long.transform(w[:, n:])
+        smooth = self.long.transform(w[:, n:])  # [Re | Im] along x (matmul layout)
         out = np.empty((u, 2, nz, nx))
-        out[:, 0] = y.real
-        out[:, 1] = y.imag
+        np.add(y.real, smooth[:, :, :nx], out=out[:, 0])
+        np.add(y.imag, smooth[:, :, nx:], out=out[:, 1])
         if self.long.shift > 0:
             out += math.sqrt(self.long.shift) * w[:, n + 2 * self.long.scale.size :, None, None]
         return out.reshape(2 * u, nz, nx)
@@ -656,7 +696,7 @@ def _cost(plan: _Plan) -> float:
     dft = 0.0
     if plan.layout == "matmul":
         fft = plan.kz.size * mx * math.log2(mx)
-        dft = _NS_CMAC * plan.nz * plan.kz.size * plan.nx
+        dft = _NS_CMAC * plan.nz * plan.kz.size * plan.nx / 2  # real products: half a complex one's work
     elif plan.layout == "dft":
         fft = plan.kz.size * mx * math.log2(mx)
         dft = _NS_DFT * plan.nz * plan.kz.size * plan.nx
@@ -797,7 +837,10 @@ _SPLIT_ABOVE = 1.5
 #: Part of the tolerance at which a part's periodic grid may stop (the lags that wrap around are measured).
 _SPLIT_WRAP = 0.05
 #: Part of the tolerance that a part's clipped negative eigenvalues may take (else a larger or cut-off grid).
-_SPLIT_NEGATIVE = 0.1
+_SPLIT_NEGATIVE = 0.3
+#: The split is tried up to this many times the largest distance between two cells (beyond, the cut-off
+#: embedding drops nearly every frequency: 2 310 normals a sample at 1 m on the paper grid).
+_SPLIT_LONGEST = 5.0
 #: Smallest tolerance for which the split is tried (its single-precision rounding alone is about 1e-5 to 1e-4).
 _SPLIT_MIN_TOLERANCE = 1e-4
 #: ns per complex multiply-add of the ``matmul`` layout (BLAS, single precision), for :func:`_cost`.
@@ -871,10 +914,10 @@ def _part_plan(
     rows, cols = np.divmod(keep, mx)
     kz, row_of = np.unique(rows, return_inverse=True)
     if matmul:
-        z = np.arange(nz)[:, None] * kz[None, :] % mz  # exact integer phases
-        dft_z = np.exp((-2j * math.pi / mz) * z).astype(np.complex64)
-        return _Circulant(np.sqrt(flat[keep]), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, "matmul", True, dft_z)
-    layout = "dense" if keep.size == lam.size else "scatter"
+        cs, pairs_z = _dft_pairs(kz, mz, nz, np.float32)
+        scale = np.sqrt(flat[keep])
+        return _Circulant(scale, rows, cols, kz, row_of, (mz, mx), shift, nz, nx, "matmul", True, cs, pairs_z)
+    layout = "dense" if keep.size == lam.size else "rows" if 2 * kz.size <= mz else "scatter"
     return _Circulant(np.sqrt(flat[keep]), rows, cols, kz, row_of, (mz, mx), shift, nz, nx, layout, True)
 
 
@@ -894,13 +937,14 @@ def _lag_covariance(plan: _Circulant, nz: int, nx: int) -> np.ndarray:
 def _split_rounding(plan: _Split) -> float:
     """Bound on any covariance entry's error from drawing ``plan`` in single precision (as :func:`_single_rounding`).
 
-    ``eps`` of each part (``8 u (log2 M + 2)`` for the short part's FFTs, ``8 u (log2 mx + 2 + kz)`` for the
-    long part's FFT along ``x`` and sums of ``kz`` products along ``z``), each relative to a unit-variance
-    field (both parts' variances are below 1), plus ``8 u`` for adding the two: ``2 eps + eps^2``.
+    ``eps`` of each part (``8 u (log2 M + 2)`` for the short part's FFTs, ``8 u (log2 mx + 3 + kz)`` for the
+    long part's FFT along ``x``, the sums and differences of its rows ``kz`` and ``-kz`` and the sums of
+    ``kz`` products along ``z``), each relative to a unit-variance field (both parts' variances are below 1),
+    plus ``8 u`` for adding the two: ``2 eps + eps^2``.
     """
     s, g = plan.short, plan.long
     eps = 8.0 * _SINGLE_U * (math.log2(s.shape[0] * s.shape[1]) + 2.0)
-    eps += 8.0 * _SINGLE_U * (math.log2(g.shape[1]) + 2.0 + g.kz.size) + 8.0 * _SINGLE_U
+    eps += 8.0 * _SINGLE_U * (math.log2(g.shape[1]) + 3.0 + g.kz.size) + 8.0 * _SINGLE_U
     return 2.0 * eps + eps * eps
 
 
@@ -940,7 +984,8 @@ def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Spli
     """
     nz, nx, dz, dx = params.nz, params.nx, params.dz_m, params.dx_m
     width = _SPLIT_WIDTH * max(dz, dx)
-    if width >= length:  # nearly all of rho would be short-range: nothing to gain
+    D = math.hypot((nx - 1) * dx, (nz - 1) * dz)
+    if width >= length or length > _SPLIT_LONGEST * D:  # nearly all of rho short-range, or nearly constant
         return None
     short, long = _exponential_split(length, width)
     spectra: list[tuple[np.ndarray, float]] = []
@@ -951,7 +996,6 @@ def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Spli
         lam, _, negative = _symmetric_plan(part, nz, nx, dz, dx, mz, mx)
         shift = 0.0
         if part is long and negative > _SPLIT_NEGATIVE * limit:
-            D = math.hypot((nx - 1) * dx, (nz - 1) * dz)
             for factor in _CUTOFF_RADII:
                 cut = _cutoff_function(long, D, factor * D)
                 cz = sfft.next_fast_len(max(2 * (nz - 1), math.ceil(2 * factor * D / dz)))
@@ -1054,6 +1098,20 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
     wrap = float(rho(np.array(min(reach_z * dz, reach_x * dx)))[()]) if wraps else 0.0
     add_circulant(lam, ratio, negative + wrap, 0.0, "circulant")
 
+    # the exponential's split (before the cut-off embedding, which it replaces when it exists: at 10-100 mm
+    # on the paper grid the cut-off grid draws 108 646-571 537 normals a sample, the split 18 000-69 000)
+    if kernel == "exponential":
+        cells = nz * nx
+        cheapest = min((_cost(c[0]) for c in candidates if c[1].covariance_error <= tolerance), default=math.inf)
+        if cheapest > _SPLIT_ABOVE * cells * _NS_NORMAL and limit >= _SPLIT_MIN_TOLERANCE:
+            split = _split_plan(params, length, limit)
+            if split is not None:
+                plan_s, bound = split
+                shape = plan_s.short.shape
+                numbers = plan_s.numbers_per_unit // 2
+                candidates.append(
+                    (plan_s, Embedding("split-circulant", shape, 0.0, bound, plan_s.long.shift, numbers, tolerance))
+                )
     if kernel == "squared-exponential":
         lags_z = np.abs(np.subtract.outer(np.arange(nz), np.arange(nz))) * dz
         lags_x = np.abs(np.subtract.outer(np.arange(nx), np.arange(nx))) * dx
@@ -1087,18 +1145,6 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
             add_circulant(lam, ratio, negative, shift, "cutoff-circulant")
             if candidates:
                 break
-    if kernel == "exponential":
-        cells = nz * nx
-        cheapest = min((_cost(c[0]) for c in candidates if c[1].covariance_error <= tolerance), default=math.inf)
-        if cheapest > _SPLIT_ABOVE * cells * _NS_NORMAL and limit >= _SPLIT_MIN_TOLERANCE:
-            split = _split_plan(params, length, limit)
-            if split is not None:
-                plan_s, bound = split
-                shape = plan_s.short.shape
-                numbers = plan_s.numbers_per_unit // 2
-                candidates.append(
-                    (plan_s, Embedding("split-circulant", shape, 0.0, bound, plan_s.long.shift, numbers, tolerance))
-                )
     candidates = [c for c in candidates if c[1].covariance_error <= tolerance]
     if not candidates:  # the exact plan (its bound: round-off, at most 1e-9), tagged with the tolerance below
         return _exact_plan(params, kernel, length)

@@ -39,7 +39,10 @@ def test_bound_holds_for_every_length_on_a_coarse_grid(kernel: str, tolerance: f
         error = np.abs(_implied_covariance(sampler) - _target_covariance(params, kernel, length)).max()
         assert error <= e.covariance_error * (1 + 1e-9) + 1e-12, (length, e, error)
     assert {"independent", "circulant"} <= methods
-    assert ("kronecker" if kernel == "squared-exponential" else "cutoff-circulant") in methods
+    if kernel == "squared-exponential":
+        assert "kronecker" in methods
+    else:  # the coarse grid's cut-off grids are small: the split (a short and a long field) only at 3e-2
+        assert ("cutoff-circulant" if tolerance == 1e-3 else "split-circulant") in methods
 
 
 @pytest.mark.parametrize(
@@ -156,16 +159,24 @@ def test_split_single_precision_rounding_is_within_its_share(paper: ModelParams)
     rounding its bound reserves."""
     import dataclasses
 
-    from squeal_model.correlated import _Split, _split_rounding
+    from squeal_model.correlated import _dft_pairs, _Split, _split_rounding
 
     plan = CorrelatedSampler(paper, 500e6, "exponential", 1e-2, field_tolerance=1e-3)._plan
     assert isinstance(plan, _Split)
     long = plan.long
-    z = np.arange(paper.nz)[:, None] * long.kz[None, :] % long.shape[0]
-    exact_dft = np.exp((-2j * math.pi / long.shape[0]) * z)
+    exact_dft, _ = _dft_pairs(long.kz, long.shape[0], paper.nz, float)
     double = _Split(
         dataclasses.replace(plan.short, single=False), dataclasses.replace(long, single=False, dft_z=exact_dft)
     )
+    # the real products of the row pairs are the complex DFT along z (exp(-2 pi i kz z / mz)) of the row transforms
+    noise = np.random.default_rng(9).standard_normal((2, long.numbers_per_unit))
+    long_double = dataclasses.replace(long, single=False, dft_z=exact_dft)
+    rows = long_double._row_transforms(noise.copy())
+    phase = np.exp((-2j * math.pi / long.shape[0]) * (np.arange(paper.nz)[:, None] * long.kz[None, :] % long.shape[0]))
+    direct = np.einsum("zk,ukx->uzx", phase, rows)
+    both = long_double.transform(noise.copy())
+    np.testing.assert_allclose(both[:, :, : paper.nx], direct.real, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(both[:, :, paper.nx :], direct.imag, atol=1e-12, rtol=0)
     noise = np.random.default_rng(8).standard_normal((2, plan.numbers_per_unit))
     diff = plan.fields(noise.copy()) - double.fields(noise.copy())
     rounding = _split_rounding(plan)
