@@ -843,6 +843,8 @@ _SPLIT_NEGATIVE = 0.3
 _SPLIT_LONGEST = 5.0
 #: Smallest tolerance for which the split is tried (its single-precision rounding alone is about 1e-5 to 1e-4).
 _SPLIT_MIN_TOLERANCE = 1e-4
+#: Part of the tolerance spent on dropping whole rows of the long part's spectrum (the least weighted ones).
+_SPLIT_ROWS = 0.03
 #: ns per complex multiply-add of the ``matmul`` layout (BLAS, single precision), for :func:`_cost`.
 _NS_CMAC = 0.12
 #: Allowance for the round-off of computing the measured covariance error (double-precision FFTs of ``lambda``).
@@ -902,6 +904,7 @@ def _part_plan(
     nz: int,
     nx: int,
     matmul: bool,
+    row_budget: float = 0.0,
 ) -> _Circulant:
     """Single-precision circulant plan of ``lam`` without the pairs of frequencies valued below ``threshold``."""
     flat, partner, orbit, value = pairs
@@ -910,6 +913,19 @@ def _part_plan(
     gone = orbit[value < threshold]
     keep_mask[gone] = False
     keep_mask[partner[gone]] = False
+    if row_budget > 0:
+        # whole pairs of rows {kz, -kz} with the least kept weight, while it sums to at most row_budget: each
+        # row of the long part costs a row of the DFT along z (nz x nx products), far more than its normals
+        mass = np.bincount(np.flatnonzero(keep_mask) // mx, weights=flat[keep_mask], minlength=mz)
+        k = np.arange(mz)
+        lead = np.flatnonzero((k <= (-k) % mz) & (mass > 0))
+        pair_mass = mass[lead] + np.where((-lead) % mz != lead, mass[(-lead) % mz], 0.0)
+        order = np.argsort(pair_mass, kind="stable")
+        drop = lead[order[: int(np.searchsorted(np.cumsum(pair_mass[order]), row_budget, side="right"))]]
+        drop = drop[: max(0, lead.size - 1)]  # at least one pair of rows stays
+        grid_mask = keep_mask.reshape(mz, mx)
+        grid_mask[drop] = False
+        grid_mask[(-drop) % mz] = False
     keep = np.flatnonzero(keep_mask)
     rows, cols = np.divmod(keep, mx)
     kz, row_of = np.unique(rows, return_inverse=True)
@@ -1016,13 +1032,14 @@ def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Spli
     running = np.cumsum(ascending)
     i, j = np.arange(nz)[:, None], np.arange(-(nx - 1), nx)[None, :]
     target = correlation("exponential", np.hypot(i * dz, j * dx), length)
-    budget = limit
+    rows = _SPLIT_ROWS * limit
+    budget = limit - rows
     for _ in range(4):
         # drop every pair (of both parts) below the first value whose running sum passes the budget
         first_kept = min(int(np.searchsorted(running, budget, side="right")), ascending.size - 1)
         threshold = float(ascending[first_kept])
         short_plan = _part_plan(spectra[0][0], pairs[0], threshold, 0.0, nz, nx, False)
-        long_plan = _part_plan(spectra[1][0], pairs[1], threshold, spectra[1][1], nz, nx, True)
+        long_plan = _part_plan(spectra[1][0], pairs[1], threshold, spectra[1][1], nz, nx, True, rows)
         plan = _Split(short_plan, long_plan)
         cov = _lag_covariance(short_plan, nz, nx) + _lag_covariance(long_plan, nz, nx)
         bound = float(np.abs(cov - target).max()) + _MEASURE_ROUNDOFF + _split_rounding(plan)

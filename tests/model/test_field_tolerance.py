@@ -102,6 +102,11 @@ def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: fl
     assert e.numbers_per_sample == plan.numbers_per_unit // 2 < 80_000, e
     assert 0 < e.covariance_error <= 1e-3 and e.field_tolerance == 1e-3
     assert plan.long.layout == "matmul" and plan.short.shape[0] * plan.short.shape[1] < 80_000
+    # the long part's rows of the spectrum come in pairs {kz, -kz} (the real products of its DFT need both),
+    # its least weighted pairs of rows dropped whole: far fewer rows than its grid's
+    mz = plan.long.shape[0]
+    assert set(plan.long.kz.tolist()) == set(((-plan.long.kz) % mz).tolist())
+    assert plan.long.kz.size < 0.2 * mz
     i, j = np.arange(paper.nz)[:, None], np.arange(-(paper.nx - 1), paper.nx)[None, :]
     target = correlation("exponential", np.hypot(i * paper.dz_m, j * paper.dx_m), length)
     error = np.abs(_lag_covariance_of(plan, paper) - target).max()
