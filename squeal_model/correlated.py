@@ -835,7 +835,7 @@ _SPLIT_WIDTH = 10.0
 #: The split is tried when the cheapest other plan costs more (:func:`_cost`) than this many normals per cell.
 _SPLIT_ABOVE = 1.5
 #: Part of the tolerance at which a part's periodic grid may stop (the lags that wrap around are measured).
-_SPLIT_WRAP = 0.05
+_SPLIT_WRAP = 0.15
 #: Part of the tolerance that a part's clipped negative eigenvalues may take (else a larger or cut-off grid).
 _SPLIT_NEGATIVE = 0.3
 #: The split is tried up to this many times the largest distance between two cells (beyond, the cut-off
@@ -843,6 +843,8 @@ _SPLIT_NEGATIVE = 0.3
 _SPLIT_LONGEST = 5.0
 #: Smallest tolerance for which the split is tried (its single-precision rounding alone is about 1e-5 to 1e-4).
 _SPLIT_MIN_TOLERANCE = 1e-4
+#: ``r / width`` beyond which the short part is taken as 0 (:func:`_exponential_split`; below 1e-30 there).
+_SPLIT_REACH = 8.5
 #: Part of the tolerance spent on dropping whole rows of the long part's spectrum (the least weighted ones).
 _SPLIT_ROWS = 0.03
 #: ns per complex multiply-add of the ``matmul`` layout (BLAS, single precision), for :func:`_cost`.
@@ -872,10 +874,14 @@ def _exponential_split(
     def short(r_m: np.ndarray) -> np.ndarray:
         r = np.asarray(r_m, dtype=float)
         x = r / width
+        out = np.zeros(r.shape)
+        inside = x < _SPLIT_REACH  # beyond, short < exp(-x^2) < 1e-30: zero in double precision against rho
+        x, r = x[inside], r[inside]
         tail = np.exp(-b * b - x * x)
         far = 0.5 * tail * (erfcx(np.maximum(x - b, 0.0)) - erfcx(x + b))
         near = 0.5 * np.exp(-r / length) * erfc(x - b) - 0.5 * tail * erfcx(x + b)
-        return np.asarray(np.where(x >= b, far, near))
+        out[inside] = np.where(x >= b, far, near)
+        return out
 
     def long(r_m: np.ndarray) -> np.ndarray:
         return np.asarray(correlation("exponential", r_m, length) - short(r_m))
@@ -943,11 +949,15 @@ def _lag_covariance(plan: _Circulant, nz: int, nx: int) -> np.ndarray:
     ``Re ifft2`` of the kept ``lambda`` (the drawn field's covariance on its periodic grid, exactly) plus the shift.
     """
     mz, mx = plan.shape
-    power = np.zeros((mz, mx))
-    power[plan.rows, plan.cols] = plan.scale**2 * (mz * mx)
-    cov = sfft.ifft2(power, workers=1).real
+    # only the rows of the spectrum that hold a kept frequency, and only the needed lags of each axis
+    power = np.zeros((plan.kz.size, mx))
+    power[plan.row_of, plan.cols] = plan.scale.astype(float) ** 2 * (mz * mx)
     j = np.arange(-(nx - 1), nx) % mx
-    return np.asarray(cov[:nz][:, j] + plan.shift)
+    rows = sfft.ifft(power, axis=1, workers=1)[:, j]
+    full = np.zeros((mz, j.size), dtype=complex)
+    full[plan.kz] = rows
+    cov = sfft.ifft(full, axis=0, workers=1)[:nz].real
+    return np.asarray(cov + plan.shift)
 
 
 def _split_rounding(plan: _Split) -> float:

@@ -94,7 +94,7 @@ def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: fl
     """The exponential at 3-100 mm: a short-range and a smooth long-range part, far fewer normals than any single
     periodic grid (at least 2 (n - 1) per axis: 240 000 a sample); the two parts' covariance at every lag between
     two cells within the bound, which is the measured error plus the single-precision share."""
-    from squeal_model.correlated import _Split, _split_rounding
+    from squeal_model.correlated import _lag_covariance, _Split, _split_rounding
 
     sampler = CorrelatedSampler(paper, 500e6, "exponential", length, field_tolerance=1e-3)
     e, plan = sampler.embedding, sampler._plan
@@ -109,7 +109,11 @@ def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: fl
     assert plan.long.kz.size < 0.2 * mz
     i, j = np.arange(paper.nz)[:, None], np.arange(-(paper.nx - 1), paper.nx)[None, :]
     target = correlation("exponential", np.hypot(i * paper.dz_m, j * paper.dx_m), length)
-    error = np.abs(_lag_covariance_of(plan, paper) - target).max()
+    independent = _lag_covariance_of(plan, paper)
+    error = np.abs(independent - target).max()
+    # the sampler's own measurement (only the spectrum's kept rows, only the needed lags) is the same covariance
+    measured = _lag_covariance(plan.short, paper.nz, paper.nx) + _lag_covariance(plan.long, paper.nz, paper.nx)
+    np.testing.assert_allclose(measured, independent, rtol=0, atol=1e-12)
     rounding = _split_rounding(plan)
     assert error + rounding <= e.covariance_error * (1 + 1e-9), (error, rounding, e)
     assert error > 0.3 * (e.covariance_error - rounding)  # the budget is used, not wasted
