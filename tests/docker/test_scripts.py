@@ -15,6 +15,7 @@ from typing import ClassVar
 import pytest
 
 from tests.support.postgres import free_port
+from tests.support.waiting import GUARD_S
 
 from .definitions import DOCKER, ROOT
 
@@ -136,7 +137,7 @@ def test_worker_check_fails_without_a_worker_of_this_host(tmp_path: Path) -> Non
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + GUARD_S
         while _run(HEALTHCHECK, f"http://127.0.0.1:{http}/health").returncode != 0:
             assert time.monotonic() < deadline and scheduler.poll() is None, "the scheduler did not start"
             time.sleep(0.3)

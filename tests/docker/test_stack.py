@@ -41,6 +41,7 @@ from sqlalchemy.engine import make_url
 
 from squeal_model import StudyPoint, make_params, run_study
 from tests.support.postgres import free_port, temporary_postgres
+from tests.support.waiting import GUARD_S
 
 from .definitions import COMPOSE, DOCKERFILE, ENV_EXAMPLE, ROOT, load_compose, parse_dockerfile, read_env_file
 
@@ -161,7 +162,7 @@ class HostStack:
                 return False
         return True
 
-    def wait_healthy(self, service: str, timeout_s: float = 60.0) -> None:
+    def wait_healthy(self, service: str, timeout_s: float = GUARD_S) -> None:
         if service == "postgres":
             return  # the test cluster is up (pg_ctl -w) before anything starts
         deadline = time.monotonic() + timeout_s
@@ -288,9 +289,9 @@ def test_compose_stack_runs_a_study_on_postgres_and_two_dask_workers(stack: Host
         response = http.post("/v1/studies", json=STUDY, headers=auth)
         assert response.status_code in (201, 202), response.text
         study_id = response.json()["id"]
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + GUARD_S
         while (status := http.get(f"/v1/studies/{study_id}", headers=auth).json())["status"] in ("queued", "running"):
-            assert time.monotonic() < deadline, f"study still {status['status']} after 90 s\n{stack.tails()}"
+            assert time.monotonic() < deadline, f"study still {status['status']} after {GUARD_S:.0f} s\n{stack.tails()}"
             time.sleep(0.25)
         assert status["status"] == "succeeded", f"{status}\n{stack.tails()}"
         result = http.get(f"/v1/studies/{study_id}/result", headers=auth)

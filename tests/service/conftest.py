@@ -16,6 +16,7 @@ from service import Settings, create_app
 from service.db import make_engine, make_sessionmaker, migrate
 from service.jobs.store import create_key
 from squeal_model import ModelParams, StudyPoint, make_params, run_study
+from tests.support.waiting import GUARD_S
 
 SMALL = {"nx": 30, "nz": 20}
 
@@ -91,7 +92,9 @@ def _differences(got: Any, want: Any, path: str = "") -> list[str]:
     return [] if got == want else [f"{path}: {got!r} != {want!r}"]
 
 
-async def wait_status(client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = 60) -> Any:
+async def wait_status(
+    client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = GUARD_S
+) -> Any:
     import asyncio
     import time
 

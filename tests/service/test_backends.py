@@ -13,6 +13,7 @@ import pytest
 from service import Settings
 from tests.support.postgres import postgres_url  # noqa: F401  (session fixture)
 from tests.support.servers import dask_cluster, dask_worker
+from tests.support.waiting import GUARD_S
 
 from .conftest import SMALL, assert_points_equal_library, running_api, sqlite_url, wait_status
 
@@ -63,7 +64,7 @@ async def test_dask_runner(dask_scheduler: str, tmp_path: Path) -> None:
         assert r.status_code == 200 and r.json()["mu"] == 0.3
 
 
-async def _until(condition: Callable[[], bool], timeout: float = 45.0) -> None:
+async def _until(condition: Callable[[], bool], timeout: float = GUARD_S) -> None:
     deadline = time.monotonic() + timeout
     while not condition():
         assert time.monotonic() < deadline, "timed out"

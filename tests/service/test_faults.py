@@ -36,52 +36,13 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.support.servers import create_key, service_process
+from tests.support.servers import create_key, descendants, pool_workers, processes, service_process
 from tests.support.waiting import until
 
 from .conftest import SMALL, assert_points_equal_library
 from .test_server import server_env, wait_for
 
 pytestmark = [pytest.mark.service, pytest.mark.faults]
-
-
-def _processes() -> dict[int, tuple[int, str]]:
-    """``pid -> (parent pid, command line)`` of every process (from /proc)."""
-    out: dict[int, tuple[int, str]] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f"/proc/{entry}/stat").read_text()
-            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2 :].split()
-        if fields[0] == "Z":  # a zombie has exited already
-            continue
-        out[int(entry)] = (int(fields[1]), cmdline)
-    return out
-
-
-def descendants(pid: int) -> dict[int, str]:
-    """Every live process below ``pid`` (children, grandchildren...) with its command line."""
-    procs = _processes()
-    found: dict[int, str] = {}
-    frontier = [pid]
-    while frontier:
-        parent = frontier.pop()
-        for child, (ppid, cmd) in procs.items():
-            if ppid == parent and child not in found:
-                found[child] = cmd
-                frontier.append(child)
-    return found
-
-
-def pool_workers(server_pid: int) -> list[int]:
-    """The process-pool workers of a server (not its resource tracker)."""
-    return sorted(
-        pid for pid, cmd in descendants(server_pid).items() if "spawn_main" in cmd and "resource_tracker" not in cmd
-    )
 
 
 def _cpu_ticks(pid: int) -> int:
@@ -169,7 +130,7 @@ def test_kill_9_of_the_server_leaves_no_orphan_processes(tmp_path: Path) -> None
         assert set(workers) <= family
         os.kill(server.proc.pid, signal.SIGKILL)  # the server alone, not its process group
         server.proc.wait()
-        until(lambda: not (family & set(_processes())), "the server's workers to exit")
+        until(lambda: not (family & set(processes())), "the server's workers to exit")
 
 
 def _follow(url: str, key: str, sid: str, events: list[tuple[str, Any]]) -> None:
@@ -252,7 +213,7 @@ async def test_dask_runner_survives_a_killed_worker(tmp_path: Path) -> None:
             with Client(address, timeout=30) as client:
                 pids = client.run(os.getpid)
             os.kill(next(iter(pids.values())), signal.SIGKILL)
-            study = await wait_status(c, sid, ("succeeded", "failed"), timeout=180)
+            study = await wait_status(c, sid, ("succeeded", "failed"))
             assert study["status"] == "succeeded", study
             assert_points_equal_library(body, (await c.get(f"/v1/studies/{sid}/result")).json())
 
@@ -458,7 +419,7 @@ def test_sigterm_with_every_worker_busy_exits_within_the_shutdown_timeout(tmp_pa
         server.proc.wait()
         stopped_in = time.monotonic() - start
         sweeper.join()
-        until(lambda: not (set(workers) & set(_processes())), "the workers gone with the server")
+        until(lambda: not (set(workers) & set(processes())), "the workers gone with the server")
     print(f"SIGTERM with both workers busy: exited in {stopped_in:.1f} s")
     assert stopped_in < SHUTDOWN_S + SLACK_S, f"SIGTERM took {stopped_in:.1f} s"
     with (

@@ -14,6 +14,7 @@ from sqlalchemy import select
 from service.db import make_engine, make_sessionmaker
 from service.models import PointResult
 from tests.support.servers import create_key, service_process
+from tests.support.waiting import GUARD_S
 
 from .conftest import SMALL, assert_points_equal_library
 
@@ -29,7 +30,7 @@ def server_env(tmp_path: Path) -> dict[str, str]:
     }
 
 
-def wait_for(client: httpx.Client, sid: str, ok: Any, timeout: float = 120) -> dict[str, Any]:
+def wait_for(client: httpx.Client, sid: str, ok: Any, timeout: float = GUARD_S) -> dict[str, Any]:
     deadline = time.monotonic() + timeout
     while True:
         study = client.get(f"/v1/studies/{sid}").json()

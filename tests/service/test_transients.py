@@ -188,7 +188,7 @@ async def test_a_transient_studys_rows_are_the_cores(api: Api) -> None:
         assert r.status_code == 202, r.text
         study = r.json()
         assert (study["transient_max_ms"], study["audible_velocity_m_per_s"]) == (20, 5e-4)
-        await wait_status(c, study["id"], ("succeeded",), timeout=300)
+        await wait_status(c, study["id"], ("succeeded",))
         result = (await c.get(f"/v1/studies/{study['id']}/result")).json()
         text = (await c.get(f"/v1/studies/{study['id']}/result.csv")).text
     params = make_params("paper", SMALL)

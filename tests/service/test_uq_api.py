@@ -20,6 +20,7 @@ from service.db import make_engine, make_sessionmaker
 from service.jobs import uq as jobs
 from service.uq_models import UQJob
 from squeal_model.uq import run_uq
+from tests.support.waiting import GUARD_S
 
 from .conftest import SMALL, Api, running_api, sqlite_url
 
@@ -32,7 +33,7 @@ SPEC: dict[str, Any] = {
 }
 
 
-async def wait_uq(client: httpx.AsyncClient, job_id: str, statuses: tuple[str, ...], timeout: float = 120) -> Any:
+async def wait_uq(client: httpx.AsyncClient, job_id: str, statuses: tuple[str, ...], timeout: float = GUARD_S) -> Any:
     deadline = time.monotonic() + timeout
     while True:
         r = await client.get(f"/v1/uq/{job_id}")
@@ -140,7 +141,7 @@ async def test_limits_count_the_methods_model_runs_before_any_work(limited: Api)
 async def test_cancel_stops_a_running_job(api: Api) -> None:
     async with api.client() as c:
         big = (await c.post("/v1/uq", json={"spec": SPEC, "samples": 2_000_000, "seed": 1})).json()
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + GUARD_S
         while (status := (await c.get(f"/v1/uq/{big['id']}")).json())["progress"]["done"] == 0:
             assert time.monotonic() < deadline, status
             await asyncio.sleep(0.05)

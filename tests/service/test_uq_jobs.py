@@ -141,7 +141,7 @@ async def test_a_job_in_the_process_pool_reports_progress_and_is_stopped_mid_run
             status = (await c.get(f"/v1/uq/{job}")).json()
             assert status["status"] == "cancelled" and status["progress"]["done"] < 2_000_000, status
         small = (await c.post("/v1/uq", json=_body(3))).json()["id"]
-        assert (await wait_uq(c, small, ("succeeded", "failed"), timeout=600))["status"] == "succeeded"
+        assert (await wait_uq(c, small, ("succeeded", "failed")))["status"] == "succeeded"
         assert [j["status"] for j in (await c.get("/v1/uq")).json()["data"]] == ["succeeded", "cancelled", "cancelled"]
 
 
@@ -170,7 +170,7 @@ async def test_a_database_hiccup_while_a_job_runs_does_not_fail_it(api: Api, mon
 
             await until_async(polled, "the driver's first poll (which fails)")
             release.set()
-            assert (await wait_uq(c, job, ("succeeded", "failed"), timeout=600))["status"] == "succeeded"
+            assert (await wait_uq(c, job, ("succeeded", "failed")))["status"] == "succeeded"
     finally:
         release.set()
         blocker.result()

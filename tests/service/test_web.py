@@ -230,6 +230,11 @@ def all_studies(site: Site) -> list[dict[str, Any]]:
             return out
 
 
+def stored_samples(site: Site, sid: str) -> int:
+    """Samples of the study the service has stored (its API's progress)."""
+    return int(site.api.get(f"/v1/studies/{sid}").json()["progress"]["done"])
+
+
 def api_wait(site: Site, sid: str, status: str, timeout: float = GIVE_UP_S) -> dict[str, Any]:
     deadline = time.monotonic() + timeout
     while True:
@@ -353,7 +358,7 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
     wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
     sid = page.current_url.rsplit("/", 1)[1]
     seen: list[tuple[float, str]] = []
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + GIVE_UP_S
     while time.monotonic() < deadline:
         value, status = page.execute_script(
             "const b = document.querySelector('#study-progress');"
@@ -460,19 +465,22 @@ def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
 
 
 def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> None:
-    sid = submit_api(site, 500_000, params={})  # paper resolution: many seconds of work
+    sid = submit_api(site, 500_000, params={})  # paper resolution: about 12 s of work on two free cores
     sign_in(page, site)
     row_css = f"tr[data-id='{sid}']"
-    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "running", what="running")
-    wait(
-        page,
-        lambda d: float(d.find_element(By.CSS_SELECTOR, f"{row_css} progress").get_attribute("value") or 0) > 0,
-        what="live progress in the list",
-    )
-    shot(page, site, "web-studies")
-    page.set_window_size(1280, 1000)
-    page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").click()
-    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "cancelled", what="cancelled")
+    wait(page, lambda d: stored_samples(site, sid) > 0, what="samples stored")
+    # the workers stand still from here: the study cannot finish before the click, however slow the browser
+    with site.server.frozen_workers():
+        wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "running", what="running")
+        wait(
+            page,
+            lambda d: float(d.find_element(By.CSS_SELECTOR, f"{row_css} progress").get_attribute("value") or 0) > 0,
+            what="live progress in the list",
+        )
+        shot(page, site, "web-studies")
+        page.set_window_size(1280, 1000)
+        page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").click()
+        wait(page, shows(f"{row_css} .badge", "cancelled"), what="cancelled")
     assert not page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").is_displayed()
     assert f"Study {sid} cancelled" in text(page, "#notice")
     assert site.api.get(f"/v1/studies/{sid}").json()["status"] == "cancelled"
@@ -481,13 +489,14 @@ def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> No
 def test_seven_running_studies_leave_connections_for_cancel(site: Site, page: WebDriver) -> None:
     # a browser opens six connections to a host: a stream per study would leave none for the clicks
     ids = [submit_api(site, 500_000, params={}) for _ in range(7)]
-    sign_in(page, site)
-    for sid in ids:
-        wait_visible(page, f"tr[data-id='{sid}'] button.danger")
-    time.sleep(1.0)
-    for sid in ids:
-        page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
-        wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), what=f"{sid} cancelled")
+    wait(page, lambda d: stored_samples(site, ids[0]) > 0, what="the first study's samples stored")
+    with site.server.frozen_workers():  # none of the seven can finish before its click
+        sign_in(page, site)
+        for sid in ids:
+            wait_visible(page, f"tr[data-id='{sid}'] button.danger")
+        for sid in ids:
+            page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
+            wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), what=f"{sid} cancelled")
     assert {site.api.get(f"/v1/studies/{sid}").json()["status"] for sid in ids} == {"cancelled"}
 
 
@@ -503,10 +512,11 @@ def test_cancel_from_the_study_page_and_progress_by_polling_without_the_stream(s
 
     sid = submit_api(site, 500_000, params={})
     page.get(f"{site.url}/#/studies/{sid}")
-    wait(page, lambda d: text(d, "#study-status") == "running", what="running")
-    wait(page, lambda d: site.api.get(f"/v1/studies/{sid}").json()["progress"]["done"] > 0, what="samples stored")
-    page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
-    wait(page, lambda d: text(d, "#study-status") == "cancelled", what="cancelled")
+    wait(page, lambda d: stored_samples(site, sid) > 0, what="samples stored")
+    with site.server.frozen_workers():  # the study cannot finish before the click
+        wait(page, lambda d: text(d, "#study-status") == "running", what="running")
+        page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
+        wait(page, lambda d: text(d, "#study-status") == "cancelled", what="cancelled")
     assert not page.find_element(By.CSS_SELECTOR, "#study-cancel").is_displayed()
     study = site.api.get(f"/v1/studies/{sid}").json()
     assert study["status"] == "cancelled"
@@ -528,19 +538,26 @@ def test_the_study_page_rides_out_a_server_restart(
     site: Site, browser: WebDriver, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
     # kill -9 the server under a running study: the stream breaks, the page polls (backing off) until a new
-    # server on the same port and database answers, and the study resumes and finishes there
+    # server on the same port and database answers, and the study resumes and finishes there. The first
+    # server's workers are frozen once the study has stored samples: a loaded machine's browser took longer
+    # to show progress than the whole study took (7 s), which then ended on the stream, before the kill.
     tmp = tmp_path_factory.mktemp("restart")
     env = {**site.env, "SQUEAL_DATABASE_URL": f"sqlite:///{tmp / 'service.db'}"}
     key = create_key(env, "restart")
     port = free_port()
     body = {"grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}, "samples": 200 * 1024, "seed": 9}
     with service_process(env, tmp / "first.log", port=port) as first:
-        sid = httpx.post(f"{first.url}/v1/studies", json=body, headers={"Authorization": f"Bearer {key}"}).json()["id"]
-        browser.get(f"{first.url}/")
-        browser.execute_script(f"sessionStorage.setItem('squeal.apiKey', '{key}')")
-        browser.get(f"{first.url}/#/studies/{sid}")
-        wait(browser, lambda d: d.execute_script("return document.querySelector('#study-progress').value > 0"))
-        first.kill()
+        client = httpx.Client(base_url=first.url, headers={"Authorization": f"Bearer {key}"}, timeout=GIVE_UP_S)
+        with client:
+            sid = client.post("/v1/studies", json=body).json()["id"]
+            browser.get(f"{first.url}/")
+            browser.execute_script(f"sessionStorage.setItem('squeal.apiKey', '{key}')")
+            browser.get(f"{first.url}/#/studies/{sid}")
+            wait(browser, lambda d: client.get(f"/v1/studies/{sid}").json()["progress"]["done"] > 0, what="stored")
+        with first.frozen_workers():
+            progress = "const p = document.querySelector('#study-progress'); return p !== null && p.value > 0"
+            wait(browser, lambda d: d.execute_script(progress), what="progress on the page")
+            first.kill()  # the frozen workers see their server gone once they run again, and exit
     with service_process(env, tmp / "second.log", port=port):
         wait(browser, shows("#study-status", "succeeded"), what="finished after the restart")
     assert "204800 of 204800 samples" in text(browser, "#study-progress-text")

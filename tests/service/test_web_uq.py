@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from .test_web import By, Select, Site, WebDriver, browser, fill, page, shot, sign_in, site, wait_visible
+from .test_web import GIVE_UP_S, By, Select, Site, WebDriver, browser, fill, page, shot, sign_in, site, wait_visible
 
 __all__ = ["browser", "page", "site"]  # the module fixtures, used by name
 
@@ -17,7 +17,7 @@ pytestmark = [pytest.mark.service, pytest.mark.browser]
 
 def _api_result(site: Site, body: dict[str, Any]) -> dict[str, Any]:
     job = site.api.post("/v1/uq", json=body).json()
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + GIVE_UP_S
     while (status := site.api.get(f"/v1/uq/{job['id']}").json())["status"] not in ("succeeded", "failed"):
         assert time.monotonic() < deadline, status
         time.sleep(0.1)

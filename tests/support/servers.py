@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -21,12 +22,65 @@ import httpx
 
 from .postgres import free_port
 
-__all__ = ["ServiceProcess", "create_key", "dask_cluster", "dask_worker", "service_process", "venv_bin"]
+__all__ = [
+    "ServiceProcess",
+    "create_key",
+    "dask_cluster",
+    "dask_worker",
+    "descendants",
+    "pool_workers",
+    "processes",
+    "service_process",
+    "venv_bin",
+]
+
+# How long a server may take to answer ``/healthz`` before a test gives up. The wait is on that state; this
+# only bounds a failing run (a loaded CI machine imports the service's dependencies slowly).
+START_GIVE_UP_S = 600.0
 
 
 def venv_bin(name: str) -> str:
     """Path of a console script of the running interpreter's environment."""
     return str(Path(sys.executable).parent / name)
+
+
+def processes() -> dict[int, tuple[int, str]]:
+    """``pid -> (parent pid, command line)`` of every live process (from /proc)."""
+    out: dict[int, tuple[int, str]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if fields[0] == "Z":  # a zombie has exited already
+            continue
+        out[int(entry)] = (int(fields[1]), cmdline)
+    return out
+
+
+def descendants(pid: int) -> dict[int, str]:
+    """Every live process below ``pid`` (children, grandchildren...) with its command line."""
+    procs = processes()
+    found: dict[int, str] = {}
+    frontier = [pid]
+    while frontier:
+        parent = frontier.pop()
+        for child, (ppid, cmd) in procs.items():
+            if ppid == parent and child not in found:
+                found[child] = cmd
+                frontier.append(child)
+    return found
+
+
+def pool_workers(server_pid: int) -> list[int]:
+    """The process-pool workers of a server (not its resource tracker)."""
+    return sorted(
+        pid for pid, cmd in descendants(server_pid).items() if "spawn_main" in cmd and "resource_tracker" not in cmd
+    )
 
 
 def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGTERM, timeout: float = 15.0) -> None:
@@ -71,6 +125,43 @@ class ServiceProcess:
         """What the server wrote so far."""
         return self.log.read_text(errors="replace")
 
+    @contextlib.contextmanager
+    def frozen_workers(self) -> Iterator[None]:
+        """``SIGSTOP`` the pool's workers for the block, and any it starts meanwhile (``SIGCONT`` after it).
+
+        A test that must act on a running study (cancel it, kill the server under it) freezes the
+        workers once the study has started, so that the study cannot finish first however slowly the
+        machine runs the browser. The API keeps answering. A worker the server starts in the block (a
+        replacement for one it killed to stop a cancelled task) is stopped while it is still importing,
+        long before it could take a task: a watcher looks every 50 ms.
+        """
+        stopped: set[int] = set()
+        done = threading.Event()
+
+        def freeze() -> None:
+            for pid in pool_workers(self.proc.pid):
+                if pid not in stopped:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(pid, signal.SIGSTOP)
+                    stopped.add(pid)
+
+        def watch() -> None:
+            while not done.wait(0.05):
+                freeze()
+
+        freeze()
+        assert stopped, f"no pool workers below the server {self.proc.pid}"
+        watcher = threading.Thread(target=watch, name="frozen-workers")
+        watcher.start()
+        try:
+            yield
+        finally:
+            done.set()
+            watcher.join()
+            for pid in stopped:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGCONT)
+
 
 @contextlib.contextmanager
 def service_process(env: Mapping[str, str], log: Path, *, port: int | None = None) -> Iterator[ServiceProcess]:
@@ -87,7 +178,7 @@ def service_process(env: Mapping[str, str], log: Path, *, port: int | None = Non
     )
     server = ServiceProcess(url=url, proc=proc, log=log)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + START_GIVE_UP_S
         while True:
             if proc.poll() is not None:
                 raise RuntimeError(f"squeal-service serve exited with {proc.returncode}:\n{server.log_text()}")

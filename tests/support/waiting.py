@@ -11,7 +11,7 @@ import time
 from collections.abc import Awaitable, Callable
 from typing import TypeVar
 
-__all__ = ["until", "until_async"]
+__all__ = ["GUARD_S", "until", "until_async"]
 
 T = TypeVar("T")
 
