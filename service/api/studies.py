@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response
 from fastapi.responses import StreamingResponse
@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from starlette.concurrency import run_in_threadpool
 
 from ..db import as_utc
-from ..errors import ApiError, RequestInvalidError
+from ..errors import ApiError
 from ..figures import FIGURES, FigureCache, render_figure
 from ..jobs import specs, store
 from ..jobs.reads import StudyReads
@@ -26,7 +26,8 @@ from ..schemas import (
     StudyPublic,
     StudyResultPublic,
 )
-from .deps import UNKNOWN_KEY, CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep, request_key
+from .deps import CurrentKey, ManagerDep, ReadsDep, SessionsDep, SettingsDep, request_key
+from .queued import Cursor, StatusFilter, next_cursor, submit
 from .streams import event_stream, events_responses
 
 __all__ = ["router", "study_public"]
@@ -37,8 +38,6 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorPublic, "description": "missing or unknown API key"},
     404: {"model": ErrorPublic, "description": "no such study for this key"},
 }
-_MAX_CURSOR = 2**31 - 1  # study sequence numbers are 32-bit integers on every database
-StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def _partial_points(study: Study | store.StudyRecord, partial: tuple[tuple[int, int], ...]) -> list[PartialPointPublic]:
@@ -133,22 +132,15 @@ async def create_study(
             {"Retry-After": str(settings.retry_after_s)},
         )
     spec = await run_in_threadpool(specs.study_spec, body, settings)
-    try:
-        study, created = await run_in_threadpool(
-            store.create_study,
-            sessions,
-            key.id,
-            spec,
-            request_hash=specs.request_hash(body),
-            idempotency_key=idempotency_key,
-            max_active=settings.max_running_per_key,
-        )
-    except store.IdempotencyConflictError as exc:
-        raise RequestInvalidError(("header", "Idempotency-Key"), str(exc)) from None
-    except store.StudyLimitError as exc:
-        raise ApiError(429, str(exc), {"Retry-After": str(settings.retry_after_s)}) from None
-    except store.KeyRevokedError:
-        raise ApiError(401, UNKNOWN_KEY, {"WWW-Authenticate": "Bearer"}) from None
+    study, created = await submit(
+        store.create_study,
+        sessions,
+        key.id,
+        spec,
+        request_hash=specs.request_hash(body),
+        idempotency_key=idempotency_key,
+        settings=settings,
+    )
     if created:
         reads.invalidate(study.id)
         manager.launch(study.id)
@@ -178,9 +170,7 @@ async def list_studies(
     key: CurrentKey,
     sessions: SessionsDep,
     limit: Annotated[int, Query(ge=1, le=100, description="studies per page")] = 20,
-    cursor: Annotated[
-        int | None, Query(ge=1, le=_MAX_CURSOR, description="`next_cursor` of the previous page", examples=[42])
-    ] = None,
+    cursor: Cursor = None,
     status: Annotated[StatusFilter | None, Query(description="only studies with this status")] = None,
 ) -> StudiesPublic:
     """The caller's studies, newest first."""
@@ -191,9 +181,7 @@ async def list_studies(
         return rows, nxt, store.partial_samples(sessions, [s.id for s in rows if s.status != "succeeded"])
 
     rows, nxt, partial = await run_in_threadpool(page)
-    return StudiesPublic(
-        data=[study_public(s, partial.get(s.id, ())) for s in rows], next_cursor=None if nxt is None else str(nxt)
-    )
+    return StudiesPublic(data=[study_public(s, partial.get(s.id, ())) for s in rows], next_cursor=next_cursor(nxt))
 
 
 @router.get(

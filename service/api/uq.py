@@ -25,7 +25,8 @@ from ..jobs import uq as jobs
 from ..schemas import ErrorPublic, Progress
 from ..settings import Settings
 from ..uq_models import UQJob
-from .deps import UNKNOWN_KEY, CurrentKey, SessionsDep, SettingsDep
+from .deps import CurrentKey, SessionsDep, SettingsDep
+from .queued import Cursor, StatusFilter, next_cursor, submit
 from .streams import event_stream, events_responses
 
 __all__ = ["UQCreate", "UQJobPublic", "UQJobsPublic", "router", "uq_spec"]
@@ -99,10 +100,6 @@ class UQJobsPublic(BaseModel):
 
     data: list[UQJobPublic]
     next_cursor: str | None = Field(description="pass as `cursor` for the next page; null on the last page")
-
-
-_MAX_CURSOR = 2**31 - 1  # job sequence numbers are 32-bit integers on every database
-StatusFilter = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def uq_spec(body: UQCreate, settings: Settings) -> jobs.UQRequest:
@@ -225,22 +222,15 @@ async def create_uq(
     ``Idempotency-Key`` and body returns the same job.
     """
     req = await run_in_threadpool(uq_spec, body, settings)
-    try:
-        job, created = await run_in_threadpool(
-            jobs.create_job,
-            sessions,
-            key.id,
-            req,
-            request_hash=jobs.request_hash(req),
-            idempotency_key=idempotency_key,
-            max_active=settings.max_running_per_key,
-        )
-    except store.IdempotencyConflictError as exc:
-        raise RequestInvalidError(("header", "Idempotency-Key"), str(exc)) from None
-    except store.StudyLimitError as exc:
-        raise ApiError(429, str(exc), {"Retry-After": str(settings.retry_after_s)}) from None
-    except store.KeyRevokedError:
-        raise ApiError(401, UNKNOWN_KEY, {"WWW-Authenticate": "Bearer"}) from None
+    job, created = await submit(
+        jobs.create_job,
+        sessions,
+        key.id,
+        req,
+        request_hash=jobs.request_hash(req),
+        idempotency_key=idempotency_key,
+        settings=settings,
+    )
     if created:
         _driver(request).launch(job.id)
     response.headers["Location"] = f"/v1/uq/{job.id}"
@@ -258,14 +248,12 @@ async def list_uq(
     key: CurrentKey,
     sessions: SessionsDep,
     limit: Annotated[int, Query(ge=1, le=100, description="jobs per page")] = 20,
-    cursor: Annotated[
-        int | None, Query(ge=1, le=_MAX_CURSOR, description="`next_cursor` of the previous page", examples=[42])
-    ] = None,
+    cursor: Cursor = None,
     status: Annotated[StatusFilter | None, Query(description="only jobs with this status")] = None,
 ) -> UQJobsPublic:
     """The caller's uncertainty jobs, newest first (as `GET /v1/studies`: pages of `limit`, `next_cursor`)."""
     rows, nxt = await run_in_threadpool(jobs.list_jobs, sessions, key.id, limit=limit, before_seq=cursor, status=status)
-    return UQJobsPublic(data=[job_public(j) for j in rows], next_cursor=None if nxt is None else str(nxt))
+    return UQJobsPublic(data=[job_public(j) for j in rows], next_cursor=next_cursor(nxt))
 
 
 @router.get(
