@@ -14,10 +14,20 @@ from fastapi import FastAPI
 
 from service import Settings, create_app
 from service.db import make_engine, make_sessionmaker, migrate
-from service.jobs.store import create_key
+from service.jobs.store import StudySpec, create_key
 from squeal_model import ModelParams, StudyPoint, make_params, run_study
 
 SMALL = {"nx": 30, "nz": 20}
+#: One grid point of the small model in one chunk of 1024 samples: a study for tests that store one directly.
+SMALL_STUDY = StudySpec(
+    preset="paper",
+    params=SMALL,
+    grid={"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
+    samples=1024,
+    seed=1,
+    tolerance=1e-9,
+    chunk_samples=1024,
+)
 
 
 @dataclass

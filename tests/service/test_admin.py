@@ -19,7 +19,7 @@ from service.jobs import uq as uq_jobs
 from service.models import PointResult, SampleChunk, Study, utcnow
 from service.uq_models import UQJob, UQRunBlock
 
-from .conftest import SMALL
+from .conftest import SMALL, SMALL_STUDY
 
 pytestmark = pytest.mark.service
 
@@ -35,16 +35,7 @@ def _db(tmp_path: Path) -> tuple[str, store.Sessions, int, int]:
 
 
 def _study(sessions: store.Sessions, key_id: int, status: str, age_days: float) -> str:
-    spec = store.StudySpec(
-        preset="paper",
-        params=SMALL,
-        grid={"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
-        samples=1024,
-        seed=1,
-        tolerance=1e-9,
-        chunk_samples=1024,
-    )
-    study, _ = store.create_study(sessions, key_id, spec, request_hash="h", idempotency_key=None, max_active=100)
+    study, _ = store.create_study(sessions, key_id, SMALL_STUDY, request_hash="h", idempotency_key=None, max_active=100)
     when = utcnow() - timedelta(days=age_days)
     with sessions.begin() as s:
         s.execute(update(Study).where(Study.id == study.id).values(status=status, finished_at=when))

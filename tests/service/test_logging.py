@@ -13,7 +13,7 @@ from service.jobs import store
 from tests.support.servers import service_process
 from tests.support.waiting import until
 
-from .conftest import SMALL
+from .conftest import SMALL_STUDY
 from .test_server import server_env
 
 pytestmark = pytest.mark.service
@@ -27,16 +27,7 @@ def _queued_study(env: dict[str, str]) -> str:
     migrate(engine)
     sessions = make_sessionmaker(engine)
     key = store.create_key(sessions, "log")[0]
-    spec = store.StudySpec(
-        preset="paper",
-        params=SMALL,
-        grid={"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
-        samples=1024,
-        seed=1,
-        tolerance=1e-9,
-        chunk_samples=1024,
-    )
-    study, _ = store.create_study(sessions, key.id, spec, request_hash="h", idempotency_key=None, max_active=10)
+    study, _ = store.create_study(sessions, key.id, SMALL_STUDY, request_hash="h", idempotency_key=None, max_active=10)
     engine.dispose()
     return study.id
 
