@@ -26,6 +26,12 @@ static void sq_fmi3_log(void *p, int status, const char *message) {
 #define SQ_I3 sq_instance *in = (sq_instance *)instance
 #define SQ_NULL_CHECK \
     if (in == NULL) return fmi3Error
+/* The opening of a getter or setter (as the Reference FMUs' BEGIN_FUNCTION): the instance, then its value
+ * references checked for their type (kind, -1: a type without variables) and their count of values. */
+#define SQ_BEGIN_ACCESS3(kind, setting, fn) \
+    SQ_I3;                                  \
+    SQ_NULL_CHECK;                          \
+    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, kind, setting, fn)) return fmi3Error
 
 static fmi3Status sq_unsupported3(fmi3Instance instance, const char *fn) {
     SQ_I3;
@@ -177,11 +183,8 @@ static int sq_check_count3(sq_instance *in, const fmi3ValueReference vr[], size_
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_REAL, 0, "fmi3GetFloat64");
     size_t k, pos = 0, j;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_REAL, 0, "fmi3GetFloat64"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         int v = (int)valueReferences[k];
         size_t n = sq_var_size(in, v);
@@ -203,11 +206,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_REAL, 1, "fmi3SetFloat64");
     size_t k, pos = 0;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_REAL, 1, "fmi3SetFloat64"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         int v = (int)valueReferences[k];
         if (SQ_VARS[v].dims == 0) {
@@ -232,22 +232,16 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Int32 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_INT, 0, "fmi3GetInt32");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_INT, 0, "fmi3GetInt32"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) values[k] = (fmi3Int32)sq_get_int(in, (int)valueReferences[k]);
     return fmi3OK;
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Int32 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_INT, 1, "fmi3SetInt32");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_INT, 1, "fmi3SetInt32"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         in->i[SQ_VARS[valueReferences[k]].slot] = values[k];
         in->set[valueReferences[k]] = 1;
@@ -257,22 +251,16 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
 
 fmi3Status fmi3GetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          fmi3UInt64 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_UINT64, 0, "fmi3GetUInt64");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_UINT64, 0, "fmi3GetUInt64"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) values[k] = (fmi3UInt64)sq_get_int(in, (int)valueReferences[k]);
     return fmi3OK;
 }
 
 fmi3Status fmi3SetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const fmi3UInt64 values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_UINT64, 1, "fmi3SetUInt64");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_UINT64, 1, "fmi3SetUInt64"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         /* beyond 100000 springs the parameter check fails at initialisation; keep the value meaningful */
         in->i[SQ_VARS[valueReferences[k]].slot] = values[k] > 1000000000ull ? 1000000000ll : (long long)values[k];
@@ -283,22 +271,16 @@ fmi3Status fmi3SetUInt64(fmi3Instance instance, const fmi3ValueReference valueRe
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Boolean values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_BOOL, 0, "fmi3GetBoolean");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_BOOL, 0, "fmi3GetBoolean"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) values[k] = in->b[SQ_VARS[valueReferences[k]].slot] != 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Boolean values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_BOOL, 1, "fmi3SetBoolean");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_BOOL, 1, "fmi3SetBoolean"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         in->b[SQ_VARS[valueReferences[k]].slot] = values[k] != 0;
         in->set[valueReferences[k]] = 1;
@@ -308,22 +290,16 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          fmi3String values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_STRING, 0, "fmi3GetString");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_STRING, 0, "fmi3GetString"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) values[k] = in->s[SQ_VARS[valueReferences[k]].slot];
     return fmi3OK;
 }
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const fmi3String values[], size_t nValues) {
-    SQ_I3;
+    SQ_BEGIN_ACCESS3(SQ_KIND_STRING, 1, "fmi3SetString");
     size_t k;
-    SQ_NULL_CHECK;
-    if (sq_check_count3(in, valueReferences, nValueReferences, nValues, SQ_KIND_STRING, 1, "fmi3SetString"))
-        return fmi3Error;
     for (k = 0; k < nValueReferences; k++) {
         char *copy = sq_strdup(values[k]);
         if (copy == NULL) return fmi3Error;
@@ -335,24 +311,18 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueRe
 }
 
 /* Types this FMU has no variables of: every value reference is unknown for them. */
-#define SQ_NO_VARIABLES_OF_TYPE(fn, ctype)                                                                   \
-    fmi3Status fmi3Get##fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
-                           size_t nValueReferences, ctype values[], size_t nValues) {                       \
-        SQ_I3;                                                                                               \
-        (void)values;                                                                                        \
-        SQ_NULL_CHECK;                                                                                       \
-        return sq_check_count3(in, valueReferences, nValueReferences, nValues, -1, 0, "fmi3Get" #fn)         \
-                   ? fmi3Error                                                                               \
-                   : fmi3OK;                                                                                 \
-    }                                                                                                        \
-    fmi3Status fmi3Set##fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
-                           size_t nValueReferences, const ctype values[], size_t nValues) {                 \
-        SQ_I3;                                                                                               \
-        (void)values;                                                                                        \
-        SQ_NULL_CHECK;                                                                                       \
-        return sq_check_count3(in, valueReferences, nValueReferences, nValues, -1, 1, "fmi3Set" #fn)         \
-                   ? fmi3Error                                                                               \
-                   : fmi3OK;                                                                                 \
+#define SQ_NO_VARIABLES_OF_TYPE(fn, ctype)                                                     \
+    fmi3Status fmi3Get##fn(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                           size_t nValueReferences, ctype values[], size_t nValues) {         \
+        (void)values;                                                                          \
+        SQ_BEGIN_ACCESS3(-1, 0, "fmi3Get" #fn);                                                \
+        return fmi3OK;                                                                         \
+    }                                                                                          \
+    fmi3Status fmi3Set##fn(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                           size_t nValueReferences, const ctype values[], size_t nValues) {   \
+        (void)values;                                                                          \
+        SQ_BEGIN_ACCESS3(-1, 1, "fmi3Set" #fn);                                                \
+        return fmi3OK;                                                                         \
     }
 SQ_NO_VARIABLES_OF_TYPE(Float32, fmi3Float32)
 SQ_NO_VARIABLES_OF_TYPE(Int8, fmi3Int8)
@@ -364,20 +334,16 @@ SQ_NO_VARIABLES_OF_TYPE(Int64, fmi3Int64)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {
-    SQ_I3;
     (void)valueSizes, (void)values;
-    SQ_NULL_CHECK;
-    return sq_check_count3(in, valueReferences, nValueReferences, nValues, -1, 0, "fmi3GetBinary") ? fmi3Error
-                                                                                                   : fmi3OK;
+    SQ_BEGIN_ACCESS3(-1, 0, "fmi3GetBinary");
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    SQ_I3;
     (void)valueSizes, (void)values;
-    SQ_NULL_CHECK;
-    return sq_check_count3(in, valueReferences, nValueReferences, nValues, -1, 1, "fmi3SetBinary") ? fmi3Error
-                                                                                                   : fmi3OK;
+    SQ_BEGIN_ACCESS3(-1, 1, "fmi3SetBinary");
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
