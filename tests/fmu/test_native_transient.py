@@ -23,13 +23,13 @@ from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 from fmu.native.build import compile_test_library, linux_compiler
-from fmu.variables import TRANSIENT_VARIABLES
-from squeal_model import ModelParams, PatchField, make_params, sweep
+from squeal_model import ModelParams, PatchField, make_params
 from squeal_model.fields import column_stiffness
 from squeal_model.transient import TransientSystem, advance_transient, transient
 
 from .conftest import Driver
 from .native_support import NAMES, missing
+from .transient_support import check_growth_under_a_friction_ramp, check_state_restarts_exactly
 
 pytestmark = [
     pytest.mark.fmu,
@@ -268,30 +268,7 @@ def test_four_fmus_agree_with_squeal_transient_and_with_each_other(
 def test_native_growth_under_a_friction_ramp_starts_where_the_modes_say(
     native_dirs: dict[int, Path], version: int
 ) -> None:
-    mu_a, mu_b, t_ramp = 0.25, 0.32, 0.05
-    (window,) = sweep(PAPER, np.round(np.arange(mu_a, mu_b + 1e-9, 1e-3), 6)).lock_in
-    u = PAPER.support_displacement_m
-    signal = np.array(
-        [(0.0, mu_a, u), (t_ramp, mu_b, u)], dtype=[("time", float), ("mu", float), ("support_displacement_m", float)]
-    )
-    result = simulate_fmu(
-        str(native_dirs[version]),
-        stop_time=t_ramp,
-        step_size=STEP_S,
-        output_interval=STEP_S,
-        input=signal,
-        start_values={"initial_disc_displacement_m": 1e-9},
-        output=["mu", "disc_displacement_m", "unstable", "contact_columns"],
-    )
-    t, mu, y = result["time"], result["mu"], np.abs(result["disc_displacement_m"])
-    before = mu < window.mu_start
-    quiet = y[before].max()
-    assert quiet < 1e-8  # stable: the 1e-9 m perturbation and the ramp's own small excitation
-    assert y[-500:].max() > 30 * quiet  # it grew inside the window (to about 1e-7 m, where columns open)
-    onset = int(np.argmax(y > 10 * quiet))  # the first time the response left its stable level
-    assert mu[onset] > window.mu_start, (mu[onset], window.mu_start)
-    assert result["unstable"][onset] and not result["unstable"][mu < window.mu_start - 2e-4].any()
-    assert t[onset] > t[np.argmax(~before)]  # slow at first: the growth rate rises from 0 at the window's start
+    check_growth_under_a_friction_ramp(native_dirs[version], STEP_S)
 
 
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
@@ -303,30 +280,7 @@ def native_fmu(request: pytest.FixtureRequest, native_dirs: dict[int, Path]) -> 
 
 
 def test_native_nonlinear_state_restarts_exactly(native_fmu: Driver) -> None:
-    driver = native_fmu
-    driver.start(mu=0.3, initial_disc_displacement_m=1e-9)
-    for k in range(50):
-        driver.step(k * STEP_S, STEP_S)
-    fmu, v2 = driver.fmu, driver.version == 2
-    state = fmu.getFMUstate() if v2 else fmu.getFMUState()
-    blob = fmu.serializeFMUstate(state) if v2 else fmu.serializeFMUState(state)
-    names = [v.name for v in TRANSIENT_VARIABLES if v.causality == "output"] + ["disc_displacement_m"]
-
-    def run() -> list[dict[str, Any]]:
-        rows = []
-        for k in range(50, 120):
-            driver.set("mu", 0.3 + 1e-4 * (k - 50))
-            driver.step(k * STEP_S, STEP_S)
-            rows.append({n: driver.get(n) for n in names})
-        return rows
-
-    reference = run()
-    assert len({r["contact_columns"] for r in reference}) > 1  # the run crosses kinks after the restart
-    (fmu.setFMUstate if v2 else fmu.setFMUState)(state)
-    assert run() == reference
-    restored = fmu.deSerializeFMUstate(blob) if v2 else fmu.deserializeFMUState(blob)
-    (fmu.setFMUstate if v2 else fmu.setFMUState)(restored)
-    assert run() == reference
+    check_state_restarts_exactly(native_fmu, STEP_S)
 
 
 def _fnv1a(data: bytes) -> int:

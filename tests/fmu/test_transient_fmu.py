@@ -21,10 +21,11 @@ from fmpy.fmi1 import FMICallException
 from fmu.adapter import ResponseOverflowError, SquealUnit
 from fmu.slave_support import StepFailure, classify
 from fmu.variables import TRANSIENT_VARIABLES, value_references
-from squeal_model import InvalidParameterError, make_params, sweep
+from squeal_model import InvalidParameterError, make_params
 from squeal_model.transient import TransientState, transient
 
 from .conftest import Driver
+from .transient_support import check_growth_under_a_friction_ramp, check_state_restarts_exactly
 
 pytestmark = pytest.mark.fmu
 
@@ -67,57 +68,11 @@ def test_nonlinear_fmu_agrees_with_squeal_transient(fmu_paths: dict[int, Path], 
 
 @pytest.mark.parametrize("v", [2, 3], ids=["fmi2", "fmi3"])
 def test_growth_under_a_friction_ramp_starts_where_the_modes_say(fmu_paths: dict[int, Path], v: int) -> None:
-    mu_a, mu_b, t_ramp = 0.25, 0.32, 0.05
-    (window,) = sweep(PAPER, np.round(np.arange(mu_a, mu_b + 1e-9, 1e-3), 6)).lock_in
-    u = PAPER.support_displacement_m
-    signal = np.array(
-        [(0.0, mu_a, u), (t_ramp, mu_b, u)], dtype=[("time", float), ("mu", float), ("support_displacement_m", float)]
-    )
-    result = simulate_fmu(
-        str(fmu_paths[v]),
-        stop_time=t_ramp,
-        step_size=DT,
-        output_interval=DT,
-        input=signal,
-        start_values={"initial_disc_displacement_m": 1e-9},
-        output=["mu", "disc_displacement_m", "unstable"],
-    )
-    t, mu, y = result["time"], result["mu"], np.abs(result["disc_displacement_m"])
-    before = mu < window.mu_start
-    quiet = y[before].max()
-    assert quiet < 1e-8  # stable: the 1e-9 m perturbation and the ramp's own small excitation
-    assert y[-500:].max() > 30 * quiet  # it grew inside the window (to about 1e-7 m, where columns open)
-    onset = int(np.argmax(y > 10 * quiet))  # the first time the response left its stable level
-    assert mu[onset] > window.mu_start, (mu[onset], window.mu_start)
-    # the FMU's own modes agree (the window's edge is located to 1e-4; a row's outputs are its step's)
-    assert result["unstable"][onset] and not result["unstable"][mu < window.mu_start - 2e-4].any()
-    assert t[onset] > t[np.argmax(~before)]  # slow at first: the growth rate rises from 0 at the window's start
+    check_growth_under_a_friction_ramp(fmu_paths[v], DT)
 
 
 def test_nonlinear_state_restarts_exactly(driver: Driver) -> None:
-    driver.start(mu=0.3, initial_disc_displacement_m=1e-9)
-    for k in range(50):
-        driver.step(k * DT, DT)
-    fmu, v2 = driver.fmu, driver.version == 2
-    state = fmu.getFMUstate() if v2 else fmu.getFMUState()
-    blob = fmu.serializeFMUstate(state) if v2 else fmu.serializeFMUState(state)
-    names = [v.name for v in TRANSIENT_VARIABLES if v.causality == "output"] + ["disc_displacement_m"]
-
-    def run() -> list[dict[str, Any]]:
-        rows = []
-        for k in range(50, 120):
-            driver.set("mu", 0.3 + 1e-4 * (k - 50))
-            driver.step(k * DT, DT)
-            rows.append({n: driver.get(n) for n in names})
-        return rows
-
-    reference = run()
-    assert len({r["contact_columns"] for r in reference}) > 1  # the run crosses kinks after the restart
-    (fmu.setFMUstate if v2 else fmu.setFMUState)(state)
-    assert run() == reference
-    restored = fmu.deSerializeFMUstate(blob) if v2 else fmu.deserializeFMUState(blob)
-    (fmu.setFMUstate if v2 else fmu.setFMUState)(restored)
-    assert run() == reference
+    check_state_restarts_exactly(driver, DT)
 
 
 def test_unknown_response_model_fails_initialisation(driver: Driver) -> None:
