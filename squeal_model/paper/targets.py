@@ -132,6 +132,23 @@ def _relative(value: float, reference: float) -> str:
     return f"{100 * (value - reference) / reference:+.2f} %"
 
 
+_RANGE_TOLERANCE = 0.03
+
+
+def _frequency_range(key: str, mode: str, number: int, paper_hz: tuple[float, float]) -> Target:
+    """The target of a mode's frequency range over the samples at sigma = 1000 MPa, patch 1.5 mm."""
+    return Target(
+        key=key,
+        name=f"sigma = 1000 MPa, patch 1.5 mm: {mode} frequency range (mode {number} of 3)",
+        paper=f"{paper_hz[0]:.0f}–{paper_hz[1]:.0f} Hz",
+        acceptance=f"p05 and p95 over the samples each within ±{100 * _RANGE_TOLERANCE:g} % of the paper's ends "
+        "(min–max reported)",
+        paper_range=paper_hz,
+        relative_tolerance=_RANGE_TOLERANCE,
+        unit="Hz",
+    )
+
+
 #: Every target of spec section 8, in the spec's order.
 TARGETS: tuple[Target, ...] = (
     Target(
@@ -250,33 +267,9 @@ TARGETS: tuple[Target, ...] = (
         high=0.65,
         unit="fraction",
     ),
-    Target(
-        key="range_tilt_hz",
-        name="sigma = 1000 MPa, patch 1.5 mm: pad tilt frequency range (mode 1 of 3)",
-        paper="4035–4387 Hz",
-        acceptance="p05 and p95 over the samples each within ±3 % of the paper's ends (min–max reported)",
-        paper_range=(4035.0, 4387.0),
-        relative_tolerance=0.03,
-        unit="Hz",
-    ),
-    Target(
-        key="range_disc_hz",
-        name="sigma = 1000 MPa, patch 1.5 mm: disc frequency range (mode 2 of 3)",
-        paper="4286–4387 Hz",
-        acceptance="p05 and p95 over the samples each within ±3 % of the paper's ends (min–max reported)",
-        paper_range=(4286.0, 4387.0),
-        relative_tolerance=0.03,
-        unit="Hz",
-    ),
-    Target(
-        key="range_translation_hz",
-        name="sigma = 1000 MPa, patch 1.5 mm: pad translation frequency range (mode 3 of 3)",
-        paper="7568–7830 Hz",
-        acceptance="p05 and p95 over the samples each within ±3 % of the paper's ends (min–max reported)",
-        paper_range=(7568.0, 7830.0),
-        relative_tolerance=0.03,
-        unit="Hz",
-    ),
+    _frequency_range("range_tilt_hz", "pad tilt", 1, (4035.0, 4387.0)),
+    _frequency_range("range_disc_hz", "disc", 2, (4286.0, 4387.0)),
+    _frequency_range("range_translation_hz", "pad translation", 3, (7568.0, 7830.0)),
     Target(
         key="fraction_500_5mm",
         name="mu = 0.3, sigma = 500 MPa, patch 5 mm: unstable fraction",
