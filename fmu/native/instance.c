@@ -296,30 +296,33 @@ static int sq_build(sq_instance *in, char *msg) {
         return SQ_EPARAM;
     }
     for (m = 0; m < SQ_N_MODEL; m++) values[m] = sq_model_value(in, m);
-    p.disc_mass_kg = values[SQ_M_disc_mass_kg];
-    p.disc_stiffness_n_per_m = values[SQ_M_disc_stiffness_n_per_m];
-    p.pad_mass_kg = values[SQ_M_pad_mass_kg];
-    p.pad_inertia_kg_m2 = values[SQ_M_pad_inertia_kg_m2];
-    p.support_stiffness_1_n_per_m = values[SQ_M_support_stiffness_1_n_per_m];
-    p.support_stiffness_2_n_per_m = values[SQ_M_support_stiffness_2_n_per_m];
-    p.support_spacing_m = values[SQ_M_support_spacing_m];
+    /* each parameter named once, so that no field can take another's value */
+#define SQ_TAKE(name) p.name = values[SQ_M_##name]
+    SQ_TAKE(disc_mass_kg);
+    SQ_TAKE(disc_stiffness_n_per_m);
+    SQ_TAKE(pad_mass_kg);
+    SQ_TAKE(pad_inertia_kg_m2);
+    SQ_TAKE(support_stiffness_1_n_per_m);
+    SQ_TAKE(support_stiffness_2_n_per_m);
+    SQ_TAKE(support_spacing_m);
     /* the input u is applied at each analysis; the preset's value is what make_params checks */
     p.support_displacement_m = SQ_PRESET_VALUES[pi][SQ_M_support_displacement_m];
-    p.pad_length_m = values[SQ_M_pad_length_m];
-    p.pad_width_m = values[SQ_M_pad_width_m];
-    p.pad_thickness_m = values[SQ_M_pad_thickness_m];
-    p.young_modulus_pa = values[SQ_M_young_modulus_pa];
+    SQ_TAKE(pad_length_m);
+    SQ_TAKE(pad_width_m);
+    SQ_TAKE(pad_thickness_m);
+    SQ_TAKE(young_modulus_pa);
     p.nx = (long long)values[SQ_M_nx];
     p.nz = (long long)values[SQ_M_nz];
-    p.friction_arm_m = values[SQ_M_friction_arm_m];
-    p.pad_offset_m = values[SQ_M_pad_offset_m];
-    p.disc_damping_ratio = values[SQ_M_disc_damping_ratio];
-    p.pad_damping_ratio = values[SQ_M_pad_damping_ratio];
-    p.tilt_damping_ratio = values[SQ_M_tilt_damping_ratio];
-    p.chamfer_leading_m = values[SQ_M_chamfer_leading_m];
-    p.chamfer_trailing_m = values[SQ_M_chamfer_trailing_m];
-    p.slot_width_m = values[SQ_M_slot_width_m];
-    p.slot_position_m = values[SQ_M_slot_position_m];
+    SQ_TAKE(friction_arm_m);
+    SQ_TAKE(pad_offset_m);
+    SQ_TAKE(disc_damping_ratio);
+    SQ_TAKE(pad_damping_ratio);
+    SQ_TAKE(tilt_damping_ratio);
+    SQ_TAKE(chamfer_leading_m);
+    SQ_TAKE(chamfer_trailing_m);
+    SQ_TAKE(slot_width_m);
+    SQ_TAKE(slot_position_m);
+#undef SQ_TAKE
     rc = sq_check_params(&p, msg);
     if (rc != SQ_OK) return rc;
     if (p.nx * p.nz > SQ_MAX_CELLS) { /* adapter._build: each cell field must fit in memory */
