@@ -102,12 +102,18 @@ def _differences(got: Any, want: Any, path: str = "") -> list[str]:
 
 
 async def wait_status(client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = 60) -> Any:
+    """Poll a study until its status is one of ``statuses``; its status JSON."""
+    return await wait_for_status(client, f"/v1/studies/{study_id}", statuses, timeout)
+
+
+async def wait_for_status(client: httpx.AsyncClient, url: str, statuses: tuple[str, ...], timeout: float) -> Any:
+    """Poll the job at ``url`` (a study, an uncertainty job) until its status is one of ``statuses``."""
     import asyncio
     import time
 
     deadline = time.monotonic() + timeout
     while True:
-        r = await client.get(f"/v1/studies/{study_id}")
+        r = await client.get(url)
         assert r.status_code == 200, r.text
         if r.json()["status"] in statuses:
             return r.json()

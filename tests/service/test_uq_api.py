@@ -21,7 +21,7 @@ from service.jobs import uq as jobs
 from service.uq_models import UQJob
 from squeal_model.uq import run_uq
 
-from .conftest import SMALL, Api, running_api, sqlite_url
+from .conftest import SMALL, Api, running_api, sqlite_url, wait_for_status
 
 pytestmark = pytest.mark.service
 
@@ -33,14 +33,7 @@ SPEC: dict[str, Any] = {
 
 
 async def wait_uq(client: httpx.AsyncClient, job_id: str, statuses: tuple[str, ...], timeout: float = 120) -> Any:
-    deadline = time.monotonic() + timeout
-    while True:
-        r = await client.get(f"/v1/uq/{job_id}")
-        assert r.status_code == 200, r.text
-        if r.json()["status"] in statuses:
-            return r.json()
-        assert time.monotonic() < deadline, r.json()
-        await asyncio.sleep(0.05)
+    return await wait_for_status(client, f"/v1/uq/{job_id}", statuses, timeout)
 
 
 async def test_an_mc_job_equals_run_uq_and_its_csv_holds_every_run(api: Api) -> None:
