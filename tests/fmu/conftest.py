@@ -176,6 +176,13 @@ class Driver:
     def step(self, t: float, dt: float) -> None:
         self.fmu.doStep(t, dt)
 
+    def initialisation_error(self) -> str:
+        """Leave initialisation mode, which must fail with an Error status; the log so far (its message)."""
+        with pytest.raises(FMICallException) as info:
+            self.fmu.exitInitializationMode()
+        assert info.value.status == 3  # fmi2Error / fmi3Error
+        return self.log_text()
+
     def close(self) -> None:
         # after fmiFatal the FMI standard allows no call but freeInstance (pythonfmu crashes on terminate)
         if not any(status == 4 for status, _ in self.messages):

@@ -362,10 +362,7 @@ def test_unsupported_field_and_lift_off_fail_initialisation(
 
 def assert_initialisation_fails(native: Driver, values: dict[str, Any], message: str) -> None:
     native.setup(**values)
-    with pytest.raises(FMICallException) as info:
-        native.fmu.exitInitializationMode()
-    assert info.value.status == 3  # Error
-    assert message in native.log_text()
+    assert message in native.initialisation_error()
     with pytest.raises(FMICallException) as info:
         native.step(0.0, 1e-5)
     assert info.value.status == 3

@@ -331,17 +331,11 @@ def test_native_mu_beyond_the_transients_range_is_discarded(native_fmu: Driver) 
 def test_native_initialisation_checks_the_response_model_and_the_perturbation(native_fmu: Driver) -> None:
     driver = native_fmu
     driver.setup(response_model="quadratic")
-    with pytest.raises(FMICallException) as info:
-        driver.fmu.exitInitializationMode()
-    assert info.value.status == ERROR
-    assert "response_model: must be one of 'linear', 'nonlinear', got 'quadratic'" in driver.log_text()
+    assert "response_model: must be one of 'linear', 'nonlinear', got 'quadratic'" in driver.initialisation_error()
     driver.fmu.reset()
     driver.messages.clear()
     driver.setup(initial_disc_displacement_m=-1e-3)
-    with pytest.raises(FMICallException) as info:
-        driver.fmu.exitInitializationMode()
-    assert info.value.status == ERROR
-    assert "opens every column" in driver.log_text()
+    assert "opens every column" in driver.initialisation_error()
 
 
 def test_native_linear_response_keeps_the_equilibriums_contact(native_fmu: Driver) -> None:

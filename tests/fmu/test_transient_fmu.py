@@ -31,7 +31,7 @@ pytestmark = pytest.mark.fmu
 
 PAPER = make_params("paper")
 DT = 1e-5
-DISCARD, ERROR = 2, 3
+DISCARD = 2
 
 
 @pytest.fixture(scope="module")
@@ -77,18 +77,13 @@ def test_nonlinear_state_restarts_exactly(driver: Driver) -> None:
 
 def test_unknown_response_model_fails_initialisation(driver: Driver) -> None:
     driver.setup(response_model="quadratic")
-    with pytest.raises(FMICallException) as info:
-        driver.fmu.exitInitializationMode()
-    assert info.value.status == ERROR
-    assert "response_model" in driver.log_text() and "'linear', 'nonlinear'" in driver.log_text()
+    log = driver.initialisation_error()
+    assert "response_model" in log and "'linear', 'nonlinear'" in log
 
 
 def test_a_perturbation_that_opens_every_column_fails_initialisation(driver: Driver) -> None:
     driver.setup(initial_disc_displacement_m=-1e-3)
-    with pytest.raises(FMICallException) as info:
-        driver.fmu.exitInitializationMode()
-    assert info.value.status == ERROR
-    assert "opens every column" in driver.log_text()
+    assert "opens every column" in driver.initialisation_error()
 
 
 def test_linear_response_model_keeps_the_equilibriums_contact(driver: Driver) -> None:
