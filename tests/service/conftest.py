@@ -14,11 +14,21 @@ from fastapi import FastAPI
 
 from service import Settings, create_app
 from service.db import make_engine, make_sessionmaker, migrate
-from service.jobs.store import create_key
+from service.jobs.store import StudySpec, create_key
 from squeal_model import ModelParams, StudyPoint, make_params, run_study
 from tests.support.waiting import GUARD_S
 
 SMALL = {"nx": 30, "nz": 20}
+#: One grid point of the small model in one chunk of 1024 samples: a study for tests that store one directly.
+SMALL_STUDY = StudySpec(
+    preset="paper",
+    params=SMALL,
+    grid={"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]},
+    samples=1024,
+    seed=1,
+    tolerance=1e-9,
+    chunk_samples=1024,
+)
 
 
 @dataclass
@@ -95,12 +105,18 @@ def _differences(got: Any, want: Any, path: str = "") -> list[str]:
 async def wait_status(
     client: httpx.AsyncClient, study_id: str, statuses: tuple[str, ...], timeout: float = GUARD_S
 ) -> Any:
+    """Poll a study until its status is one of ``statuses``; its status JSON."""
+    return await wait_for_status(client, f"/v1/studies/{study_id}", statuses, timeout)
+
+
+async def wait_for_status(client: httpx.AsyncClient, url: str, statuses: tuple[str, ...], timeout: float) -> Any:
+    """Poll the job at ``url`` (a study, an uncertainty job) until its status is one of ``statuses``."""
     import asyncio
     import time
 
     deadline = time.monotonic() + timeout
     while True:
-        r = await client.get(f"/v1/studies/{study_id}")
+        r = await client.get(url)
         assert r.status_code == 200, r.text
         if r.json()["status"] in statuses:
             return r.json()
