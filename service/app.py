@@ -449,7 +449,9 @@ def create_app(settings: Settings | None = None, *, freeze_gc: bool = False) -> 
             metrics.watch_jobs(
                 lambda: store.count_by_status(sessions), lambda: manager.samples_total, manager.rate.per_second
             )
-            metrics.watch_sync(lambda: dict(manager.sync.abandoned), lambda: dict(manager.sync.stopped))
+            metrics.watch_sync(
+                lambda: manager.sync.running, lambda: dict(manager.sync.abandoned), lambda: dict(manager.sync.stopped)
+            )
             metrics.watch_uq(lambda: uq_jobs.count_by_status(sessions))
             app.state.settings = settings
             app.state.sessions = sessions

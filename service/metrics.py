@@ -47,10 +47,20 @@ class _UQCollector(Collector):
 
 
 class _SyncCollector(Collector):
-    def __init__(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
-        self._abandoned, self._stopped = abandoned, stopped
+    def __init__(
+        self,
+        running: Callable[[], int],
+        abandoned: Callable[[], dict[str, int]],
+        stopped: Callable[[], dict[str, int]],
+    ) -> None:
+        self._running, self._abandoned, self._stopped = running, abandoned, stopped
 
     def collect(self) -> Iterator[Metric]:
+        yield GaugeMetricFamily(
+            "squeal_sync_running",
+            "Synchronous requests holding a slot of SQUEAL_MAX_SYNC_REQUESTS now",
+            value=self._running(),
+        )
         for name, doc, counts in (
             ("squeal_sync_abandoned", "Synchronous requests given up (client gone, time limit)", self._abandoned()),
             ("squeal_sync_stopped", "Work of abandoned synchronous requests stopped before its end", self._stopped()),
@@ -84,9 +94,14 @@ class ServiceMetrics:
         """Register the uncertainty jobs' gauge (read at scrape time)."""
         self.registry.register(_UQCollector(counts))
 
-    def watch_sync(self, abandoned: Callable[[], dict[str, int]], stopped: Callable[[], dict[str, int]]) -> None:
-        """Register the synchronous requests' counters (read at scrape time)."""
-        self.registry.register(_SyncCollector(abandoned, stopped))
+    def watch_sync(
+        self,
+        running: Callable[[], int],
+        abandoned: Callable[[], dict[str, int]],
+        stopped: Callable[[], dict[str, int]],
+    ) -> None:
+        """Register the synchronous requests' gauge and counters (read at scrape time)."""
+        self.registry.register(_SyncCollector(running, abandoned, stopped))
 
     def render(self) -> bytes:
         """The text exposition format."""

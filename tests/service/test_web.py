@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -757,6 +758,38 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     fill(page, "#sweep-step", "0")
     page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
     wait(page, lambda d: text(d, "#sweep-step-error") != "", what="step error")
+
+
+def sync_running(site: Site) -> float:
+    """The service's ``squeal_sync_running`` gauge: synchronous requests holding a slot."""
+    lines = site.api.get("/metrics").text.splitlines()
+    return float(next(line.split()[1] for line in lines if line.startswith("squeal_sync_running ")))
+
+
+def test_a_sweep_refused_while_the_synchronous_cap_is_full_is_tried_again(site: Site, page: WebDriver) -> None:
+    # the site's two workers give one synchronous slot (half the workers). A study page's figures render in
+    # that slot: a sweep submitted meanwhile was refused with 429 and the page showed the error. Now the
+    # page says it is waiting and tries again. Here an analysis holds the slot while the workers stand still.
+    sign_in(page, site)
+    page.find_element(By.CSS_SELECTOR, "nav a[data-view='sweep']").click()
+    wait_visible(page, "#sweep-form")
+    fields = {"#sweep-start": "0.25", "#sweep-stop": "0.35", "#sweep-step": "0.05", "#sweep-params": "nx = 30\nnz = 20"}
+    fill_all(page, fields)
+    holder = threading.Thread(
+        target=httpx.post,
+        args=(f"{site.url}/v1/analyses",),
+        kwargs={"json": {"params": SMALL, "mu": 0.3}, "headers": site.api.headers, "timeout": GIVE_UP_S},
+    )
+    with site.server.frozen_workers():
+        holder.start()
+        wait(page, lambda d: sync_running(site) == 1, what="the slot taken")
+        page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
+        wait(page, lambda d: "trying again" in text(d, "#sweep-form-error"), what="the page waiting for a slot")
+    holder.join()
+    wait_visible(page, "#sweep-result")
+    assert text(page, "#sweep-form-error") == ""
+    mus = "return ((document.getElementById('sweep-freq-plot').data || [])[0] || {x: []}).x"
+    assert wait(page, lambda d: d.execute_script(mus), what="the sweep drawn") == pytest.approx([0.25, 0.3, 0.35])
 
 
 def test_labels_keyboard_contrast_and_a_narrow_window(site: Site, page: WebDriver) -> None:

@@ -72,6 +72,26 @@ async function apiJson(path, opts) {
   return (await api(path, opts)).json();
 }
 
+// The synchronous requests (analyses, sweeps, figures) are computed under the service's cap on them
+// (SQUEAL_MAX_SYNC_REQUESTS): while it is full they are refused with 429, for example while this page's
+// own figures of a study are rendering. call() is tried again, 1, 2, 4 then every 8 s, for up to
+// BUSY_RETRY_S and while wanted() holds; onWait(seconds) says when the next try is.
+const BUSY_RETRY_S = 120;
+async function whenNotBusy(call, { wanted = () => true, onWait = () => {} } = {}) {
+  const start = Date.now();
+  for (let attempt = 0; ; attempt++) {
+    try {
+      return await call();
+    } catch (err) {
+      const waitS = Math.min(2 ** attempt, 8);
+      if (err.status !== 429 || !wanted() || (Date.now() - start) / 1000 + waitS > BUSY_RETRY_S) throw err;
+      onWait(waitS);
+      await new Promise((resolve) => { setTimeout(resolve, waitS * 1000); });
+      if (!wanted()) throw err;
+    }
+  }
+}
+
 // --------------------------------------------------------------- following a study
 // Server-Sent Events through fetch (EventSource cannot send the Authorization header); polling when the
 // stream cannot be opened, breaks off before its "end" event, or stays silent longer than the service's
@@ -736,29 +756,26 @@ function renderFreqTable(points) {
   }
 }
 
-// A figure is rendered by a worker under the synchronous requests' cap: 429 while it is full, so the
-// page asks for one figure at a time and retries a 429 a few times (1, 2, 4, 8 s apart).
+// A figure is rendered by a worker under the synchronous requests' cap (see whenNotBusy), so the page
+// asks for one figure at a time, and only while the study is the one shown.
 async function loadFigure(id, name) {
   const img = $(`#fig-${name}`);
   img.removeAttribute("src");
-  for (let attempt = 0; ; attempt++) {
-    try {
-      const blob = await (await api(studyUrl(id, `/figures/${name}.png`))).blob();
-      img.src = URL.createObjectURL(blob);
-      return;
-    } catch (err) {
-      if (err.status === 429 && attempt < 4 && currentStudy && currentStudy.id === id) {
-        await new Promise((resolve) => { setTimeout(resolve, 1000 * 2 ** attempt); });
-        continue;
-      }
-      img.alt = `${name}: ${err.message}`;
-      return;
-    }
+  try {
+    const r = await whenNotBusy(() => api(studyUrl(id, `/figures/${name}.png`)), {
+      wanted: () => currentStudy && currentStudy.id === id,
+    });
+    img.src = URL.createObjectURL(await r.blob());
+  } catch (err) {
+    img.alt = `${name}: ${err.message}`;
   }
 }
 
 async function loadFigures(id, names) {
-  for (const name of names) await loadFigure(id, name);
+  for (const name of names) {
+    if (!currentStudy || currentStudy.id !== id) return;
+    await loadFigure(id, name);
+  }
 }
 
 async function download(kind) {
@@ -801,9 +818,16 @@ function syncRandom(form) {
 async function runForm(form, button, path, body, onResult) {
   clearErrors(form);
   setBusy(button, true);
+  const note = $(".form-error", form);
   try {
-    onResult(await apiJson(path, { method: "POST", body: body() }));
+    const payload = body();
+    const result = await whenNotBusy(() => apiJson(path, { method: "POST", body: payload }), {
+      onWait: (s) => { note.textContent = `The service is busy computing other requests: trying again in ${s} s.`; },
+    });
+    note.textContent = "";
+    onResult(result);
   } catch (err) {
+    note.textContent = "";
     if (err.status !== 401) showErrors(form, err);
   } finally {
     setBusy(button, false);
