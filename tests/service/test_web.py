@@ -21,6 +21,7 @@ import pytest
 
 from tests.support.postgres import free_port
 from tests.support.servers import ServiceProcess, create_key, service_process, venv_bin
+from tests.support.waiting import until
 
 pytestmark = [pytest.mark.service, pytest.mark.browser]
 
@@ -229,6 +230,15 @@ def all_studies(site: Site) -> list[dict[str, Any]]:
         cursor = page["next_cursor"]
         if not cursor:
             return out
+
+
+def compute(site: Site, path: str, body: dict[str, Any]) -> dict[str, Any]:
+    """A synchronous request's answer; a ``429`` (the cap full, e.g. with figures still rendering) waits for a slot."""
+    while (r := site.api.post(path, json=body)).status_code == 429:
+        until(lambda: sync_running(site) < 1, "a free synchronous slot", guard_s=GIVE_UP_S)
+    assert r.status_code == 200, r.text
+    answer: dict[str, Any] = r.json()
+    return answer
 
 
 def stored_samples(site: Site, sid: str) -> int:
@@ -607,7 +617,7 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
     wait_visible(page, "#analysis-result")
     body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "field": {"sigma_mpa": 1000, "patch_mm": 2, "seed": 4}}
-    expected = site.api.post("/v1/analyses", json=body).json()
+    expected = compute(site, "/v1/analyses", body)
     rows = page.find_elements(By.CSS_SELECTOR, "#modes-table tbody tr")
     assert len(rows) == len(expected["modes"]) == 3
     for row, mode in zip(rows, expected["modes"], strict=True):
@@ -638,7 +648,7 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     # the page's request first: the service computes one synchronous request at a time here (2 workers)
     wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#analysis-submit").get_attribute("aria-busy") == "false")
     field = {"sigma_mpa": 1000, "seed": 4, "kernel": "squared-exponential", "correlation_mm": 1.5}
-    expected = site.api.post("/v1/analyses", json={**body, "field": {**field, "marginal": "truncnormal"}}).json()
+    expected = compute(site, "/v1/analyses", {**body, "field": {**field, "marginal": "truncnormal"}})
     first_mode = f"{expected['modes'][0]['frequency_hz']:.6g}"
     wait(page, lambda d: text(d, "#modes-table tbody tr td:nth-child(2)") == first_mode, what="correlated modes")
     assert text(page, "#analysis-patch-error") == "" and text(page, "#analysis-form-error") == ""
@@ -661,7 +671,7 @@ def test_a_transient_from_the_analysis_view_and_a_transient_studys_audible_fract
         page, lambda d: d.execute_script("return (document.getElementById('transient-contact-plot').data || []).length")
     )
     body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "duration_ms": 30, "perturbation_m": 1e-9, "series_points": 2000}
-    expected = site.api.post("/v1/transients", json=body).json()
+    expected = compute(site, "/v1/transients", body)
     drawn = page.execute_script(
         "const a = document.getElementById('transient-plot').data,"
         " c = document.getElementById('transient-contact-plot').data;"
@@ -735,7 +745,7 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
     wait_visible(page, "#sweep-result")
     body = {"mu_start": 0.1, "mu_stop": 0.6, "mu_step": 0.02, "params": {"nx": 60, "nz": 40}}
-    expected = site.api.post("/v1/sweeps", json=body).json()
+    expected = compute(site, "/v1/sweeps", body)
     traces = page.execute_script(
         "return document.getElementById('sweep-freq-plot').data.map(t => ({name: t.name, x: t.x, y: t.y}))"
     )
