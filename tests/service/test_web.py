@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ import pytest
 
 from tests.support.postgres import free_port
 from tests.support.servers import ServiceProcess, create_key, service_process, venv_bin
+from tests.support.waiting import until
 
 pytestmark = [pytest.mark.service, pytest.mark.browser]
 
@@ -230,6 +232,20 @@ def all_studies(site: Site) -> list[dict[str, Any]]:
             return out
 
 
+def compute(site: Site, path: str, body: dict[str, Any]) -> dict[str, Any]:
+    """A synchronous request's answer; a ``429`` (the cap full, e.g. with figures still rendering) waits for a slot."""
+    while (r := site.api.post(path, json=body)).status_code == 429:
+        until(lambda: sync_running(site) < 1, "a free synchronous slot", guard_s=GIVE_UP_S)
+    assert r.status_code == 200, r.text
+    answer: dict[str, Any] = r.json()
+    return answer
+
+
+def stored_samples(site: Site, sid: str) -> int:
+    """Samples of the study the service has stored (its API's progress)."""
+    return int(site.api.get(f"/v1/studies/{sid}").json()["progress"]["done"])
+
+
 def api_wait(site: Site, sid: str, status: str, timeout: float = GIVE_UP_S) -> dict[str, Any]:
     deadline = time.monotonic() + timeout
     while True:
@@ -353,7 +369,7 @@ def test_submit_watch_progress_to_completion_open_the_plot_and_download_the_csv(
     wait(page, lambda d: "#/studies/" in d.current_url, what="study page")
     sid = page.current_url.rsplit("/", 1)[1]
     seen: list[tuple[float, str]] = []
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + GIVE_UP_S
     while time.monotonic() < deadline:
         value, status = page.execute_script(
             "const b = document.querySelector('#study-progress');"
@@ -460,19 +476,22 @@ def test_a_study_over_correlation_lengths(site: Site, page: WebDriver) -> None:
 
 
 def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> None:
-    sid = submit_api(site, 500_000, params={})  # paper resolution: many seconds of work
+    sid = submit_api(site, 500_000, params={})  # paper resolution: about 12 s of work on two free cores
     sign_in(page, site)
     row_css = f"tr[data-id='{sid}']"
-    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "running", what="running")
-    wait(
-        page,
-        lambda d: float(d.find_element(By.CSS_SELECTOR, f"{row_css} progress").get_attribute("value") or 0) > 0,
-        what="live progress in the list",
-    )
-    shot(page, site, "web-studies")
-    page.set_window_size(1280, 1000)
-    page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").click()
-    wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "cancelled", what="cancelled")
+    wait(page, lambda d: stored_samples(site, sid) > 0, what="samples stored")
+    # the workers stand still from here: the study cannot finish before the click, however slow the browser
+    with site.server.frozen_workers():
+        wait(page, lambda d: d.find_element(By.CSS_SELECTOR, f"{row_css} .badge").text == "running", what="running")
+        wait(
+            page,
+            lambda d: float(d.find_element(By.CSS_SELECTOR, f"{row_css} progress").get_attribute("value") or 0) > 0,
+            what="live progress in the list",
+        )
+        shot(page, site, "web-studies")
+        page.set_window_size(1280, 1000)
+        page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").click()
+        wait(page, shows(f"{row_css} .badge", "cancelled"), what="cancelled")
     assert not page.find_element(By.CSS_SELECTOR, f"{row_css} button.danger").is_displayed()
     assert f"Study {sid} cancelled" in text(page, "#notice")
     assert site.api.get(f"/v1/studies/{sid}").json()["status"] == "cancelled"
@@ -481,13 +500,14 @@ def test_cancel_a_running_study_from_the_list(site: Site, page: WebDriver) -> No
 def test_seven_running_studies_leave_connections_for_cancel(site: Site, page: WebDriver) -> None:
     # a browser opens six connections to a host: a stream per study would leave none for the clicks
     ids = [submit_api(site, 500_000, params={}) for _ in range(7)]
-    sign_in(page, site)
-    for sid in ids:
-        wait_visible(page, f"tr[data-id='{sid}'] button.danger")
-    time.sleep(1.0)
-    for sid in ids:
-        page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
-        wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), what=f"{sid} cancelled")
+    wait(page, lambda d: stored_samples(site, ids[0]) > 0, what="the first study's samples stored")
+    with site.server.frozen_workers():  # none of the seven can finish before its click
+        sign_in(page, site)
+        for sid in ids:
+            wait_visible(page, f"tr[data-id='{sid}'] button.danger")
+        for sid in ids:
+            page.find_element(By.CSS_SELECTOR, f"tr[data-id='{sid}'] button.danger").click()
+            wait(page, shows(f"tr[data-id='{sid}'] .badge", "cancelled"), what=f"{sid} cancelled")
     assert {site.api.get(f"/v1/studies/{sid}").json()["status"] for sid in ids} == {"cancelled"}
 
 
@@ -503,10 +523,11 @@ def test_cancel_from_the_study_page_and_progress_by_polling_without_the_stream(s
 
     sid = submit_api(site, 500_000, params={})
     page.get(f"{site.url}/#/studies/{sid}")
-    wait(page, lambda d: text(d, "#study-status") == "running", what="running")
-    wait(page, lambda d: site.api.get(f"/v1/studies/{sid}").json()["progress"]["done"] > 0, what="samples stored")
-    page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
-    wait(page, lambda d: text(d, "#study-status") == "cancelled", what="cancelled")
+    wait(page, lambda d: stored_samples(site, sid) > 0, what="samples stored")
+    with site.server.frozen_workers():  # the study cannot finish before the click
+        wait(page, lambda d: text(d, "#study-status") == "running", what="running")
+        page.find_element(By.CSS_SELECTOR, "#study-cancel").click()
+        wait(page, lambda d: text(d, "#study-status") == "cancelled", what="cancelled")
     assert not page.find_element(By.CSS_SELECTOR, "#study-cancel").is_displayed()
     study = site.api.get(f"/v1/studies/{sid}").json()
     assert study["status"] == "cancelled"
@@ -528,19 +549,26 @@ def test_the_study_page_rides_out_a_server_restart(
     site: Site, browser: WebDriver, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
     # kill -9 the server under a running study: the stream breaks, the page polls (backing off) until a new
-    # server on the same port and database answers, and the study resumes and finishes there
+    # server on the same port and database answers, and the study resumes and finishes there. The first
+    # server's workers are frozen once the study has stored samples: a loaded machine's browser took longer
+    # to show progress than the whole study took (7 s), which then ended on the stream, before the kill.
     tmp = tmp_path_factory.mktemp("restart")
     env = {**site.env, "SQUEAL_DATABASE_URL": f"sqlite:///{tmp / 'service.db'}"}
     key = create_key(env, "restart")
     port = free_port()
     body = {"grid": {"mu": [0.3], "sigma_mpa": [300.0], "patch_mm": [2.0]}, "samples": 200 * 1024, "seed": 9}
     with service_process(env, tmp / "first.log", port=port) as first:
-        sid = httpx.post(f"{first.url}/v1/studies", json=body, headers={"Authorization": f"Bearer {key}"}).json()["id"]
-        browser.get(f"{first.url}/")
-        browser.execute_script(f"sessionStorage.setItem('squeal.apiKey', '{key}')")
-        browser.get(f"{first.url}/#/studies/{sid}")
-        wait(browser, lambda d: d.execute_script("return document.querySelector('#study-progress').value > 0"))
-        first.kill()
+        client = httpx.Client(base_url=first.url, headers={"Authorization": f"Bearer {key}"}, timeout=GIVE_UP_S)
+        with client:
+            sid = client.post("/v1/studies", json=body).json()["id"]
+            browser.get(f"{first.url}/")
+            browser.execute_script(f"sessionStorage.setItem('squeal.apiKey', '{key}')")
+            browser.get(f"{first.url}/#/studies/{sid}")
+            wait(browser, lambda d: client.get(f"/v1/studies/{sid}").json()["progress"]["done"] > 0, what="stored")
+        with first.frozen_workers():
+            progress = "const p = document.querySelector('#study-progress'); return p !== null && p.value > 0"
+            wait(browser, lambda d: d.execute_script(progress), what="progress on the page")
+            first.kill()  # the frozen workers see their server gone once they run again, and exit
     with service_process(env, tmp / "second.log", port=port):
         wait(browser, shows("#study-status", "succeeded"), what="finished after the restart")
     assert "204800 of 204800 samples" in text(browser, "#study-progress-text")
@@ -589,7 +617,7 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     page.find_element(By.CSS_SELECTOR, "#analysis-submit").click()
     wait_visible(page, "#analysis-result")
     body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "field": {"sigma_mpa": 1000, "patch_mm": 2, "seed": 4}}
-    expected = site.api.post("/v1/analyses", json=body).json()
+    expected = compute(site, "/v1/analyses", body)
     rows = page.find_elements(By.CSS_SELECTOR, "#modes-table tbody tr")
     assert len(rows) == len(expected["modes"]) == 3
     for row, mode in zip(rows, expected["modes"], strict=True):
@@ -620,7 +648,7 @@ def test_analysis_view_modes_table_and_pressure_map(site: Site, page: WebDriver)
     # the page's request first: the service computes one synchronous request at a time here (2 workers)
     wait(page, lambda d: d.find_element(By.CSS_SELECTOR, "#analysis-submit").get_attribute("aria-busy") == "false")
     field = {"sigma_mpa": 1000, "seed": 4, "kernel": "squared-exponential", "correlation_mm": 1.5}
-    expected = site.api.post("/v1/analyses", json={**body, "field": {**field, "marginal": "truncnormal"}}).json()
+    expected = compute(site, "/v1/analyses", {**body, "field": {**field, "marginal": "truncnormal"}})
     first_mode = f"{expected['modes'][0]['frequency_hz']:.6g}"
     wait(page, lambda d: text(d, "#modes-table tbody tr td:nth-child(2)") == first_mode, what="correlated modes")
     assert text(page, "#analysis-patch-error") == "" and text(page, "#analysis-form-error") == ""
@@ -643,7 +671,7 @@ def test_a_transient_from_the_analysis_view_and_a_transient_studys_audible_fract
         page, lambda d: d.execute_script("return (document.getElementById('transient-contact-plot').data || []).length")
     )
     body = {"mu": 0.3, "params": {"nx": 60, "nz": 40}, "duration_ms": 30, "perturbation_m": 1e-9, "series_points": 2000}
-    expected = site.api.post("/v1/transients", json=body).json()
+    expected = compute(site, "/v1/transients", body)
     drawn = page.execute_script(
         "const a = document.getElementById('transient-plot').data,"
         " c = document.getElementById('transient-contact-plot').data;"
@@ -717,7 +745,7 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
     wait_visible(page, "#sweep-result")
     body = {"mu_start": 0.1, "mu_stop": 0.6, "mu_step": 0.02, "params": {"nx": 60, "nz": 40}}
-    expected = site.api.post("/v1/sweeps", json=body).json()
+    expected = compute(site, "/v1/sweeps", body)
     traces = page.execute_script(
         "return document.getElementById('sweep-freq-plot').data.map(t => ({name: t.name, x: t.x, y: t.y}))"
     )
@@ -740,6 +768,38 @@ def test_sweep_view_tracked_branches_and_lock_in(site: Site, page: WebDriver) ->
     fill(page, "#sweep-step", "0")
     page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
     wait(page, lambda d: text(d, "#sweep-step-error") != "", what="step error")
+
+
+def sync_running(site: Site) -> float:
+    """The service's ``squeal_sync_running`` gauge: synchronous requests holding a slot."""
+    lines = site.api.get("/metrics").text.splitlines()
+    return float(next(line.split()[1] for line in lines if line.startswith("squeal_sync_running ")))
+
+
+def test_a_sweep_refused_while_the_synchronous_cap_is_full_is_tried_again(site: Site, page: WebDriver) -> None:
+    # the site's two workers give one synchronous slot (half the workers). A study page's figures render in
+    # that slot: a sweep submitted meanwhile was refused with 429 and the page showed the error. Now the
+    # page says it is waiting and tries again. Here an analysis holds the slot while the workers stand still.
+    sign_in(page, site)
+    page.find_element(By.CSS_SELECTOR, "nav a[data-view='sweep']").click()
+    wait_visible(page, "#sweep-form")
+    fields = {"#sweep-start": "0.25", "#sweep-stop": "0.35", "#sweep-step": "0.05", "#sweep-params": "nx = 30\nnz = 20"}
+    fill_all(page, fields)
+    holder = threading.Thread(
+        target=httpx.post,
+        args=(f"{site.url}/v1/analyses",),
+        kwargs={"json": {"params": SMALL, "mu": 0.3}, "headers": site.api.headers, "timeout": GIVE_UP_S},
+    )
+    with site.server.frozen_workers():
+        holder.start()
+        wait(page, lambda d: sync_running(site) == 1, what="the slot taken")
+        page.find_element(By.CSS_SELECTOR, "#sweep-submit").click()
+        wait(page, lambda d: "trying again" in text(d, "#sweep-form-error"), what="the page waiting for a slot")
+    holder.join()
+    wait_visible(page, "#sweep-result")
+    assert text(page, "#sweep-form-error") == ""
+    mus = "return ((document.getElementById('sweep-freq-plot').data || [])[0] || {x: []}).x"
+    assert wait(page, lambda d: d.execute_script(mus), what="the sweep drawn") == pytest.approx([0.25, 0.3, 0.35])
 
 
 def test_labels_keyboard_contrast_and_a_narrow_window(site: Site, page: WebDriver) -> None:
