@@ -845,6 +845,8 @@ _SPLIT_LONGEST = 5.0
 _SPLIT_MIN_TOLERANCE = 1e-4
 #: ``r / width`` beyond which the short part is taken as 0 (:func:`_exponential_split`; below 1e-30 there).
 _SPLIT_REACH = 8.5
+#: Unused part of the tolerance below which the split drops no more (else it tries a larger budget).
+_SPLIT_SLACK = 0.03
 #: Part of the tolerance spent on dropping whole rows of the long part's spectrum (the least weighted ones).
 _SPLIT_ROWS = 0.03
 #: ns per complex multiply-add of the ``matmul`` layout (BLAS, single precision), for :func:`_cost`.
@@ -1044,6 +1046,7 @@ def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Spli
     target = correlation("exponential", np.hypot(i * dz, j * dx), length)
     rows = _SPLIT_ROWS * limit
     budget = limit - rows
+    best: tuple[_Split, float] | None = None
     for _ in range(4):
         # drop every pair (of both parts) below the first value whose running sum passes the budget
         first_kept = min(int(np.searchsorted(running, budget, side="right")), ascending.size - 1)
@@ -1054,11 +1057,19 @@ def _split_plan(params: ModelParams, length: float, limit: float) -> tuple[_Spli
         cov = _lag_covariance(short_plan, nz, nx) + _lag_covariance(long_plan, nz, nx)
         bound = float(np.abs(cov - target).max()) + _MEASURE_ROUNDOFF + _split_rounding(plan)
         if bound <= limit:
-            return plan, bound
-        budget -= (bound - limit) + 0.05 * limit
-        if budget <= 0:
-            return None
-    return None
+            if best is not None and _cost(best[0]) <= _cost(plan):
+                return best
+            best = (plan, bound)
+            if bound >= (1.0 - _SPLIT_SLACK) * limit:
+                return best
+            budget += 0.9 * (limit - bound)  # the measured error leaves room: drop more
+        elif best is not None:
+            return best
+        else:
+            budget -= (bound - limit) + 0.05 * limit
+            if budget <= 0:
+                return None
+    return best
 
 
 def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: float) -> tuple[_Plan, Embedding]:
