@@ -46,7 +46,7 @@ import squeal_model as sm
 from squeal_model._threads import study_threads
 from squeal_model.correlated import KERNELS, CorrelatedSampler, _redraw_beyond_truncation, unit_generator
 
-LENGTHS_MM = (0.001, 0.01, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0, 1e6)  # 1 um ... 1 km
+LENGTHS_MM = (0.001, 0.01, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 1e6)  # 1 um ... 1 km
 
 
 def _time(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]

@@ -838,9 +838,10 @@ _SPLIT_ABOVE = 1.5
 _SPLIT_WRAP = 0.15
 #: Part of the tolerance that a part's clipped negative eigenvalues may take (else a larger or cut-off grid).
 _SPLIT_NEGATIVE = 0.3
-#: The split is tried up to this many times the largest distance between two cells (beyond, the cut-off
-#: embedding drops nearly every frequency: 2 310 normals a sample at 1 m on the paper grid).
-_SPLIT_LONGEST = 5.0
+#: The split is tried up to this many times the largest distance between two cells (0.9 m on the paper grid;
+#: beyond, the cut-off embedding drops nearly every frequency and costs less: 0.73 against 0.89 ms a sample at
+#: 1 m, measured; at 0.18-0.7 m the split costs 1.0-1.3 ms, the cut-off grid 1.6-3.7 ms).
+_SPLIT_LONGEST = 25.0
 #: Smallest tolerance for which the split is tried (its single-precision rounding alone is about 1e-5 to 1e-4).
 _SPLIT_MIN_TOLERANCE = 1e-4
 #: ``r / width`` beyond which the short part is taken as 0 (:func:`_exponential_split`; below 1e-30 there).
@@ -1136,8 +1137,8 @@ def _tolerant_plan(params: ModelParams, kernel: str, length: float, tolerance: f
     wrap = float(rho(np.array(min(reach_z * dz, reach_x * dx)))[()]) if wraps else 0.0
     add_circulant(lam, ratio, negative + wrap, 0.0, "circulant")
 
-    # the exponential's split (before the cut-off embedding, which it replaces when it exists: at 10-100 mm
-    # on the paper grid the cut-off grid draws 108 646-571 537 normals a sample, the split 18 000-69 000)
+    # the exponential's split (before the cut-off embedding, which it replaces when it exists: at 10-700 mm
+    # on the paper grid the cut-off grid draws 6 520-571 537 normals a sample, the split 2 800-66 000)
     if kernel == "exponential":
         cells = nz * nx
         cheapest = min((_cost(c[0]) for c in candidates if c[1].covariance_error <= tolerance), default=math.inf)

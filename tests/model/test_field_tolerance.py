@@ -89,7 +89,7 @@ def _lag_covariance_of(plan: object, params: ModelParams) -> np.ndarray:
     return np.asarray(cov[i, j % mx])
 
 
-@pytest.mark.parametrize("length", (3e-3, 1e-2, 3e-2, 0.1))
+@pytest.mark.parametrize("length", (3e-3, 1e-2, 3e-2, 0.1, 0.3))
 def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: float) -> None:
     """The exponential at 3-100 mm: a short-range and a smooth long-range part, far fewer normals than any single
     periodic grid (at least 2 (n - 1) per axis: 240 000 a sample); the two parts' covariance at every lag between
@@ -117,6 +117,22 @@ def test_split_embedding_bound_holds_at_every_lag(paper: ModelParams, length: fl
     rounding = _split_rounding(plan)
     assert error + rounding <= e.covariance_error * (1 + 1e-9), (error, rounding, e)
     assert error > 0.3 * (e.covariance_error - rounding)  # the budget is used, not wasted
+
+
+def test_split_is_used_from_3_mm_to_25_pad_diagonals(paper: ModelParams) -> None:
+    """The exponential with 1e-3: the split from 3 mm to 0.9 m (25 times the pad's diagonal), the plain circulant
+    below (1 mm: no cheaper), the cut-off embedding above (1 m: nearly every frequency dropped, cheaper there)."""
+    methods = {
+        length: CorrelatedSampler(paper, 500e6, "exponential", length, field_tolerance=1e-3).embedding.method
+        for length in (1e-3, 3e-3, 0.18, 0.7, 1.0)
+    }
+    assert methods == {
+        1e-3: "circulant",
+        3e-3: "split-circulant",
+        0.18: "split-circulant",
+        0.7: "split-circulant",
+        1.0: "cutoff-circulant",
+    }
 
 
 def test_split_parts_are_the_exponential_and_mixtures_of_squared_exponentials() -> None:
